@@ -1,0 +1,123 @@
+# libgait — one build for the library, gaitctl and the tests.
+#   make            libgait.a, libgait.so, gaitctl          make check   deps + build + every test
+#   make sim        deps + build + gaitctl sim --speed 0.8   make bench   benchmarks (median, p99)
+#   make SAN=1 ...  AddressSanitizer + UBSan build (in build-san/)
+#   make install PREFIX=/usr/local
+# Components add sources, tests and benchmarks through mk/*.mk (one file each).
+
+BUILD ?= build
+SAN ?= 0
+PREFIX ?= /usr/local
+VENV ?= .venv
+PY := $(abspath $(VENV))/bin/python
+OPT ?= -O2
+
+ifeq ($(SAN),1)
+BUILD := $(BUILD)-san
+SANFLAGS := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all -DGAIT_SAN=1
+endif
+
+TOP := $(abspath .)
+CPPFLAGS_COMMON := -Ilibgait/include -Ilibgait/src -I$(BUILD)/gen -I/usr/include/eigen3 \
+  -DGAIT_DEFAULT_MODEL='"$(TOP)/models/digit.xml"' -DGAIT_SOURCE_DIR='"$(TOP)"'
+WARN := -Wall -Wextra -Werror
+CFLAGS := -std=c99 -D_POSIX_C_SOURCE=200809L $(OPT) -g -fPIC $(WARN) $(SANFLAGS) $(CPPFLAGS_COMMON)
+CXXFLAGS := -std=c++17 $(OPT) -g -fPIC $(WARN) $(SANFLAGS) $(CPPFLAGS_COMMON)
+LDFLAGS := $(SANFLAGS)
+LDLIBS := -lmujoco -lstdc++ -lm -lpthread
+CLI_LDLIBS := -llcm
+
+# Filled in by mk/*.mk: generated library sources (built without -Werror: not ours),
+# extra CLI sources, extra test programs, extra checks and benchmarks, targets run before compiling.
+LIB_GEN_SRCS :=
+CLI_GEN_SRCS :=
+PRE_BUILD :=
+CHECK_EXTRA :=
+BENCH_TARGETS :=
+GEN_CFLAGS := -std=c99 -D_POSIX_C_SOURCE=200809L $(OPT) -g -fPIC $(SANFLAGS) -I$(BUILD)/gen
+
+LIB_C_SRCS := $(wildcard libgait/src/*.c)
+LIB_CXX_SRCS := $(wildcard libgait/src/*.cpp)
+CLI_SRCS := $(wildcard cli/*.c)
+TEST_SRCS := $(wildcard tests/c/test_*.c)
+
+.DEFAULT_GOAL := all
+include $(sort $(wildcard mk/*.mk))
+
+LIB_OBJS := $(LIB_C_SRCS:%.c=$(BUILD)/obj/%.o) $(LIB_CXX_SRCS:%.cpp=$(BUILD)/obj/%.o) \
+            $(LIB_GEN_SRCS:%.c=%.o)
+CLI_OBJS := $(CLI_SRCS:%.c=$(BUILD)/obj/%.o) $(CLI_GEN_SRCS:%.c=%.o)
+TEST_BINS := $(TEST_SRCS:tests/c/%.c=$(BUILD)/tests/%)
+TESTLIB_OBJS := $(BUILD)/obj/tests/c/testlib.o $(BUILD)/obj/tests/c/alloc_count.o
+
+LIBA := $(BUILD)/libgait.a
+LIBSO := $(BUILD)/libgait.so
+GAITCTL := $(BUILD)/gaitctl
+
+.PHONY: all deps deps-core check test test-c test-py sim bench install clean weights
+all: $(LIBA) $(LIBSO) $(GAITCTL)
+
+deps:
+	@bash scripts/deps.sh all
+deps-core:
+	@bash scripts/deps.sh core
+
+$(BUILD)/obj/%.o: %.c | $(PRE_BUILD)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -MMD -MP -c $< -o $@
+$(BUILD)/obj/%.o: %.cpp | $(PRE_BUILD)
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -MMD -MP -c $< -o $@
+$(BUILD)/gen/%.o: $(BUILD)/gen/%.c
+	$(CC) $(GEN_CFLAGS) -c $< -o $@
+
+$(LIBA): $(LIB_OBJS)
+	@rm -f $@
+	$(AR) rcs $@ $^
+$(LIBSO): $(LIB_OBJS)
+	$(CXX) -shared $(LDFLAGS) -o $@ $^ $(LDLIBS)
+$(GAITCTL): $(CLI_OBJS) $(LIBA)
+	$(CXX) $(LDFLAGS) -o $@ $(CLI_OBJS) $(LIBA) $(CLI_LDLIBS) $(LDLIBS)
+
+$(BUILD)/tests/%: $(BUILD)/obj/tests/c/%.o $(TESTLIB_OBJS) $(LIBA)
+	@mkdir -p $(dir $@)
+	$(CXX) $(LDFLAGS) -o $@ $< $(TESTLIB_OBJS) $(LIBA) $(CLI_LDLIBS) $(LDLIBS)
+
+# Every C test runs from the repository root; a failing one fails the target, after all have run.
+test-c: $(TEST_BINS) $(GAITCTL)
+	@fail=0; for t in $(TEST_BINS); do \
+	  printf '== %s\n' "$$t"; \
+	  GAITCTL=$(abspath $(GAITCTL)) $$t || { echo "FAILED: $$t"; fail=1; }; \
+	done; exit $$fail
+test-py: all
+	GAITCTL=$(abspath $(GAITCTL)) GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m pytest -q tests/py
+test: test-c test-py $(CHECK_EXTRA)
+
+check: deps
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory test
+
+sim: deps-core
+	@$(MAKE) --no-print-directory all
+	$(GAITCTL) sim --speed 0.8
+
+bench: all $(BENCH_TARGETS)
+
+PKGCONFIG := $(BUILD)/libgait.pc
+$(PKGCONFIG): Makefile
+	@mkdir -p $(dir $@)
+	@printf 'prefix=%s\nlibdir=$${prefix}/lib\nincludedir=$${prefix}/include\n\nName: libgait\nDescription: latent-space gait policy and task-space controller for Digit\nVersion: 0.1.0\nLibs: -L$${libdir} -lgait\nLibs.private: -lmujoco -lstdc++ -lm -lpthread\nCflags: -I$${includedir}\n' '$(PREFIX)' > $@
+
+install: all $(PKGCONFIG)
+	install -d $(DESTDIR)$(PREFIX)/include/gait $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/libgait
+	install -m 644 libgait/include/gait/*.h $(DESTDIR)$(PREFIX)/include/gait/
+	install -m 644 $(LIBA) $(DESTDIR)$(PREFIX)/lib/
+	install -m 755 $(LIBSO) $(DESTDIR)$(PREFIX)/lib/
+	install -m 755 $(GAITCTL) $(DESTDIR)$(PREFIX)/bin/
+	install -m 644 $(PKGCONFIG) $(DESTDIR)$(PREFIX)/lib/pkgconfig/
+	install -m 644 models/digit.xml $(DESTDIR)$(PREFIX)/share/libgait/
+
+clean:
+	rm -rf build build-*
+
+-include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

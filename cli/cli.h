@@ -1,0 +1,38 @@
+/* gaitctl: shared pieces of the subcommands. */
+#ifndef GAITCTL_CLI_H
+#define GAITCTL_CLI_H
+#include <stdio.h>
+
+/* Exit statuses: 0 ok, 1 the run failed (fall, fault), 2 bad usage or input. */
+enum { CLI_OK = 0, CLI_FAIL = 1, CLI_USAGE = 2 };
+
+typedef enum { OPT_FLAG, OPT_INT, OPT_DOUBLE, OPT_STRING } cli_opt_kind;
+typedef struct {
+  const char *name;    /* "--speed" */
+  cli_opt_kind kind;
+  void *dst;           /* int* (FLAG, INT), double*, const char** */
+  const char *metavar; /* "VX" */
+  const char *help;
+  int *seen;           /* optional: set to 1 when given */
+} cli_opt;
+
+/* Parses --name VALUE / --name=VALUE and flags. Prints a one-line error naming the problem and
+ * returns CLI_USAGE on bad input; returns -1 after printing help for -h/--help; else CLI_OK. */
+int cli_parse(const char *cmd, const char *usage, const cli_opt *opts, int nopts, int argc, char **argv);
+void cli_print_help(FILE *f, const char *cmd, const char *usage, const cli_opt *opts, int nopts);
+/* One-line "gaitctl CMD: message" to stderr; returns CLI_USAGE. */
+int cli_usage_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* --model, else $GAIT_MODEL, else next to an installed gaitctl, else the source tree's. */
+const char *cli_model_path(const char *given);
+double cli_now(void); /* monotonic seconds */
+
+int cmd_sim(int argc, char **argv);
+int cmd_lcm(int argc, char **argv);
+int cmd_bench(int argc, char **argv);
+int cmd_info(int argc, char **argv);
+
+/* gaitctl bench SUITE: each in its own file */
+int bench_mlp(int argc, char **argv);
+int bench_tick(int argc, char **argv);
+int bench_lcm(int argc, char **argv);
+#endif

@@ -1,0 +1,89 @@
+/* The walking controller: one code path for `gaitctl sim`, the LCM robot loop and training.
+ *
+ * MuJoCo's pattern: a gait_model built once and read-only after (robot model, gains, limits,
+ * networks), and a gait_data that owns every runtime buffer. gait_tick() runs one 1 kHz tick
+ * (the 50 Hz planner steps inside it) and never allocates. */
+#ifndef GAIT_CONTROLLER_H
+#define GAIT_CONTROLLER_H
+#include <stdint.h>
+#include "gait/layout.h"
+#include "gait/status.h"
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct gait_model gait_model;
+typedef struct gait_data gait_data;
+
+typedef enum {
+  GAIT_PLANNER_ALIP = 0,   /* model-based ALIP foot placement */
+  GAIT_PLANNER_LATENT = 1  /* encoder + PPO policy from weights/ */
+} gait_planner_kind;
+
+typedef struct {
+  const char *model_path;    /* MJCF; NULL: gait_default_model_path() */
+  gait_planner_kind planner;
+  int latent_n;              /* 2, 4 or 8 (latent planner) */
+  int allow_untrained;       /* walk on weights marked untrained */
+  double tick_dt;            /* controller period, s (0.001) */
+  double planner_dt;         /* planner period, s (0.02) */
+  double step_duration;      /* s */
+  double step_width;         /* lateral foot spacing, m */
+  double swing_apex;         /* swing-foot lift, m */
+  double height;             /* default base height, m (1.0) */
+} gait_config;
+
+void gait_config_default(gait_config *cfg);
+/* $GAIT_MODEL if set, else the installed or source-tree models/digit.xml. */
+const char *gait_default_model_path(void);
+
+typedef struct {
+  int64_t utime;             /* microseconds, monotonic */
+  double qpos[GAIT_NQ];
+  double qvel[GAIT_NV];
+  int contact_valid;         /* contact[] below is measured */
+  int contact[2];            /* foot touching the ground, GAIT_LEFT / GAIT_RIGHT */
+} gait_state;
+
+typedef enum { GAIT_MODE_STAND = 0, GAIT_MODE_WALK = 1, GAIT_MODE_DAMP = 2, GAIT_MODE_STOP = 3 } gait_mode;
+
+typedef struct {
+  gait_mode mode;
+  double vx, vy;             /* desired base velocity, m/s, world frame */
+  double height;             /* base height target, m (<= 0: the config's default) */
+} gait_command;
+
+typedef struct {
+  double tau[GAIT_NU];       /* motor torques at the joint, N m, Digit's motor order */
+  /* optional motor-side PD: tau_total = tau + kp (q_target - q) + kd (qd_target - qd); zeros when unused */
+  double q_target[GAIT_NU], qd_target[GAIT_NU], kp[GAIT_NU], kd[GAIT_NU];
+  int planner_ran;           /* the 50 Hz planner stepped on this tick */
+  double action[4];          /* current planner action (p_sw^x, p_sw^y, v_x, v_y) */
+  int stance;                /* GAIT_LEFT or GAIT_RIGHT */
+  double phase;              /* 0..1 within the current step */
+  double vbar[2];            /* measured average base velocity, m/s */
+  int qp_iter;               /* QP iterations this tick (0: no QP) */
+  int fallback;              /* 1: this tick used the safe fallback command */
+  long fallbacks;            /* fallback ticks since reset */
+} gait_output;
+
+/* err (may be NULL) receives a one-line reason on failure. */
+int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int errlen);
+void gait_model_free(gait_model *m);
+const gait_config *gait_model_config(const gait_model *m);
+
+int gait_data_make(const gait_model *m, gait_data **out);
+void gait_data_free(gait_data *d);
+
+/* Start from a state (must be called before the first tick). */
+int gait_reset(const gait_model *m, gait_data *d, const gait_state *s);
+int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
+              gait_output *out);
+
+/* The model's standing pose (keyframe "stand" of the MJCF). */
+int gait_stand_pose(const gait_model *m, double qpos[GAIT_NQ]);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

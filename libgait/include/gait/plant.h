@@ -1,0 +1,35 @@
+/* The simulated robot: MuJoCo stepping models/digit.xml. Used by `gaitctl sim`, the robot side of
+ * `gaitctl sim --lcm` and the training environment. No allocation after gait_plant_make. */
+#ifndef GAIT_PLANT_H
+#define GAIT_PLANT_H
+#include "gait/controller.h"
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+struct mjModel_;
+struct mjData_;
+typedef struct gait_plant gait_plant;
+
+int gait_plant_make(const char *model_path, gait_plant **out, char *err, int errlen);
+void gait_plant_free(gait_plant *p);
+/* qvel may be NULL (zero velocity). Time restarts at 0. */
+int gait_plant_reset(gait_plant *p, const double qpos[GAIT_NQ], const double qvel[GAIT_NV]);
+/* The state as a robot would report it (utime from simulation time). */
+int gait_plant_state(const gait_plant *p, gait_state *s);
+/* Joint torques in Digit's motor order; clamped to the motors' limits. */
+int gait_plant_set_torque(gait_plant *p, const double tau[GAIT_NU]);
+/* External force (world frame, N) on the base, held until changed. */
+int gait_plant_set_push(gait_plant *p, double fx, double fy, double fz);
+/* Advance by dt seconds (a whole number of physics steps). GAIT_E_NONFINITE if the state blew up. */
+int gait_plant_step(gait_plant *p, double dt);
+double gait_plant_time(const gait_plant *p);
+double gait_plant_timestep(const gait_plant *p);
+/* For renderers: the plant's own MuJoCo model and data (read-only use). */
+const struct mjModel_ *gait_plant_mjmodel(const gait_plant *p);
+const struct mjData_ *gait_plant_mjdata(const gait_plant *p);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

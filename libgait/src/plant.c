@@ -1,0 +1,106 @@
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <mujoco/mujoco.h>
+#include "gait/plant.h"
+
+struct gait_plant {
+  mjModel *m;
+  mjData *d;
+  int base_body;
+};
+
+int gait_plant_make(const char *model_path, gait_plant **out, char *err, int errlen) {
+  if (!out) return GAIT_E_INVAL;
+  *out = NULL;
+  const char *path = model_path ? model_path : gait_default_model_path();
+  char mjerr[512] = "";
+  mjModel *m = mj_loadXML(path, NULL, mjerr, sizeof mjerr);
+  if (!m) {
+    if (err && errlen > 0) snprintf(err, (size_t)errlen, "cannot load model %s: %s", path, mjerr);
+    return GAIT_E_MODEL;
+  }
+  if (m->nq != GAIT_NQ || m->nv != GAIT_NV || m->nu != GAIT_NU) {
+    if (err && errlen > 0)
+      snprintf(err, (size_t)errlen, "model %s has nq=%d nv=%d nu=%d, expected %d %d %d", path, m->nq,
+               m->nv, m->nu, GAIT_NQ, GAIT_NV, GAIT_NU);
+    mj_deleteModel(m);
+    return GAIT_E_MODEL;
+  }
+  gait_plant *p = calloc(1, sizeof *p);
+  if (!p) { mj_deleteModel(m); return GAIT_E_NOMEM; }
+  p->m = m;
+  p->d = mj_makeData(m);
+  if (!p->d) { mj_deleteModel(m); free(p); return GAIT_E_NOMEM; }
+  p->base_body = mj_name2id(m, mjOBJ_BODY, "base");
+  if (p->base_body < 0) p->base_body = 1;
+  int key = mj_name2id(m, mjOBJ_KEY, "stand");
+  if (key >= 0) mj_resetDataKeyframe(m, p->d, key);
+  mj_forward(m, p->d);
+  *out = p;
+  return GAIT_OK;
+}
+
+void gait_plant_free(gait_plant *p) {
+  if (!p) return;
+  if (p->d) mj_deleteData(p->d);
+  if (p->m) mj_deleteModel(p->m);
+  free(p);
+}
+
+int gait_plant_reset(gait_plant *p, const double qpos[GAIT_NQ], const double qvel[GAIT_NV]) {
+  if (!p || !qpos) return GAIT_E_INVAL;
+  for (int i = 0; i < GAIT_NQ; i++) if (!isfinite(qpos[i])) return GAIT_E_NONFINITE;
+  if (qvel) for (int i = 0; i < GAIT_NV; i++) if (!isfinite(qvel[i])) return GAIT_E_NONFINITE;
+  mj_resetData(p->m, p->d);
+  memcpy(p->d->qpos, qpos, sizeof(double) * GAIT_NQ);
+  if (qvel) memcpy(p->d->qvel, qvel, sizeof(double) * GAIT_NV);
+  mj_forward(p->m, p->d);
+  return GAIT_OK;
+}
+
+int gait_plant_state(const gait_plant *p, gait_state *s) {
+  if (!p || !s) return GAIT_E_INVAL;
+  memset(s, 0, sizeof *s);
+  s->utime = (int64_t)llround(p->d->time * 1e6);
+  memcpy(s->qpos, p->d->qpos, sizeof s->qpos);
+  memcpy(s->qvel, p->d->qvel, sizeof s->qvel);
+  return GAIT_OK;
+}
+
+int gait_plant_set_torque(gait_plant *p, const double tau[GAIT_NU]) {
+  if (!p || !tau) return GAIT_E_INVAL;
+  for (int i = 0; i < GAIT_NU; i++) {
+    if (!isfinite(tau[i])) return GAIT_E_NONFINITE;
+    /* ctrl is motor-side; ctrlrange limits it (ctrllimited in the model) */
+    double gear = p->m->actuator_gear[6 * i];
+    double u = tau[i] / gear;
+    double lo = p->m->actuator_ctrlrange[2 * i], hi = p->m->actuator_ctrlrange[2 * i + 1];
+    p->d->ctrl[i] = u < lo ? lo : (u > hi ? hi : u);
+  }
+  return GAIT_OK;
+}
+
+int gait_plant_set_push(gait_plant *p, double fx, double fy, double fz) {
+  if (!p) return GAIT_E_INVAL;
+  if (!isfinite(fx) || !isfinite(fy) || !isfinite(fz)) return GAIT_E_NONFINITE;
+  double *f = p->d->xfrc_applied + 6 * p->base_body;
+  f[0] = fx; f[1] = fy; f[2] = fz;
+  return GAIT_OK;
+}
+
+int gait_plant_step(gait_plant *p, double dt) {
+  if (!p || !(dt > 0)) return GAIT_E_INVAL;
+  int n = (int)lround(dt / p->m->opt.timestep);
+  if (n < 1) n = 1;
+  for (int i = 0; i < n; i++) mj_step(p->m, p->d);
+  for (int i = 0; i < GAIT_NQ; i++) if (!isfinite(p->d->qpos[i])) return GAIT_E_NONFINITE;
+  for (int i = 0; i < GAIT_NV; i++) if (!isfinite(p->d->qvel[i])) return GAIT_E_NONFINITE;
+  return GAIT_OK;
+}
+
+double gait_plant_time(const gait_plant *p) { return p ? p->d->time : 0.0; }
+double gait_plant_timestep(const gait_plant *p) { return p ? p->m->opt.timestep : 0.0; }
+const struct mjModel_ *gait_plant_mjmodel(const gait_plant *p) { return p ? p->m : NULL; }
+const struct mjData_ *gait_plant_mjdata(const gait_plant *p) { return p ? p->d : NULL; }

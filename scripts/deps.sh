@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Installs what libgait needs and is missing, and nothing twice.
+#   scripts/deps.sh core   Debian packages + .venv with the controller build's Python (numpy, scipy, osqp)
+#   scripts/deps.sh all    the same + torch, matplotlib, pytest (train/ and the tests)
+# Works as root or through sudo. Says what it does; exits non-zero, naming the step, on failure.
+set -euo pipefail
+level=${1:-all}
+top=$(cd "$(dirname "$0")/.." && pwd)
+venv=${VENV:-$top/.venv}
+say() { printf 'deps: %s\n' "$*"; }
+die() { printf 'deps: FAILED: %s\n' "$*" >&2; exit 1; }
+
+debs=(libmujoco-dev libeigen3-dev liblcm-dev liblcm-bin python3-venv)
+missing=()
+for p in "${debs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  if [ "$(id -u)" -eq 0 ]; then sudo=(); elif command -v sudo >/dev/null; then sudo=(sudo); else
+    die "need root or sudo to install Debian packages: ${missing[*]}"; fi
+  say "installing Debian packages: ${missing[*]}"
+  "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}" >/dev/null 2>&1 || {
+    say "apt-get install failed; refreshing the package lists and trying once more"
+    "${sudo[@]}" apt-get update -q >/dev/null 2>&1 || die "apt-get update"
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}" || die "apt-get install ${missing[*]}"
+  }
+else
+  say "Debian packages present (${debs[*]})"
+fi
+
+if [ ! -x "$venv/bin/python" ]; then
+  say "creating the virtual environment $venv"
+  python3 -m venv "$venv" || die "python3 -m venv $venv"
+fi
+case "$level" in
+  core) req=$top/train/requirements-core.txt ;;
+  all)  req=$top/train/requirements.txt ;;
+  *) die "unknown level '$level' (core or all)" ;;
+esac
+# pip is slow even when everything is there, so remember what was installed.
+stamp=$venv/.installed-$(basename "$req" .txt)
+if [ -f "$stamp" ] && [ "$stamp" -nt "$req" ] && [ "$stamp" -nt "$top/train/requirements-core.txt" ]; then
+  say "Python packages of $(basename "$req") present in $venv"
+else
+  say "installing Python packages from $(basename "$req") into $venv (torch is large: about a minute)"
+  "$venv/bin/pip" install -q --disable-pip-version-check -r "$req" || die "pip install -r $req"
+  touch "$stamp"
+fi

@@ -1,0 +1,1 @@
+"""libgait's training side: data collection, autoencoder, PPO, export of weight headers."""
