@@ -36,3 +36,25 @@ int bench_mlp(int argc, char **argv);
 int bench_tick(int argc, char **argv);
 int bench_lcm(int argc, char **argv);
 #endif
+
+/* `gaitctl sim --lcm`: the simulated robot on the LCM bus (cli/sim_lcm.c). */
+int cmd_sim_lcm(int argc, char **argv);
+
+/* Rendering for `gaitctl sim --video/--viewer` (cli/sim_view.c). */
+struct gait_plant;
+typedef struct sim_view sim_view;
+typedef struct {
+  const char *video_path;  /* offscreen video file, or NULL */
+  int interactive;         /* open a window (needs a display) */
+  int fps, width, height;
+} sim_view_opts;
+typedef struct {
+  double t, cmd_v[2], vbar[2];
+  double push[3];          /* external force on the base, N (drawn while non-zero) */
+} sim_view_overlay;
+/* Returns CLI_OK, or CLI_USAGE / CLI_FAIL after printing a one-line reason. */
+int sim_view_open(sim_view **v, const sim_view_opts *o, struct gait_plant *plant);
+/* Called once per control tick; renders when a frame is due. Returns 1 when the user closed the
+ * viewer (end the run), 0 otherwise. May block while the interactive viewer is paused. */
+int sim_view_frame(sim_view *v, struct gait_plant *plant, const sim_view_overlay *ov);
+void sim_view_close(sim_view *v);
