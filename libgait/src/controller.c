@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
+#include "internal.h"
 #include "gait/controller.h"
 
 #ifndef GAIT_DEFAULT_MODEL
@@ -61,6 +62,7 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   char mjerr[512] = "";
   m->mj = mj_loadXML(m->model_path, NULL, mjerr, sizeof mjerr);
   if (!m->mj) {
+    gait_flatten_message(mjerr);
     set_err(err, errlen, "cannot load model", mjerr[0] ? mjerr : m->model_path);
     free(m);
     return GAIT_E_MODEL;

@@ -3,6 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
+#include "internal.h"
 #include "gait/plant.h"
 
 struct gait_plant {
@@ -18,6 +19,7 @@ int gait_plant_make(const char *model_path, gait_plant **out, char *err, int err
   char mjerr[512] = "";
   mjModel *m = mj_loadXML(path, NULL, mjerr, sizeof mjerr);
   if (!m) {
+    gait_flatten_message(mjerr);
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "cannot load model %s: %s", path, mjerr);
     return GAIT_E_MODEL;
   }
