@@ -12,6 +12,7 @@ VENV ?= .venv
 PY := $(abspath $(VENV))/bin/python
 OPT ?= -O2
 
+BUILD_BASE := $(BUILD)
 ifeq ($(SAN),1)
 BUILD := $(BUILD)-san
 SANFLAGS := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all -DGAIT_SAN=1
@@ -89,8 +90,11 @@ test-c: $(TEST_BINS) $(GAITCTL)
 	  printf '== %s\n' "$$t"; \
 	  GAITCTL=$(abspath $(GAITCTL)) $$t || { echo "FAILED: $$t"; fail=1; }; \
 	done; exit $$fail
+# pytest gets the build it tests: gaitctl, the build folder, and how to re-invoke make on it.
+PYTEST_ENV := GAITCTL=$(abspath $(GAITCTL)) GAIT_BUILD=$(abspath $(BUILD)) \
+  GAIT_MAKEVARS="BUILD=$(BUILD_BASE) SAN=$(SAN)" GAIT_SANFLAGS="$(SANFLAGS)"
 test-py: all
-	GAITCTL=$(abspath $(GAITCTL)) GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m pytest -q tests/py
+	$(PYTEST_ENV) $(PY) -m pytest -q tests/py
 test: test-c test-py $(CHECK_EXTRA)
 
 check: deps
