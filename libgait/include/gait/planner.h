@@ -33,18 +33,51 @@ typedef struct {
   double x[GAIT_NX];         /* encoder input: state with base pose in the stance-foot frame */
 } gait_planner_input;
 
+/* ALIP planner settings. Every length is in the heading frame (world axes rotated by the base yaw).
+ * The ALIP state of a plane is (x_c, L): the CoM relative to the stance sole centre and the angular
+ * momentum about that point, both horizontal; H = CoM height above the stance sole, l = sqrt(g/H).
+ * Per plane L is signed like m H v: sagittal L = L_y, lateral L = -L_x (x forward, y left, z up). */
 typedef struct {
-  double step_width;         /* m; lateral steps alternate about the commanded lateral motion */
-  double max_step_x;         /* |p_sw^x| limit, m */
-  double max_step_y;         /* |p_sw^y| limit (outer), m */
-  double min_step_y;         /* inner limit so feet never cross, m */
+  double step_width;         /* m; nominal lateral spacing of the feet at touchdown (<= 0: use in->step_width) */
+  double max_step_x;         /* m; limit on the landing point's distance ahead of / behind the CoM
+                                predicted at touchdown (the physical reach of the leg) */
+  double max_step_y;         /* m; limit on its lateral distance from the predicted CoM */
+  double min_step_y;         /* m; the swing foot lands at least this far to its own side of the stance
+                                foot, so the feet never cross */
+  double gravity;            /* m/s^2 (9.81) */
+  double min_height;         /* m; CoM heights below this are rejected (GAIT_E_INVAL) */
+  int target_mean_velocity;  /* 1 (default): L_des is the end-of-step momentum of the periodic ALIP gait
+                                whose MEAN velocity is v^d (v^d scaled by (lT/2)/tanh(lT/2) ~ 1.13);
+                                0: the paper's plain L_des = m H v^d (end-of-step velocity = v^d, the
+                                mean over a step is then ~ 12 % lower) */
+  int velocity_offsets;      /* 0 (default): a[2] = a[3] = 0, the controller tracks v^d alone;
+                                1: a[2..3] = the instantaneous CoM velocity of the nominal periodic ALIP
+                                gait at this phase minus v^d, so the velocity task follows the pendulum
+                                instead of fighting it */
 } gait_alip_params;
 
+/* Defaults: step_width 0 (from the input), max_step_x 0.5, max_step_y 0.6, min_step_y 0.12, g 9.81,
+ * min_height 0.3, target_mean_velocity 1, velocity_offsets 0. */
 void gait_alip_params_default(gait_alip_params *p);
+
 /* ALIP (Gong & Grizzle 2022): predicts the angular momentum about the stance contact at the end of
- * the step and places the swing foot so that the next step ends with the momentum the commanded
- * velocity needs. Returns a gait_status. */
+ * the step (closed-form cosh/sinh solution, L is continuous through touchdown) and places the swing
+ * foot so that the NEXT step ends with the momentum the commanded velocity needs:
+ *   sagittal  L_des = m H v_x^d                      (scaled as target_mean_velocity says)
+ *   lateral   L_des = m H v_y^d +/- m H (W/2) l tanh(l T/2), + when the next stance foot is the right
+ *             one (the CoM then moves left at its end), W the step width.
+ * Reads in->t, T, stance, mass, step_width (if p->step_width <= 0), cmd_v (world), yaw, base_pos,
+ * com, stance_foot, L_stance (its x and y).
+ * Writes a[0..1] = landing point minus the CURRENT base position, heading frame; a[2..3] offsets
+ * (see velocity_offsets). Late in the step (t >= T) the prediction horizon is zero.
+ * Returns GAIT_OK, GAIT_E_INVAL (NULL, T <= 0, mass <= 0, bad stance, CoM below min_height, bad
+ * params) or GAIT_E_NONFINITE (NaN/inf in anything it reads); a[] is untouched on error. */
 int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, double a[4]);
+
+/* The ALIP closed-form flow of one plane: state (x, L) after time dt (dt >= 0), for mass m, CoM
+ * height H, gravity g. x' = L/(m H), L' = m g x. Exposed for tests and for the controller. */
+int gait_alip_flow(double m, double H, double g, double dt, double x, double L, double *x_out,
+                   double *L_out);
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,382 @@
+/* ALIP planner: the closed-form flow against numerical integration, the step-to-step map of the
+ * pure ALIP model driven by the planner (converges to the commanded mean velocity and the step
+ * width), left/right mirror symmetry, bad input, no allocation. */
+#include <math.h>
+#include <string.h>
+#include "gait/planner.h"
+#include "gait/status.h"
+#include "testlib.h"
+
+static const double M = 47.9, G = 9.81;
+
+/* x' = L/(m H), L' = m g x, RK4 */
+static void rk4(double H, double dt, double *x, double *L) {
+  double k1x = *L / (M * H), k1L = M * G * *x;
+  double k2x = (*L + 0.5 * dt * k1L) / (M * H), k2L = M * G * (*x + 0.5 * dt * k1x);
+  double k3x = (*L + 0.5 * dt * k2L) / (M * H), k3L = M * G * (*x + 0.5 * dt * k2x);
+  double k4x = (*L + dt * k3L) / (M * H), k4L = M * G * (*x + dt * k3x);
+  *x += dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x);
+  *L += dt / 6 * (k1L + 2 * k2L + 2 * k3L + k4L);
+}
+
+static void test_flow_matches_integration(void) {
+  const double Hs[] = {0.7, 0.95, 1.1};
+  const double x0s[] = {-0.15, 0.0, 0.08}, L0s[] = {-30.0, 12.0, 45.0};
+  for (int h = 0; h < 3; h++)
+    for (int i = 0; i < 3; i++) {
+      double x = x0s[i], L = L0s[i];
+      const int n = 4000; /* 0.4 s at 0.1 ms */
+      for (int k = 0; k < n; k++) rk4(Hs[h], 1e-4, &x, &L);
+      double xc, Lc;
+      CHECK(gait_alip_flow(M, Hs[h], G, 0.4, x0s[i], L0s[i], &xc, &Lc) == GAIT_OK, "flow");
+      CHECK_NEAR(xc, x, 1e-9);
+      CHECK_NEAR(Lc, L, 1e-7);
+    }
+  double xo = 1, Lo = 1;
+  CHECK(gait_alip_flow(M, 1.0, G, 0.0, 0.1, 2.0, &xo, &Lo) == GAIT_OK && xo == 0.1 && Lo == 2.0,
+        "zero horizon is the identity");
+  CHECK(gait_alip_flow(M, 1.0, G, -0.1, 0.1, 2.0, &xo, &Lo) == GAIT_E_INVAL, "negative dt");
+  CHECK(gait_alip_flow(M, 0.0, G, 0.1, 0.1, 2.0, &xo, &Lo) == GAIT_E_INVAL, "H = 0");
+  CHECK(gait_alip_flow(M, 1.0, G, 0.1, NAN, 2.0, &xo, &Lo) == GAIT_E_NONFINITE, "NaN");
+  CHECK(gait_alip_flow(M, 1.0, G, 0.1, 0.1, 2.0, NULL, &Lo) == GAIT_E_INVAL, "NULL");
+}
+
+/* The pure ALIP biped: point mass at constant height H above flat ground, massless legs. The base is
+ * a fixed offset from the CoM, so the base-relative action is exercised. */
+typedef struct {
+  double H, T, W;
+  double com[2], L[2];    /* world; L per plane signed like m H v (L_y, -L_x) */
+  double stance_foot[2];
+  int stance;
+} alip_sim;
+static const double BASE_OFF[3] = {0.03, -0.01, 0.15};
+
+static void fill_input(const alip_sim *s, double t, const double vd[2], gait_planner_input *in) {
+  memset(in, 0, sizeof *in);
+  in->t = t;
+  in->T = s->T;
+  in->stance = s->stance;
+  in->mass = M;
+  in->height = 1.0;
+  in->step_width = s->W;
+  in->cmd_v[0] = vd[0];
+  in->cmd_v[1] = vd[1];
+  in->com[0] = s->com[0];
+  in->com[1] = s->com[1];
+  in->com[2] = s->H;
+  for (int i = 0; i < 3; i++) in->base_pos[i] = in->com[i] + BASE_OFF[i];
+  in->stance_foot[0] = s->stance_foot[0];
+  in->stance_foot[1] = s->stance_foot[1];
+  in->stance_foot[2] = 0.0;
+  in->L_stance[0] = -s->L[1];
+  in->L_stance[1] = s->L[0];
+}
+
+/* Walk nsteps with the planner re-planning at 50 Hz and RK4 between; returns the mean CoM velocity
+ * over the last `last` steps; *spread receives the largest disagreement between the landing points
+ * planned within one step (the pure model follows the prediction exactly). */
+static void walk(alip_sim *s, const gait_alip_params *p, const double vd[2], int nsteps, int last,
+                 double vmean[2], double *spread, double *width) {
+  const int nplan = (int)lround(s->T / 0.02), sub = 20; /* 1 ms RK4 substeps */
+  double c0[2] = {0, 0};
+  *spread = 0;
+  *width = 0;
+  for (int k = 0; k < nsteps; k++) {
+    if (k == nsteps - last) { c0[0] = s->com[0]; c0[1] = s->com[1]; }
+    double land[2] = {0, 0}, first[2] = {0, 0};
+    for (int j = 0; j < nplan; j++) {
+      gait_planner_input in;
+      fill_input(s, j * 0.02, vd, &in);
+      double a[4];
+      int rc = gait_alip_plan(p, &in, a);
+      CHECK(rc == GAIT_OK, "plan: %s", gait_strerror(rc));
+      land[0] = in.base_pos[0] + a[0];
+      land[1] = in.base_pos[1] + a[1];
+      if (j == 0) { first[0] = land[0]; first[1] = land[1]; }
+      *spread = fmax(*spread, fmax(fabs(land[0] - first[0]), fabs(land[1] - first[1])));
+      for (int i = 0; i < sub; i++)
+        for (int d = 0; d < 2; d++) {
+          double x = s->com[d] - s->stance_foot[d];
+          rk4(s->H, 0.02 / sub, &x, &s->L[d]);
+          s->com[d] = s->stance_foot[d] + x;
+        }
+    }
+    if (k >= nsteps - last) {
+      double w = fabs(land[1] - s->stance_foot[1]);
+      *width += w / last;
+    }
+    /* touchdown: L about the new contact equals L about the old one (same height, no vertical
+     * CoM velocity); the new stance foot is where the swing foot was sent */
+    s->stance_foot[0] = land[0];
+    s->stance_foot[1] = land[1];
+    s->stance = 1 - s->stance;
+  }
+  vmean[0] = (s->com[0] - c0[0]) / (last * s->T);
+  vmean[1] = (s->com[1] - c0[1]) / (last * s->T);
+}
+
+static void start(alip_sim *s, double H, double T, double W) {
+  memset(s, 0, sizeof *s);
+  s->H = H; s->T = T; s->W = W;
+  s->stance = GAIT_LEFT;
+  s->stance_foot[1] = 0.5 * W;  /* standing: CoM midway between the feet, at rest */
+}
+
+static void test_periodic_gait(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  const double vxs[] = {-0.5, 0.0, 0.3, 0.7, 1.0, 1.4}, vys[] = {-0.2, 0.0, 0.1, 0.2};
+  const double Ts[] = {0.36, 0.4}, Hs[] = {0.9, 1.0};
+  for (int a = 0; a < 2; a++)
+    for (int i = 0; i < 6; i++)
+      for (int j = 0; j < 4; j++) {
+        alip_sim s;
+        start(&s, Hs[a], Ts[a], 0.27);
+        double vd[2] = {vxs[i], vys[j]}, v[2], spread, width;
+        walk(&s, &p, vd, 40, 20, v, &spread, &width);
+        CHECK(fabs(v[0] - vd[0]) < 2e-3 && fabs(v[1] - vd[1]) < 2e-3,
+              "H %.2f T %.2f v^d (%.2f, %.2f): mean velocity (%.4f, %.4f)", Hs[a], Ts[a], vd[0], vd[1],
+              v[0], v[1]);
+        /* the mean lateral foot spacing is the step width (the steps alternate W +- v_y T) */
+        CHECK_NEAR(width, 0.27, 2e-3);
+        CHECK(spread < 1e-3, "landing point moved by %.2g m within a step in the exact model", spread);
+      }
+}
+
+/* The paper's plain L_des = m H v^d: end-of-step velocity equals v^d, the mean is lower by
+ * tanh(lT/2)/(lT/2); this pins down what target_mean_velocity changes. */
+static void test_plain_ldes(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  p.target_mean_velocity = 0;
+  alip_sim s;
+  start(&s, 1.0, 0.4, 0.27);
+  double vd[2] = {0.8, 0.0}, v[2], spread, width;
+  walk(&s, &p, vd, 40, 20, v, &spread, &width);
+  double h = 0.5 * sqrt(G / 1.0) * 0.4;
+  CHECK_NEAR(v[0], 0.8 * tanh(h) / h, 2e-3);
+  CHECK_NEAR(s.L[0] / (M * 1.0), 0.8, 2e-3); /* the CoM velocity at the last touchdown */
+}
+
+/* Velocity offsets (velocity_offsets = 1) are the nominal orbit's CoM velocity minus v^d: on the
+ * converged pure-ALIP gait v^d + offset must equal the CoM velocity at every planner step. */
+static void test_velocity_offsets(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  p.velocity_offsets = 1;
+  alip_sim s;
+  start(&s, 1.0, 0.4, 0.27);
+  double vd[2] = {0.6, 0.1}, v[2], spread, width;
+  walk(&s, &p, vd, 30, 10, v, &spread, &width);
+  double worst = 0;
+  for (int j = 0; j < 20; j++) {
+    gait_planner_input in;
+    fill_input(&s, j * 0.02, vd, &in);
+    double a[4];
+    CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "plan");
+    for (int d = 0; d < 2; d++) worst = fmax(worst, fabs(vd[d] + a[2 + d] - s.L[d] / (M * s.H)));
+    for (int d = 0; d < 2; d++) {
+      double x = s.com[d] - s.stance_foot[d];
+      for (int i = 0; i < 20; i++) rk4(s.H, 0.001, &x, &s.L[d]);
+      s.com[d] = s.stance_foot[d] + x;
+    }
+  }
+  CHECK(worst < 2e-3, "offsets miss the orbit's velocity by %.3g m/s", worst);
+  gait_alip_params_default(&p);
+  gait_planner_input in;
+  fill_input(&s, 0.1, vd, &in);
+  double a[4];
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK && a[2] == 0 && a[3] == 0, "default: zero offsets");
+}
+
+/* Recovery: a push (a jump in L) mid-walk is absorbed within a few steps. */
+static void test_push_recovery(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  alip_sim s;
+  start(&s, 1.0, 0.4, 0.27);
+  double vd[2] = {0.5, 0.0}, v[2], spread, width;
+  walk(&s, &p, vd, 10, 5, v, &spread, &width);
+  s.L[0] += M * 1.0 * 0.6; /* +0.6 m/s forward, -0.3 m/s sideways */
+  s.L[1] -= M * 1.0 * 0.3;
+  walk(&s, &p, vd, 30, 10, v, &spread, &width);
+  CHECK(fabs(v[0] - 0.5) < 2e-3 && fabs(v[1]) < 2e-3, "after a push: (%.4f, %.4f)", v[0], v[1]);
+}
+
+static void mirror(gait_planner_input *in) {
+  in->stance = 1 - in->stance;
+  in->cmd_v[1] = -in->cmd_v[1];
+  in->vbar[1] = -in->vbar[1];
+  in->yaw = -in->yaw;
+  in->base_pos[1] = -in->base_pos[1];
+  in->base_vel[1] = -in->base_vel[1];
+  in->com[1] = -in->com[1];
+  in->com_vel[1] = -in->com_vel[1];
+  in->stance_foot[1] = -in->stance_foot[1];
+  in->swing_foot[1] = -in->swing_foot[1];
+  in->L_stance[0] = -in->L_stance[0]; /* a pseudovector: x and z flip under y -> -y */
+  in->L_stance[2] = -in->L_stance[2];
+}
+
+static void sample_input(gait_planner_input *in, int stance) {
+  memset(in, 0, sizeof *in);
+  in->t = 0.13; in->T = 0.4; in->stance = stance; in->mass = M; in->height = 1.0;
+  in->step_width = 0.27;
+  in->cmd_v[0] = 0.7; in->cmd_v[1] = 0.15;
+  in->yaw = 0.3;
+  const double sy = stance == GAIT_LEFT ? 1 : -1;
+  in->stance_foot[0] = 1.0; in->stance_foot[1] = 2.0 + 0.13 * sy; in->stance_foot[2] = 0.02;
+  in->com[0] = 1.05; in->com[1] = 2.0 - 0.02 * sy; in->com[2] = 0.98;
+  in->base_pos[0] = 1.07; in->base_pos[1] = 2.01; in->base_pos[2] = 1.0;
+  in->L_stance[0] = -4.0; in->L_stance[1] = 30.0; in->L_stance[2] = 1.0;
+}
+
+static void test_symmetry(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  for (int vo = 0; vo < 2; vo++)
+    for (int st = 0; st < 2; st++) {
+      p.velocity_offsets = vo;
+      gait_planner_input in;
+      sample_input(&in, st);
+      double a[4], b[4];
+      CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "plan");
+      /* the swing foot lands on its own side: right of the stance foot when the stance is left */
+      double c = cos(in.yaw), s = sin(in.yaw);
+      double sb = -s * (in.stance_foot[0] - in.base_pos[0]) + c * (in.stance_foot[1] - in.base_pos[1]);
+      double side = st == GAIT_LEFT ? -1 : 1;
+      CHECK(side * (a[1] - sb) >= p.min_step_y - 1e-12, "swing foot crosses: %.3f", a[1] - sb);
+      mirror(&in);
+      CHECK(gait_alip_plan(&p, &in, b) == GAIT_OK, "plan mirrored");
+      CHECK_NEAR(b[0], a[0], 1e-12);
+      CHECK_NEAR(b[1], -a[1], 1e-12);
+      CHECK_NEAR(b[2], a[2], 1e-12);
+      CHECK_NEAR(b[3], -a[3], 1e-12);
+    }
+}
+
+/* Heading frame: rotating the whole scene (and the command) about z leaves the action unchanged. */
+static void test_heading_invariance(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  p.velocity_offsets = 1;
+  gait_planner_input in;
+  sample_input(&in, GAIT_RIGHT);
+  in.yaw = 0;
+  double a[4], b[4];
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "plan");
+  const double th = 1.1, c = cos(th), s = sin(th);
+  double *vecs[] = {in.cmd_v, in.base_pos, in.com, in.stance_foot, in.L_stance};
+  for (int i = 0; i < 5; i++) {
+    double x = vecs[i][0], y = vecs[i][1];
+    vecs[i][0] = c * x - s * y;
+    vecs[i][1] = s * x + c * y;
+  }
+  in.yaw = th;
+  CHECK(gait_alip_plan(&p, &in, b) == GAIT_OK, "plan rotated");
+  for (int i = 0; i < 4; i++) CHECK_NEAR(b[i], a[i], 1e-12);
+}
+
+static void test_bad_input(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  gait_planner_input in;
+  sample_input(&in, GAIT_LEFT);
+  double a[4] = {7, 7, 7, 7};
+  CHECK(gait_alip_plan(NULL, &in, a) == GAIT_E_INVAL, "NULL params");
+  CHECK(gait_alip_plan(&p, NULL, a) == GAIT_E_INVAL, "NULL input");
+  CHECK(gait_alip_plan(&p, &in, NULL) == GAIT_E_INVAL, "NULL output");
+  gait_alip_params_default(NULL); /* must not crash */
+  /* NaN or inf in any field the planner reads */
+  double *fields[] = {&in.t, &in.T, &in.mass, &in.step_width, &in.yaw, &in.cmd_v[0], &in.cmd_v[1],
+                      &in.base_pos[0], &in.base_pos[1], &in.com[0], &in.com[1], &in.com[2],
+                      &in.stance_foot[0], &in.stance_foot[1], &in.stance_foot[2], &in.L_stance[0],
+                      &in.L_stance[1]};
+  for (size_t i = 0; i < sizeof fields / sizeof fields[0]; i++) {
+    double keep = *fields[i];
+    *fields[i] = i % 2 ? NAN : INFINITY;
+    CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_NONFINITE, "non-finite field %zu", i);
+    *fields[i] = keep;
+  }
+  double *pf[] = {&p.step_width, &p.max_step_x, &p.gravity};
+  for (int i = 0; i < 3; i++) {
+    double keep = *pf[i];
+    *pf[i] = NAN;
+    CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_NONFINITE, "non-finite param %d", i);
+    *pf[i] = keep;
+  }
+  CHECK(a[0] == 7 && a[1] == 7 && a[2] == 7 && a[3] == 7, "output untouched on error");
+  in.stance = 2;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "stance 2");
+  in.stance = GAIT_LEFT;
+  in.T = 0;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "T = 0");
+  in.T = 0.4;
+  in.mass = -1;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "negative mass");
+  in.mass = M;
+  double z = in.com[2];
+  in.com[2] = in.stance_foot[2] + 0.1;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "CoM on the ground");
+  in.com[2] = z;
+  p.min_step_y = p.max_step_y;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "inner limit beyond outer");
+  gait_alip_params_default(&p);
+  p.gravity = 0;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "g = 0");
+  CHECK(a[0] == 7, "output untouched on error");
+  gait_alip_params_default(&p);
+  in.t = 0.55; /* late touchdown: horizon clamps to zero, still a valid placement */
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK && isfinite(a[0]), "late in the step");
+  /* unused fields may hold anything */
+  in.x[0] = NAN;
+  in.L_com[0] = NAN;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "unused fields are not read");
+}
+
+/* Clamping: an absurd momentum gives a placement within reach, not a runaway. */
+static void test_limits(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  gait_planner_input in;
+  sample_input(&in, GAIT_LEFT);
+  in.yaw = 0;
+  in.L_stance[1] = 1e4;
+  in.L_stance[0] = 1e4;
+  double a[4];
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "plan");
+  /* landing minus predicted CoM is clamped: |a - (CoM(T) - base)| within the limits */
+  double H = in.com[2] - in.stance_foot[2], xT, LT, yT, LyT;
+  gait_alip_flow(M, H, G, in.T - in.t, in.com[0] - in.stance_foot[0], in.L_stance[1], &xT, &LT);
+  gait_alip_flow(M, H, G, in.T - in.t, in.com[1] - in.stance_foot[1], -in.L_stance[0], &yT, &LyT);
+  double land_x = in.stance_foot[0] + xT, land_y = in.stance_foot[1] + yT; /* predicted CoM */
+  CHECK_NEAR(in.base_pos[0] + a[0] - land_x, p.max_step_x, 1e-9);
+  double ly = in.base_pos[1] + a[1] - land_y;
+  CHECK(fabs(ly) <= p.max_step_y + 1e-9, "lateral %.3f", ly);
+}
+
+static void test_no_alloc(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  gait_planner_input in;
+  sample_input(&in, GAIT_LEFT);
+  double a[4];
+  alloc_count_begin();
+  for (int i = 0; i < 1000; i++) gait_alip_plan(&p, &in, a);
+  long n = alloc_count_end();
+  CHECK(n == 0, "%ld allocations", n);
+}
+
+int main(void) {
+  test_flow_matches_integration();
+  test_periodic_gait();
+  test_plain_ldes();
+  test_velocity_offsets();
+  test_push_recovery();
+  test_symmetry();
+  test_heading_invariance();
+  test_bad_input();
+  test_limits();
+  test_no_alloc();
+  return test_report("test_alip");
+}
