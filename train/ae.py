@@ -1,0 +1,285 @@
+"""python -m train ae --latent N: the autoencoder of the paper on the locomotion dataset.
+
+Encoder 61 -> 128 -> 64 -> 32 -> N, mirrored decoder, ReLU, MSE on standardised inputs, Adam lr 1e-3,
+batch 128, 400 epochs (the paper's settings). The inputs are standardised with the mean and std of the
+training split; both go into the checkpoint so the exported C encoder takes raw features.
+
+Held-out split: the last --holdout fraction of every gait's time series (consecutive 50 Hz samples are
+nearly identical, so a random split would test on neighbours of training samples).
+
+Outputs in --out (default train/runs/ae_nN/): model.pt (final checkpoint), last.pt (written every
+--ckpt-every epochs, so an interrupted run keeps its progress), loss.csv, loss.png, meta.json.
+"""
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from train import dataset as ds
+
+NX = 61
+HIDDEN = (128, 64, 32)
+
+
+def _nets():
+    """The inference helper's torch modules when they exist (one definition shared with export)."""
+    import importlib
+    try:
+        nets = importlib.import_module("train.nets")
+    except ModuleNotFoundError as e:
+        if e.name != "train.nets":
+            raise
+        return None
+    return nets
+
+
+def build_model(latent, torch):
+    nets = _nets()
+    if nets is not None and hasattr(nets, "Autoencoder"):
+        return nets.Autoencoder(latent)
+    nn = torch.nn
+
+    def mlp(sizes):
+        layers = []
+        for i in range(len(sizes) - 1):
+            layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+            if i < len(sizes) - 2:
+                layers.append(nn.ReLU())
+        return nn.Sequential(*layers)
+
+    class Autoencoder(nn.Module):
+        def __init__(self, n):
+            super().__init__()
+            self.latent = n
+            self.encoder = mlp((NX, *HIDDEN, n))
+            self.decoder = mlp((n, *HIDDEN[::-1], NX))
+
+        def forward(self, x):
+            return self.decoder(self.encoder(x))
+
+    return Autoencoder(latent)
+
+
+def add_args(p):
+    p.add_argument("--latent", type=int, required=True, metavar="N", help="latent dimension (the paper: 2, 4, 8)")
+    p.add_argument("--data", default=ds.DEFAULT_PATH, help=f"dataset from `python -m train collect` (default {ds.DEFAULT_PATH})")
+    p.add_argument("--out", default=None, help="output folder (default train/runs/ae_nN)")
+    p.add_argument("--epochs", type=int, default=400)
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--holdout", type=float, default=0.2, help="held-out fraction: the end of every gait's run (default 0.2)")
+    p.add_argument("--subset", type=int, default=0, metavar="M",
+                   help="use M samples evenly spaced over the dataset (smoke runs); 0: all")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="auto: CUDA when present")
+    # batch-128 matmuls of this size are too small to split: 1 thread measured 0.34 s per epoch, 2 threads 0.57 s
+    p.add_argument("--threads", type=int, default=1, help="CPU threads (default 1: measured faster than 2 here)")
+    p.add_argument("--ckpt-every", type=int, default=50, metavar="E", help="write last.pt every E epochs")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output folder's model.pt")
+    p.add_argument("--quiet", action="store_true", help="no per-epoch progress line")
+
+
+def git_rev():
+    try:
+        r = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                           cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10)
+        return r.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "") if r.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def standardiser(x):
+    """Mean and std per feature; a feature that never moves gets std 1 (it is then only centred),
+    so a constant input neither divides by zero nor turns float noise into unit-size signals."""
+    mean = x.mean(axis=0)
+    std = x.std(axis=0)
+    std = np.where(std < 1e-6, 1.0, std)
+    return mean.astype(np.float32), std.astype(np.float32)
+
+
+def save_checkpoint(path, torch, model, latent, mean, std, meta, loss_curve):
+    tmp = path + ".tmp"
+    torch.save({
+        "kind": "autoencoder",
+        "latent": latent,
+        "nx": NX,
+        "hidden": list(HIDDEN),
+        "state_dict": model.state_dict(),
+        "encoder": model.encoder.state_dict(),
+        "decoder": model.decoder.state_dict(),
+        "mean": torch.from_numpy(mean),
+        "std": torch.from_numpy(std),
+        "meta": meta,
+        "loss": loss_curve,
+    }, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path):
+    """(model, mean, std, ckpt) with the model in eval mode on the CPU."""
+    import torch
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    if ck.get("kind") != "autoencoder":
+        raise ValueError(f"{path}: not an autoencoder checkpoint")
+    model = build_model(int(ck["latent"]), torch)
+    model.load_state_dict(ck["state_dict"])
+    model.eval()
+    return model, ck["mean"].numpy(), ck["std"].numpy(), ck
+
+
+def plot_loss(path, rows, latent):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    e = [r[0] for r in rows]
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    ax.semilogy(e, [r[1] for r in rows], label="training")
+    ax.semilogy(e, [r[2] for r in rows], label="held-out")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (standardised)")
+    ax.set_title(f"autoencoder N={latent}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def evaluate(model, x, torch, batch=8192):
+    """Mean squared error over x (standardised, a tensor on the model's device)."""
+    if len(x) == 0:
+        return float("nan")
+    tot = 0.0
+    with torch.no_grad():
+        for i in range(0, len(x), batch):
+            xb = x[i:i + batch]
+            tot += float(((model(xb) - xb) ** 2).sum())
+    return tot / (len(x) * x.shape[1])
+
+
+def train(args):
+    import torch
+    if args.latent < 1 or args.latent > 32:
+        print(f"train ae: --latent {args.latent}: must be 1..32", file=sys.stderr)
+        return 2
+    if args.epochs < 1 or args.batch < 1 or not (0 < args.holdout < 1):
+        print("train ae: --epochs and --batch must be positive and --holdout in (0, 1)", file=sys.stderr)
+        return 2
+    out = args.out or os.path.join(ds.RUNS_DIR, f"ae_n{args.latent}")
+    final = os.path.join(out, "model.pt")
+    if os.path.exists(final) and not args.force:
+        print(f"train ae: {final} exists; pass --force to overwrite it", file=sys.stderr)
+        return 2
+    try:
+        data = ds.load(args.data)
+    except (OSError, ValueError) as e:
+        print(f"train ae: {e}", file=sys.stderr)
+        return 2
+    idx = np.arange(len(data["x"]))
+    if args.subset:
+        idx = ds.subset_indices(data, args.subset)
+    tr, ho = ds.split_indices(data, idx, args.holdout)
+    x = data["x"].astype(np.float32)
+    mean, std = standardiser(x[tr])
+
+    dev = args.device
+    if dev == "auto":
+        dev = "cuda" if torch.cuda.is_available() else "cpu"
+    if dev == "cuda" and not torch.cuda.is_available():
+        print("train ae: --device cuda but torch sees no CUDA device", file=sys.stderr)
+        return 2
+    torch.set_num_threads(max(1, args.threads))
+    torch.manual_seed(args.seed)
+    gen = torch.Generator().manual_seed(args.seed)
+    model = build_model(args.latent, torch).to(dev)
+    # fused Adam: one kernel for all 16 tensors instead of a loop; 0.34 s against 0.55 s per epoch here
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr, fused=True)
+    xs = (x - mean) / std
+    xtr = torch.from_numpy(xs[tr]).to(dev)
+    xho = torch.from_numpy(xs[ho]).to(dev)
+    os.makedirs(out, exist_ok=True)
+
+    meta = {
+        "what": f"autoencoder 61-128-64-32-{args.latent} (ReLU), MSE on standardised inputs",
+        "data": os.path.abspath(args.data),
+        "data_sha256": data["sha256"],
+        "data_meta": data["meta"],
+        "samples_train": int(len(tr)), "samples_heldout": int(len(ho)),
+        "holdout": f"last {args.holdout:g} of each gait's time series", "holdout_frac": args.holdout,
+        "subset": int(args.subset),
+        "epochs": args.epochs, "batch": args.batch, "lr": args.lr, "optimizer": "Adam", "seed": args.seed,
+        "device": dev, "threads": torch.get_num_threads(), "torch": torch.__version__,
+        "git": git_rev(),
+        "command": "python -m train ae " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["ae"] else sys.argv[1:]),
+    }
+    rows = []
+    n = len(xtr)
+    t0 = time.perf_counter()
+    loss0 = evaluate(model, xtr, torch)
+    for ep in range(1, args.epochs + 1):
+        model.train()
+        perm = torch.randperm(n, generator=gen).to(dev)
+        tot = 0.0
+        for i in range(0, n, args.batch):
+            xb = xtr[perm[i:i + args.batch]]
+            loss = torch.nn.functional.mse_loss(model(xb), xb)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(xb)
+        model.eval()
+        tr_loss = tot / n
+        ho_loss = evaluate(model, xho, torch)
+        if not np.isfinite(tr_loss):
+            print(f"\ntrain ae: loss became {tr_loss} at epoch {ep}", file=sys.stderr)
+            return 1
+        rows.append((ep, tr_loss, ho_loss))
+        if not args.quiet:
+            el = time.perf_counter() - t0
+            print(f"\repoch {ep:4d}/{args.epochs}  train {tr_loss:.5f}  held-out {ho_loss:.5f}  "
+                  f"{el:6.1f} s  (eta {el / ep * (args.epochs - ep):5.0f} s) ", end="", file=sys.stderr, flush=True)
+        if args.ckpt_every and ep % args.ckpt_every == 0 and ep < args.epochs:
+            save_checkpoint(os.path.join(out, "last.pt"), torch, model.to("cpu"), args.latent, mean, std,
+                            dict(meta, epochs_done=ep), rows)
+            model.to(dev)
+    wall = time.perf_counter() - t0
+    if not args.quiet:
+        print(file=sys.stderr)
+    model.to("cpu")
+    # "trained" gates what weights/ may call trained: the whole run on walking data, not a smoke run
+    walk = str(data["meta"].get("mode", "")).startswith("walk")
+    meta.update(epochs_done=args.epochs, wall_s=round(wall, 2), loss_initial=loss0,
+                loss_train=rows[-1][1], loss_heldout=rows[-1][2], final_loss=f"held-out MSE {rows[-1][2]:.6f}",
+                trained=bool(walk and not args.subset and args.epochs >= 400))
+    save_checkpoint(final, torch, model, args.latent, mean, std, meta, rows)
+    last = os.path.join(out, "last.pt")
+    if os.path.exists(last):
+        os.remove(last)
+    with open(os.path.join(out, "loss.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["epoch", "train_mse", "heldout_mse"])
+        w.writerows(rows)
+    with open(os.path.join(out, "meta.json"), "w") as f:
+        json.dump(meta, f, indent=1, sort_keys=True)
+    plot_loss(os.path.join(out, "loss.png"), rows, args.latent)
+    print(f"ae N={args.latent}: {args.epochs} epochs on {len(tr)} samples ({dev}, {torch.get_num_threads()} threads) "
+          f"in {wall:.1f} s wall; MSE train {rows[-1][1]:.5f}, held-out {rows[-1][2]:.5f} "
+          f"(initial {loss0:.5f}); checkpoint {final}")
+    return 0
+
+
+def main(args):
+    return train(args)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    add_args(ap)
+    sys.exit(main(ap.parse_args()))

@@ -1,0 +1,254 @@
+"""python -m train.latent_report: the paper's autoencoder results from the dataset and checkpoints.
+
+  - docs/ae_reconstruction.png: base x, base y and left knee, position and velocity, N = 2, 4, 8
+    against the data, on held-out samples of one gait (the paper's reconstruction figure);
+  - docs/ae_latent_pca.png: 2-D PCA of the latent space for each N, coloured by the commanded v_x,
+    beside the 2-D PCA of the full state (the paper's latent figure);
+  - docs/ae_loss.png: the loss curves;
+  - docs/AUTOENCODER.md: held-out reconstruction MSE per N, the separation number (R^2 of a linear map
+    to the commanded (v_x, v_y), fitted on the training split and scored on the held-out split, from z,
+    from a 2-D PCA of z, from a 2-D PCA of x and from all of x), training wall time, and the commands.
+"""
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+from train import ae
+from train import dataset as ds
+
+TOP = os.path.dirname(ds.TRAIN_DIR)
+
+
+def pca_fit(a, k=2):
+    mu = a.mean(axis=0)
+    _, s, vt = np.linalg.svd(a - mu, full_matrices=False)
+    var = s ** 2 / max(1, len(a) - 1)
+    return mu, vt[:k], var[:k] / var.sum()
+
+
+def r2_linear(ftr, ytr, fte, yte):
+    """Per-target R^2 on (fte, yte) of an affine least-squares map fitted on (ftr, ytr)."""
+    A = np.hstack([ftr, np.ones((len(ftr), 1))])
+    w, *_ = np.linalg.lstsq(A, ytr, rcond=None)
+    pred = np.hstack([fte, np.ones((len(fte), 1))]) @ w
+    ss_res = ((yte - pred) ** 2).sum(axis=0)
+    ss_tot = ((yte - yte.mean(axis=0)) ** 2).sum(axis=0)
+    return np.where(ss_tot > 0, 1 - ss_res / np.where(ss_tot > 0, ss_tot, 1), np.nan)
+
+
+def channel(names, *cands):
+    for c in cands:
+        if c in names:
+            return names.index(c)
+    raise ValueError(f"dataset has none of the columns {cands}")
+
+
+def add_args(p):
+    p.add_argument("--data", default=ds.DEFAULT_PATH)
+    p.add_argument("--runs", default=ds.RUNS_DIR, help="folder with ae_nN/model.pt (default train/runs)")
+    p.add_argument("--latent", default="2,4,8", help="latent sizes to report (default 2,4,8)")
+    p.add_argument("--docs", default=os.path.join(TOP, "docs"), help="where the figures and AUTOENCODER.md go")
+    p.add_argument("--gait", default="0.5,0.0", help="v_x,v_y of the gait in the reconstruction figure")
+    p.add_argument("--seconds", type=float, default=2.0, help="length of the reconstruction window, s")
+    p.add_argument("--extra", default=None, help="a markdown file whose text is appended to AUTOENCODER.md")
+
+
+def main(args):
+    import torch
+    torch.set_num_threads(1)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    try:
+        d = ds.load(args.data)
+    except ValueError as e:
+        print(f"latent_report: {e}", file=sys.stderr)
+        return 2
+    Ns = [int(v) for v in args.latent.split(",")]
+    models = {}
+    for n in Ns:
+        path = os.path.join(args.runs, f"ae_n{n}", "model.pt")
+        if not os.path.exists(path):
+            print(f"latent_report: {path} missing (train it: python -m train ae --latent {n})", file=sys.stderr)
+            return 2
+        models[n] = ae.load_checkpoint(path)
+        if models[n][3]["meta"].get("data_sha256") != d["sha256"]:
+            print(f"latent_report: warning: {path} was trained on another dataset file", file=sys.stderr)
+    os.makedirs(args.docs, exist_ok=True)
+    names = [str(s) for s in d["x_names"]]
+    x = d["x"].astype(np.float32)
+    meta0 = models[Ns[0]][3]["meta"]
+    idx = ds.subset_indices(d, meta0["subset"]) if meta0.get("subset") else np.arange(len(x))
+    tr, ho = ds.split_indices(d, idx, meta0.get("holdout_frac", 0.2))
+
+    # --- latent codes and reconstructions of every sample, per N
+    Z, XH, mse = {}, {}, {}
+    for n, (m, mean, std, ck) in models.items():
+        with torch.no_grad():
+            xs = torch.from_numpy((x - mean) / std)
+            z = m.encoder(xs)
+            xh = m.decoder(z)
+        Z[n] = z.numpy().astype(np.float64)
+        XH[n] = xh.numpy() * std + mean
+        err = (xh.numpy() - xs.numpy()) ** 2
+        mse[n] = (float(err[ho].mean()), float(err[tr].mean()))
+
+    # --- reconstruction figure
+    vx0, vy0 = (float(v) for v in args.gait.split(","))
+    g = int(np.argmin(np.abs(d["grid"] - [vx0, vy0]).sum(axis=1)))
+    sel = ho[d["gait"][ho] == g]
+    sel = sel[np.argsort(d["t"][sel])]
+    sel = sel[d["t"][sel] >= d["t"][sel][-1] - args.seconds + 1e-9]
+    chans = [
+        ("base x (stance frame), m", channel(names, "base_x", "x0")),
+        ("base x velocity, m/s", channel(names, "base_vx", "x31")),
+        ("base y (stance frame), m", channel(names, "base_y", "x1")),
+        ("base y velocity, m/s", channel(names, "base_vy", "x32")),
+        ("left knee, rad", channel(names, "left_knee", "x10")),
+        ("left knee velocity, rad/s", channel(names, "left_knee_vel", "x40")),
+    ]
+    fig, axs = plt.subplots(3, 2, figsize=(9, 7), dpi=120, sharex=True)
+    t = d["t"][sel]
+    for ax, (label, c) in zip(axs.flat, chans):
+        ax.plot(t, x[sel, c], "k-", lw=2.2, label="data")
+        for n in Ns:
+            ax.plot(t, XH[n][sel, c], lw=1.2, label=f"N={n}")
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(alpha=0.3)
+    axs[0, 0].legend(fontsize=7, ncol=len(Ns) + 1)
+    for ax in axs[-1]:
+        ax.set_xlabel("t, s (held-out end of the run)")
+    gx, gy = d["grid"][g]
+    fig.suptitle(f"Reconstruction, gait v_x={gx:+.1f}, v_y={gy:+.1f} m/s (held-out samples)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.docs, "ae_reconstruction.png"))
+    plt.close(fig)
+    # raw-unit RMSE of those channels on all held-out samples
+    ch_rmse = {n: [float(np.sqrt(((XH[n][ho, c] - x[ho, c]) ** 2).mean())) for _, c in chans] for n in Ns}
+
+    # --- PCA figure and separation numbers (PCA and maps fitted on the training split)
+    mean_x, std_x = ae.standardiser(x[tr])
+    xs_all = (x - mean_x) / std_x
+    y = d["cmd"]
+    rows = []
+    fig, axs = plt.subplots(1, len(Ns) + 1, figsize=(3.4 * (len(Ns) + 1), 3.4), dpi=120, layout="constrained")
+    vmin, vmax = float(y[:, 0].min()), float(y[:, 0].max())
+    sc = None
+    for ax, (label, feats) in zip(axs, [(f"latent N={n}", Z[n]) for n in Ns] + [("full state x (61-D)", xs_all)]):
+        mu, comp, evr = pca_fit(feats[tr])
+        p2 = (feats - mu) @ comp.T
+        sc = ax.scatter(p2[:, 0], p2[:, 1], c=y[:, 0], s=1, cmap="viridis", vmin=vmin, vmax=vmax, rasterized=True)
+        ax.set_title(f"PCA of {label}", fontsize=9)
+        ax.set_xlabel(f"PC1 ({100 * evr[0]:.0f} %)", fontsize=8)
+        ax.set_ylabel(f"PC2 ({100 * evr[1]:.0f} %)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        r2_pca = r2_linear(p2[tr], y[tr], p2[ho], y[ho])
+        r2_full = r2_linear(feats[tr], y[tr], feats[ho], y[ho])
+        rows.append((label, feats.shape[1], r2_full, r2_pca))
+    cb = fig.colorbar(sc, ax=list(axs), shrink=0.85)
+    cb.set_label("commanded v_x, m/s", fontsize=8)
+    fig.savefig(os.path.join(args.docs, "ae_latent_pca.png"), bbox_inches="tight")
+    plt.close(fig)
+
+    # --- loss curves
+    fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=120)
+    for n in Ns:
+        L = np.array(models[n][3]["loss"])
+        ax.semilogy(L[:, 0], L[:, 1], lw=1, label=f"N={n} training")
+        ax.semilogy(L[:, 0], L[:, 2], "--", lw=1, label=f"N={n} held-out")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (standardised)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.docs, "ae_loss.png"))
+    plt.close(fig)
+
+    write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho)
+    print(f"latent_report: wrote {args.docs}/AUTOENCODER.md, ae_reconstruction.png, ae_latent_pca.png, ae_loss.png")
+    for n in Ns:
+        print(f"  N={n}: held-out MSE {mse[n][0]:.5f} (training {mse[n][1]:.5f}), "
+              f"{models[n][3]['meta']['epochs_done']} epochs in {models[n][3]['meta']['wall_s']:.0f} s")
+    for label, k, r2f, r2p in rows:
+        print(f"  R^2 (v_x, v_y) from {label}: all {k} dims {r2f[0]:.3f} {r2f[1]:.3f}; 2-D PCA {r2p[0]:.3f} {r2p[1]:.3f}")
+    return 0
+
+
+def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
+    dm = d["meta"]
+    rel = os.path.relpath(args.data, TOP) if os.path.isabs(args.data) else args.data
+    L = []
+    L.append("# The autoencoder latent space (N = 2, 4, 8)\n")
+    L.append("Generated by `python -m train.latent_report` (train/latent_report.py); every number and figure below "
+             "comes from the dataset and checkpoints named here. Rebuild everything with `make ae-all` "
+             "(mk/ae.mk: collect, train N = 2, 4, 8, export, this report).\n")
+    if "stand" in str(dm.get("mode", "")) or dm.get("synthetic"):
+        L.append(f"> **Not the paper's data:** this dataset's mode is `{dm.get('mode', 'synthetic')}`. "
+                 "The numbers below only exercise the pipeline.\n")
+    L.append("## Data\n")
+    L.append(f"- `{dm.get('created_by', '?')}`: {len(d['grid'])} gaits, {len(d['x'])} samples at "
+             f"{dm.get('planner_hz', 50)} Hz, {dm.get('duration_s', '?')} s each, mode `{dm.get('mode', '?')}`, "
+             f"seed {dm.get('seed', '?')}, git {dm.get('git', '?')}.")
+    L.append(f"- v_x in {sorted(set(np.round(d['grid'][:, 0], 2)))} m/s, v_y in "
+             f"{sorted(set(np.round(d['grid'][:, 1], 2)))} m/s.")
+    L.append(f"- Dataset file: `{rel}` (outside git), sha256 `{d['sha256'][:16]}…`.")
+    L.append(f"- Split: the last {models[Ns[0]][3]['meta'].get('holdout', '?')} is held out: "
+             f"{len(tr)} training and {len(ho)} held-out samples. Consecutive 50 Hz samples are nearly identical, "
+             "so a random split would score the model on neighbours of its training samples.\n")
+    L.append("## Training\n")
+    L.append("Encoder 61 → 128 → 64 → 32 → N, mirrored decoder, ReLU, MSE on inputs standardised with the training "
+             "split's mean and std (stored in the checkpoint and the exported header), Adam lr 1e-3, batch 128.\n")
+    L.append("| N | epochs | device, threads | wall time | initial MSE | final training MSE | held-out MSE |")
+    L.append("|---|---|---|---|---|---|---|")
+    for n in Ns:
+        m = models[n][3]["meta"]
+        L.append(f"| {n} | {m['epochs_done']} | {m['device']}, {m['threads']} | {m['wall_s']:.0f} s "
+                 f"({m['wall_s'] / 60:.1f} min) | {m['loss_initial']:.4f} | {mse[n][1]:.5f} | {mse[n][0]:.5f} |")
+    L.append("\nThe paper: ≈ 10 min for 400 epochs on an RTX 2080; the goal here: under 3 min on this 2-core CPU. "
+             "Commands:\n")
+    L.append("```")
+    for n in Ns:
+        L.append(models[n][3]["meta"]["command"])
+    L.append("```\n")
+    L.append("![loss curves](ae_loss.png)\n")
+    L.append("## Reconstruction\n")
+    gx, gy = d["grid"][g]
+    L.append(f"![reconstruction](ae_reconstruction.png)\n\nHeld-out end of the gait v_x = {gx:+.1f}, "
+             f"v_y = {gy:+.1f} m/s. RMSE over all held-out samples, in the data's units:\n")
+    L.append("| channel | " + " | ".join(f"N={n}" for n in Ns) + " | data std |")
+    L.append("|---|" + "---|" * (len(Ns) + 1))
+    for i, (label, c) in enumerate(chans):
+        L.append(f"| {label} | " + " | ".join(f"{ch_rmse[n][i]:.4f}" for n in Ns) +
+                 f" | {float(d['x'][ho, c].std()):.4f} |")
+    L.append("\n## Latent space\n")
+    L.append("![latent PCA](ae_latent_pca.png)\n")
+    L.append("Separation: R² on the held-out split of an affine least-squares map to the commanded (v_x, v_y), "
+             "fitted on the training split, from the features named (PCA also fitted on the training split; "
+             "x standardised):\n")
+    L.append("| features | dims | R² v_x | R² v_y | R² v_x, 2-D PCA | R² v_y, 2-D PCA |")
+    L.append("|---|---|---|---|---|---|")
+    for label, k, r2f, r2p in rows:
+        L.append(f"| {label} | {k} | {r2f[0]:.3f} | {r2f[1]:.3f} | {r2p[0]:.3f} | {r2p[1]:.3f} |")
+    L.append("\nThe paper's claim is the PCA one: in 2-D, the latent space sorts the speeds where the full state's "
+             "PCA does not. The all-dims column is the fairer test of what a linear read-out can get.\n")
+    L.append("## Commands\n")
+    L.append("```")
+    L.append(f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}")
+    for n in Ns:
+        L.append(models[n][3]["meta"]["command"])
+    L.append("python -m train.latent_report " + " ".join(sys.argv[1:]))
+    L.append("```\n")
+    if args.extra and os.path.exists(args.extra):
+        L.append(open(args.extra).read())
+    with open(os.path.join(args.docs, "AUTOENCODER.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(prog="python -m train.latent_report", description=__doc__.splitlines()[0])
+    add_args(ap)
+    sys.exit(main(ap.parse_args()))
