@@ -1,0 +1,248 @@
+/* The LCM controller loop's handlers, in-process (no network): answers, every reject kind,
+ * damping latches and how they end, status contents, and no allocation per message. */
+#include <math.h>
+#include <string.h>
+#include "testlib.h"
+#include "lcm_loop.h"
+
+typedef struct {
+  int n_motor, n_status, n_other;
+  uint8_t motor[4096], status[4096];
+  int motor_len, status_len;
+} recorder;
+
+static int rec_publish(void *user, const char *ch, const void *buf, int len) {
+  recorder *r = user;
+  if (!strcmp(ch, "GAIT_MOTOR")) { memcpy(r->motor, buf, (size_t)len); r->motor_len = len; r->n_motor++; }
+  else if (!strcmp(ch, "GAIT_STATUS")) { memcpy(r->status, buf, (size_t)len); r->status_len = len; r->n_status++; }
+  else r->n_other++;
+  return 0;
+}
+
+static uint8_t buf[4096];
+static libgait_state_t st;
+
+static int enc_state(void) { return libgait_state_t_encode(buf, 0, sizeof buf, &st); }
+
+static libgait_motor_command_t last_motor(const recorder *r) {
+  libgait_motor_command_t mc;
+  memset(&mc, 0, sizeof mc);
+  int n = libgait_motor_command_t_decode(r->motor, 0, r->motor_len, &mc);
+  CHECK(n == r->motor_len, "motor command decodes (%d of %d bytes)", n, r->motor_len);
+  return mc;
+}
+
+/* Forces a status out and decodes it (decoding strings allocates: outside the counted parts). */
+static void check_status(lcm_loop *L, recorder *r, double now, const char *want_names, int want_damping,
+                         const char *want_reason) {
+  L->next_status_time = now;
+  lcm_loop_poll(L, now);
+  libgait_status_t s;
+  int n = libgait_status_t_decode(r->status, 0, r->status_len, &s);
+  CHECK(n == r->status_len, "status decodes");
+  if (n != r->status_len) return;
+  CHECK(!strcmp(s.fault_names, want_names), "fault_names '%s', expected '%s'", s.fault_names, want_names);
+  CHECK(s.damping == want_damping, "damping %d, expected %d", s.damping, want_damping);
+  CHECK(!strcmp(s.damping_reason, want_reason), "damping_reason '%s', expected '%s'", s.damping_reason, want_reason);
+  CHECK(s.states_received == L->states_received && s.states_accepted == L->states_accepted, "state counts");
+  libgait_status_t_decode_cleanup(&s);
+}
+
+int main(void) {
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.allow_untrained = 1;
+  char err[600];
+  gait_model *gm = NULL;
+  gait_data *gd = NULL;
+  static lcm_limits lim;
+  static lcm_loop L;
+  recorder rec;
+  memset(&rec, 0, sizeof rec);
+  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_model_load: %s", err);
+  if (rc) return test_report("lcm_loop");
+  CHECK(gait_data_make(gm, &gd) == GAIT_OK, "gait_data_make");
+  rc = lcm_limits_load(gait_model_config(gm)->model_path, &lim, err, sizeof err);
+  CHECK(rc == GAIT_OK, "lcm_limits_load: %s", err);
+  int nlim = 0;
+  for (int j = 0; j < GAIT_NJ; j++) nlim += lim.limited[j];
+  CHECK(nlim >= 20, "the model limits most joints (%d of %d)", nlim, GAIT_NJ);
+  for (int i = 0; i < GAIT_NU; i++) CHECK(lim.kd_damp[i] > 0, "damping gain of motor %d", i);
+
+  lcm_loop_opts o;
+  lcm_loop_opts_default(&o);
+  o.timeout_s = 0.005;
+  o.max_rejects = 5;
+  CHECK(lcm_loop_init(&L, gm, gd, &lim, &o, rec_publish, &rec) == GAIT_OK, "init");
+  o.timeout_s = 0;
+  static lcm_loop bad;
+  CHECK(lcm_loop_init(&bad, gm, gd, &lim, &o, rec_publish, &rec) == GAIT_E_INVAL, "zero timeout refused");
+
+  gait_state gs;
+  memset(&gs, 0, sizeof gs);
+  gait_stand_pose(gm, gs.qpos);
+  lcm_state_from_gait(&gs, &st);
+  double now = 100.0;
+  int64_t ut = 1000;
+
+  /* answers: one motor command per state, naming it */
+  for (int k = 0; k < 3; k++) {
+    st.utime = ut += 1000;
+    now += 0.001;
+    lcm_loop_on_state(&L, buf, enc_state(), now);
+  }
+  CHECK(rec.n_motor == 3, "3 states, %d motor commands", rec.n_motor);
+  libgait_motor_command_t mc = last_motor(&rec);
+  CHECK(mc.state_utime == ut, "answers state %lld, got %lld", (long long)ut, (long long)mc.state_utime);
+  CHECK(mc.mode == LIBGAIT_COMMAND_T_MODE_STAND, "stand mode");
+
+  /* each reject kind: counted, not answered, named */
+  struct { const char *what; int kind; } cases[] = {
+    {"nan qvel", LIBGAIT_STATUS_T_FAULT_NONFINITE}, {"inf qpos", LIBGAIT_STATUS_T_FAULT_NONFINITE},
+    {"quaternion", LIBGAIT_STATUS_T_FAULT_QUATERNION}, {"joint range", LIBGAIT_STATUS_T_FAULT_JOINT_RANGE},
+    {"repeat utime", LIBGAIT_STATUS_T_FAULT_UTIME}, {"older utime", LIBGAIT_STATUS_T_FAULT_UTIME},
+    {"utime jump", LIBGAIT_STATUS_T_FAULT_UTIME}, {"garbage", LIBGAIT_STATUS_T_FAULT_DECODE},
+    {"truncated", LIBGAIT_STATUS_T_FAULT_DECODE},
+  };
+  int jr = -1;
+  for (int j = 0; j < GAIT_NJ && jr < 0; j++) if (lim.limited[j]) jr = j;
+  for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+    libgait_state_t good = st;
+    int64_t before = L.fault_count[cases[c].kind];
+    int nm = rec.n_motor, len;
+    st.utime = ut + 1000;
+    switch (c) {
+      case 0: st.qvel[9] = NAN; break;
+      case 1: st.qpos[12] = INFINITY; break;
+      case 2: st.qpos[3] = 0.9; break;
+      case 3: st.qpos[7 + jr] = lim.hi[jr] + 0.5; break;
+      case 4: st.utime = ut; break;
+      case 5: st.utime = ut - 5000; break;
+      case 6: st.utime = ut + 5000000; break;
+      default: break;
+    }
+    len = enc_state();
+    if (c == 7) { memset(buf, 0xA5, 64); len = 64; }
+    if (c == 8) len -= 8;
+    now += 0.001;
+    lcm_loop_on_state(&L, buf, len, now);
+    CHECK(L.fault_count[cases[c].kind] == before + 1, "%s counted as %s", cases[c].what, lcm_loop_fault_name(cases[c].kind));
+    CHECK(rec.n_motor == nm, "%s not answered", cases[c].what);
+    st = good;
+    /* a good state in between keeps the reject run short */
+    st.utime = ut += 1000;
+    now += 0.001;
+    lcm_loop_on_state(&L, buf, enc_state(), now);
+    CHECK(rec.n_motor == nm + 1, "good state after %s answered", cases[c].what);
+  }
+  CHECK(!L.damping, "isolated rejects do not latch damping");
+  check_status(&L, &rec, now, "decode,nonfinite,quaternion,joint_range,utime", 0, "");
+
+  /* a run of rejects latches damping; states are then answered with damping; STAND ends it */
+  for (int k = 0; k < o.max_rejects; k++) {
+    st.utime = ut + 1000;
+    st.qvel[0] = NAN;
+    now += 0.001;
+    lcm_loop_on_state(&L, buf, enc_state(), now);
+  }
+  st.qvel[0] = 0;
+  CHECK(L.damping, "reject storm latches damping");
+  mc = last_motor(&rec);
+  CHECK(mc.mode == LIBGAIT_COMMAND_T_MODE_DAMP && mc.state_utime == -1, "damping published at once");
+  double kdsum = 0, tsum = 0;
+  for (int i = 0; i < GAIT_NU; i++) { kdsum += mc.kd[i]; tsum += fabs(mc.tau[i]) + fabs(mc.kp[i]); }
+  CHECK(kdsum > 0 && tsum == 0, "damping is kd only (kd sum %g, |tau|+|kp| %g)", kdsum, tsum);
+  st.utime = ut += 1000;
+  now += 0.001;
+  lcm_loop_on_state(&L, buf, enc_state(), now);
+  mc = last_motor(&rec);
+  CHECK(mc.mode == LIBGAIT_COMMAND_T_MODE_DAMP && mc.state_utime == ut, "valid state answered with damping");
+  check_status(&L, &rec, now, "decode,nonfinite,quaternion,joint_range,utime,reject_storm", 1, "reject_storm");
+  libgait_command_t cmd = {0};
+  cmd.mode = LIBGAIT_COMMAND_T_MODE_DAMP;
+  int clen = libgait_command_t_encode(buf, 0, sizeof buf, &cmd);
+  lcm_loop_on_command(&L, buf, clen, now);
+  CHECK(L.damping, "a DAMP command does not end safety damping");
+  cmd.mode = 7;
+  clen = libgait_command_t_encode(buf, 0, sizeof buf, &cmd);
+  lcm_loop_on_command(&L, buf, clen, now);
+  CHECK(L.fault_count[LIBGAIT_STATUS_T_FAULT_COMMAND] == 1 && L.damping, "mode 7 rejected");
+  cmd.mode = LIBGAIT_COMMAND_T_MODE_STAND;
+  clen = libgait_command_t_encode(buf, 0, sizeof buf, &cmd);
+  lcm_loop_on_command(&L, buf, clen, now);
+  CHECK(!L.damping, "STAND ends damping");
+  st.utime = ut += 1000;
+  now += 0.001;
+  lcm_loop_on_state(&L, buf, enc_state(), now);
+  mc = last_motor(&rec);
+  CHECK(mc.mode == LIBGAIT_COMMAND_T_MODE_STAND && mc.state_utime == ut, "answers in STAND again");
+
+  /* silence: damping after the timeout, not before; any utime re-syncs after it */
+  lcm_loop_poll(&L, now + 0.004);
+  CHECK(!L.damping, "no timeout at 4 ms");
+  int nm = rec.n_motor;
+  lcm_loop_poll(&L, now + 0.006);
+  CHECK(L.damping && L.damping_reason == LIBGAIT_STATUS_T_FAULT_STATE_TIMEOUT, "timeout at 6 ms latches damping");
+  CHECK(rec.n_motor == nm + 1 && last_motor(&rec).mode == LIBGAIT_COMMAND_T_MODE_DAMP, "damping sent on timeout");
+  now += 0.5;
+  st.utime = 5000;  /* robot restarted its clock */
+  lcm_loop_on_state(&L, buf, enc_state(), now);
+  mc = last_motor(&rec);
+  CHECK(mc.mode == LIBGAIT_COMMAND_T_MODE_DAMP && mc.state_utime == 5000, "after the timeout: accepted, damped");
+  check_status(&L, &rec, now, "decode,nonfinite,quaternion,joint_range,utime,reject_storm,state_timeout,command", 1,
+               "state_timeout");
+  cmd.mode = LIBGAIT_COMMAND_T_MODE_WALK;
+  cmd.v_x = 0.3;
+  clen = libgait_command_t_encode(buf, 0, sizeof buf, &cmd);
+  lcm_loop_on_command(&L, buf, clen, now);
+  CHECK(!L.damping && L.cmd.mode == GAIT_MODE_WALK && L.cmd.vx == 0.3, "WALK ends damping");
+  ut = 5000;
+
+  /* no allocation per message: good states, rejects, commands, polls with status */
+  int ok = 1;
+  alloc_count_begin();
+  for (int k = 0; k < 2000; k++) {
+    st.utime = ut += 1000;
+    now += 0.001;
+    lcm_loop_on_state(&L, buf, enc_state(), now);
+    if (k % 100 == 7) {  /* a reject */
+      st.qvel[3] = NAN;
+      st.utime = ut + 1000;
+      lcm_loop_on_state(&L, buf, enc_state(), now);
+      st.qvel[3] = 0;
+    }
+    if (k % 100 == 8) {  /* rejects of the other kinds */
+      st.utime = ut + 1000;
+      st.qpos[20] = INFINITY;
+      lcm_loop_on_state(&L, buf, enc_state(), now);
+      st.qpos[20] = gs.qpos[20];
+      st.qpos[3] = 2;
+      lcm_loop_on_state(&L, buf, enc_state(), now);
+      st.qpos[3] = gs.qpos[3];
+      st.utime = ut;
+      lcm_loop_on_state(&L, buf, enc_state(), now);
+      lcm_loop_on_state(&L, buf, 17, now);
+    }
+    if (k % 100 == 50) lcm_loop_on_command(&L, buf, 3, now);
+    lcm_loop_poll(&L, now);
+  }
+  long nalloc = alloc_count_end();
+  ok = !L.damping;
+  CHECK(nalloc == 0, "%ld allocations in 2000 handled states", nalloc);
+  CHECK(ok, "no damping in the allocation run (reason %d)", L.damping_reason);
+
+  /* shutdown: damping, then a status naming the signal */
+  nm = rec.n_motor;
+  lcm_loop_shutdown(&L, now, LIBGAIT_STATUS_T_FAULT_SIGNAL);
+  CHECK(rec.n_motor == nm + 1 && last_motor(&rec).mode == LIBGAIT_COMMAND_T_MODE_DAMP, "damping on shutdown");
+  libgait_status_t s;
+  if (libgait_status_t_decode(rec.status, 0, rec.status_len, &s) == rec.status_len) {
+    CHECK(strstr(s.fault_names, "signal") != NULL, "final status names the signal: %s", s.fault_names);
+    CHECK(s.damping == 1, "final status: damping");
+    libgait_status_t_decode_cleanup(&s);
+  } else CHECK(0, "final status decodes");
+  gait_data_free(gd);
+  gait_model_free(gm);
+  return test_report("lcm_loop");
+}
