@@ -5,6 +5,7 @@
 #include "gait/status.h"
 #include "gait/layout.h"
 #include "gait/minjerk.h"
+#include "gait/mlp.h"
 #include "gait/controller.h"
 #include "gait/plant.h"
 #endif

@@ -1,0 +1,130 @@
+"""The paper's networks as torch modules, shared by the autoencoder, PPO, export and bench.
+
+    Encoder      61 -> 128 -> 64 -> 32 -> N        ReLU hidden, linear output
+    Decoder      N -> 32 -> 64 -> 128 -> 61        ReLU hidden, linear output
+    Autoencoder  decoder(encoder(x)), on standardised x (train/ae.py standardises; the checkpoint
+                 carries mean/std and the exported C encoder/decoder take/return raw units)
+    Policy       N+8 -> 128 -> 128 -> 4            ReLU hidden, tanh output times a per-output scale,
+                 with its input normalisation (in_mean, in_std) as buffers
+
+Encoder/Decoder are nn.Sequential (state_dict keys "0.weight", "2.weight", ...), the layout
+train/ae.py's checkpoints use. The C side (libgait/include/gait/mlp.h) computes, per network,
+    y = out_bias + out_scale * act_out(MLP((u - in_mean) / in_std))
+and `Normalised` below is that same function in torch (export's reference for the C test vectors).
+
+Checkpoints that `python -m train export` reads:
+  autoencoder: {"kind": "autoencoder", "latent": N, "encoder": sd, "decoder": sd (or "state_dict" of
+                Autoencoder), "mean": (61,), "std": (61,), "meta": {...}}   (train/ae.py writes it)
+  policy:      {"kind": "policy", "latent": N, "state_dict": Policy.state_dict(), "meta": {...}}
+               (save_policy_checkpoint writes it)
+meta keys export reads when present: what, command, git, data, data_sha256, epochs_done, epochs,
+iterations_done, wall_s, device, loss_train, loss_heldout, final_loss, trained (bool).
+"""
+import torch
+from torch import nn
+
+NX = 61
+AE_HIDDEN = (128, 64, 32)
+POLICY_HIDDEN = (128, 128)
+POLICY_EXTRA = 8  # e_vbar (2), v_d (2), a_prev (4)
+ACTION_DIM = 4
+LATENTS = (2, 4, 8)
+# Default bound of each action (tanh output scale): swing-foot landing x, y relative to the base (m),
+# base-velocity offsets x, y (m/s). Chosen from Digit's leg length and the paper's speed range; PPO may
+# set its own (it is a buffer, exported with the weights).
+POLICY_SCALE = (0.6, 0.5, 0.5, 0.5)
+
+
+def dims(kind, n):
+    if kind == "encoder":
+        return [NX, *AE_HIDDEN, n]
+    if kind == "decoder":
+        return [n, *AE_HIDDEN[::-1], NX]
+    if kind == "policy":
+        return [n + POLICY_EXTRA, *POLICY_HIDDEN, ACTION_DIM]
+    raise ValueError(f"unknown network kind {kind!r}")
+
+
+def _layers(sizes):
+    out = []
+    for i in range(len(sizes) - 1):
+        out.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            out.append(nn.ReLU())
+    return out
+
+
+class Encoder(nn.Sequential):
+    def __init__(self, n):
+        super().__init__(*_layers(dims("encoder", n)))
+        self.latent = n
+
+
+class Decoder(nn.Sequential):
+    def __init__(self, n):
+        super().__init__(*_layers(dims("decoder", n)))
+        self.latent = n
+
+
+class Autoencoder(nn.Module):
+    def __init__(self, n):
+        super().__init__()
+        self.latent = n
+        self.encoder = Encoder(n)
+        self.decoder = Decoder(n)
+
+    def encode(self, x):
+        return self.encoder(x)
+
+    def decode(self, z):
+        return self.decoder(z)
+
+    def forward(self, x):
+        return self.decoder(self.encoder(x))
+
+
+class Policy(nn.Module):
+    """a = scale * tanh(net((s - in_mean) / in_std)); PPO's fixed-covariance Gaussian uses a as its mean."""
+
+    def __init__(self, n, scale=POLICY_SCALE):
+        super().__init__()
+        self.latent = n
+        d = dims("policy", n)
+        self.net = nn.Sequential(*_layers(d))
+        self.register_buffer("in_mean", torch.zeros(d[0]))
+        self.register_buffer("in_std", torch.ones(d[0]))
+        self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
+
+    def forward(self, s):
+        return self.scale * torch.tanh(self.net((s - self.in_mean) / self.in_std))
+
+
+def linears(seq):
+    """The nn.Linear layers of a Sequential, in order."""
+    return [m for m in seq if isinstance(m, nn.Linear)]
+
+
+class Normalised(nn.Module):
+    """What the C code computes: y = out_bias + out_scale * act(mlp((u - in_mean) / in_std))."""
+
+    def __init__(self, mlp, in_mean, in_std, out_scale, out_bias, out_act):
+        super().__init__()
+        self.mlp = mlp
+        self.out_act = out_act
+        for k, v in (("in_mean", in_mean), ("in_std", in_std), ("out_scale", out_scale), ("out_bias", out_bias)):
+            self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
+
+    def forward(self, u):
+        h = self.mlp((u - self.in_mean) / self.in_std)
+        if self.out_act == "tanh":
+            h = torch.tanh(h)
+        return self.out_bias + self.out_scale * h
+
+
+def save_policy_checkpoint(path, policy, meta):
+    """The policy checkpoint `python -m train export` reads (meta: see the module docstring)."""
+    import os
+    tmp = str(path) + ".tmp"
+    torch.save({"kind": "policy", "latent": int(policy.latent), "state_dict": policy.state_dict(),
+                "meta": dict(meta)}, tmp)
+    os.replace(tmp, path)
