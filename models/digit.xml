@@ -65,12 +65,12 @@
           <joint name="left-hip-yaw" axis="0 0 1" limited="true" range="-40 40" damping="1" frictionloss="1" armature="0.0675"/>
           <body name="left-hip-pitch" pos="0 0.004 0.068" euler="90 0 135">
             <!-- left-achillies-rod: lumped into this body at their qpos0 placement -->
-            <inertial pos="0.05979278 -0.006363934 -0.0369953" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 -0.0007264887106 0.0005027289568 0.002748709038"/>
+            <inertial pos="0.059792776748 -0.00636393357165 -0.0369952955941" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 -0.0007264887106 0.0005027289568 0.002748709038"/>
             <joint name="left-hip-pitch" axis="0 0 -1" limited="true" range="-60 90" damping="1" frictionloss="0.5" armature="0.120576"/>
             <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
-            <site name="left-achilles-ball" pos="0 0 0.046" size="0.005"/>
+            <site name="left-achilles-ball" pos="0 0 0.045999999999999999" size="0.005"/>
             <body name="left-knee" pos="0.12 0 0.0045" euler="0 0 -90">
               <inertial pos="0.045641 0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 -0.001832 6.6e-05 4.5e-05"/>
               <joint name="left-knee" axis="0 0 1" limited="true" range="-71 50" damping="1" frictionloss="0.5" armature="0.120576"/>
@@ -82,11 +82,11 @@
                 <geom type="cylinder" size="0.05 0.1" pos="0.125 0.009 0" euler="90 84 0" class="body"/>
                 <body name="left-tarsus" pos="0.434759 0.02 0" euler="0 0 103">
                   <!-- left-heel-spring, left-toe-A, left-toe-A-rod, left-toe-B, left-toe-B-rod: lumped into this body at their qpos0 placement -->
-                  <inertial pos="0.091374 -0.03418188 0.0006307153" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 0.00302132242 1.171657951e-05 -2.703454467e-05"/>
+                  <inertial pos="0.0913739971283 -0.0341818753487 0.000630715342834" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 0.00302132242 1.171657951e-05 -2.703454467e-05"/>
                   <!-- tarsus: driven by the knee through the achilles rod, now the equality left-achilles-coupling -->
                   <joint name="left-tarsus" axis="0 0 1" limited="true" range="-50.3 71.6"/>
                   <geom type="capsule" size="0.02 0.18" pos="0.21 -0.03 0" euler="0 90 0" class="visual"/>
-                  <site name="left-achilles-anchor" pos="-0.1169156 0.02705737 0.006013971" size="0.005"/>
+                  <site name="left-achilles-anchor" pos="-0.11691557878596488 0.027057373158533054 0.0060139713617505253" size="0.005"/>
                   <body name="left-toe-pitch" pos="0.408 -0.04 0" euler="0 0 68.5">
                     <inertial pos="-0.000141 2e-06 3e-06" mass="0.043881" fullinertia="5e-06 8e-06 4e-06 0 0 0"/>
                     <!-- driven directly by the left-toe-A motor: that joint's damping, friction loss, armature -->
@@ -98,15 +98,15 @@
                       <geom type="box" size="0.04 0.1175 0.0115" pos="0 -0.0437 -0.0255" euler="-60 0 0" class="visual"/>
                       <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four
                            sole sites are the lowest points of the contact spheres, on the sole plane -->
-                      <site name="left-foot" pos="0 -0.05365929 -0.03125" quat="0.612372436 -0.353553391 -0.353553391 -0.612372436"/>
-                      <site name="left-sole-0" pos="0.04 -0.1124093 0.07050798" quat="0.612372436 -0.353553391 -0.353553391 -0.612372436"/>
-                      <geom name="left-sole-0" class="sole" pos="0.04 -0.1080792 0.07300798"/>
-                      <site name="left-sole-1" pos="-0.04 -0.1124093 0.07050798" quat="0.612372436 -0.353553391 -0.353553391 -0.612372436"/>
-                      <geom name="left-sole-1" class="sole" pos="-0.04 -0.1080792 0.07300798"/>
-                      <site name="left-sole-2" pos="0.04 0.005090708 -0.133008" quat="0.612372436 -0.353553391 -0.353553391 -0.612372436"/>
-                      <geom name="left-sole-2" class="sole" pos="0.04 0.009420835 -0.130508"/>
-                      <site name="left-sole-3" pos="-0.04 0.005090708 -0.133008" quat="0.612372436 -0.353553391 -0.353553391 -0.612372436"/>
-                      <geom name="left-sole-3" class="sole" pos="-0.04 0.009420835 -0.130508"/>
+                      <site name="left-foot" pos="0 -0.053659292143521047 -0.03125" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
+                      <site name="left-sole-0" pos="0.040000000000000008 -0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
+                      <geom name="left-sole-0" class="sole" pos="0.040000000000000008 -0.10807916512459886 0.073007984944671533"/>
+                      <site name="left-sole-1" pos="-0.039999999999999994 -0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
+                      <geom name="left-sole-1" class="sole" pos="-0.039999999999999994 -0.10807916512459886 0.073007984944671533"/>
+                      <site name="left-sole-2" pos="0.039999999999999994 0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
+                      <geom name="left-sole-2" class="sole" pos="0.039999999999999994 0.0094208348754011573 -0.13050798494467153"/>
+                      <site name="left-sole-3" pos="-0.040000000000000008 0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
+                      <geom name="left-sole-3" class="sole" pos="-0.040000000000000008 0.0094208348754011573 -0.13050798494467153"/>
                     </body>
                   </body>
                 </body>
@@ -145,12 +145,12 @@
           <joint name="right-hip-yaw" axis="0 0 1" limited="true" range="-40 40" damping="1" frictionloss="1" armature="0.0675"/>
           <body name="right-hip-pitch" pos="0 -0.004 0.068" euler="-90 0 -135">
             <!-- right-achillies-rod: lumped into this body at their qpos0 placement -->
-            <inertial pos="0.05979278 0.006363934 -0.0369953" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 0.0007264887106 0.0005027289568 -0.002748709038"/>
+            <inertial pos="0.059792776748 0.00636393357165 -0.0369952955941" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 0.0007264887106 0.0005027289568 -0.002748709038"/>
             <joint name="right-hip-pitch" axis="0 0 -1" limited="true" range="-90 60" damping="1" frictionloss="0.5" armature="0.120576"/>
             <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
-            <site name="right-achilles-ball" pos="0 0 0.046" size="0.005"/>
+            <site name="right-achilles-ball" pos="0 0 0.045999999999999999" size="0.005"/>
             <body name="right-knee" pos="0.12 0 0.0045" euler="0 0 90">
               <inertial pos="0.045641 -0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 0.001832 6.6e-05 -4.5e-05"/>
               <joint name="right-knee" axis="0 0 1" limited="true" range="-50 71" damping="1" frictionloss="0.5" armature="0.120576"/>
@@ -162,11 +162,11 @@
                 <geom type="cylinder" size="0.05 0.1" pos="0.125 -0.009 0" euler="-90 84 0" class="body"/>
                 <body name="right-tarsus" pos="0.434759 -0.02 0" euler="0 0 -103">
                   <!-- right-heel-spring, right-toe-A, right-toe-A-rod, right-toe-B, right-toe-B-rod: lumped into this body at their qpos0 placement -->
-                  <inertial pos="0.091374 0.03418188 0.0006307153" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 -0.00302132242 1.171657951e-05 2.703454467e-05"/>
+                  <inertial pos="0.0913739971283 0.0341818753487 0.000630715342834" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 -0.00302132242 1.171657951e-05 2.703454467e-05"/>
                   <!-- tarsus: driven by the knee through the achilles rod, now the equality right-achilles-coupling -->
                   <joint name="right-tarsus" axis="0 0 1" limited="true" range="-71.6 50.3"/>
                   <geom type="capsule" size="0.02 0.18" pos="0.21 0.03 0" euler="0 90 0" class="visual"/>
-                  <site name="right-achilles-anchor" pos="-0.1169156 -0.02705737 0.006013971" size="0.005"/>
+                  <site name="right-achilles-anchor" pos="-0.11691557878596488 -0.027057373158533054 0.0060139713617505253" size="0.005"/>
                   <body name="right-toe-pitch" pos="0.408 0.04 0" euler="0 0 -68.5">
                     <inertial pos="-0.000141 -2e-06 3e-06" mass="0.043881" fullinertia="5e-06 8e-06 4e-06 0 0 0"/>
                     <!-- driven directly by the right-toe-A motor: that joint's damping, friction loss, armature -->
@@ -178,15 +178,15 @@
                       <geom type="box" size="0.04 0.1175 0.0115" pos="0 0.0437 -0.0255" euler="60 0 0" class="visual"/>
                       <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four
                            sole sites are the lowest points of the contact spheres, on the sole plane -->
-                      <site name="right-foot" pos="0 0.05365929 -0.03125" quat="0.612372436 0.353553391 -0.353553391 0.612372436"/>
-                      <site name="right-sole-0" pos="-0.04 0.1124093 0.07050798" quat="0.612372436 0.353553391 -0.353553391 0.612372436"/>
-                      <geom name="right-sole-0" class="sole" pos="-0.04 0.1080792 0.07300798"/>
-                      <site name="right-sole-1" pos="0.04 0.1124093 0.07050798" quat="0.612372436 0.353553391 -0.353553391 0.612372436"/>
-                      <geom name="right-sole-1" class="sole" pos="0.04 0.1080792 0.07300798"/>
-                      <site name="right-sole-2" pos="-0.04 -0.005090708 -0.133008" quat="0.612372436 0.353553391 -0.353553391 0.612372436"/>
-                      <geom name="right-sole-2" class="sole" pos="-0.04 -0.009420835 -0.130508"/>
-                      <site name="right-sole-3" pos="0.04 -0.005090708 -0.133008" quat="0.612372436 0.353553391 -0.353553391 0.612372436"/>
-                      <geom name="right-sole-3" class="sole" pos="0.04 -0.009420835 -0.130508"/>
+                      <site name="right-foot" pos="0 0.053659292143521047 -0.03125" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
+                      <site name="right-sole-0" pos="-0.039999999999999994 0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
+                      <geom name="right-sole-0" class="sole" pos="-0.039999999999999994 0.10807916512459886 0.073007984944671533"/>
+                      <site name="right-sole-1" pos="0.040000000000000008 0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
+                      <geom name="right-sole-1" class="sole" pos="0.040000000000000008 0.10807916512459886 0.073007984944671533"/>
+                      <site name="right-sole-2" pos="-0.040000000000000008 -0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
+                      <geom name="right-sole-2" class="sole" pos="-0.040000000000000008 -0.0094208348754011573 -0.13050798494467153"/>
+                      <site name="right-sole-3" pos="0.039999999999999994 -0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
+                      <geom name="right-sole-3" class="sole" pos="0.039999999999999994 -0.0094208348754011573 -0.13050798494467153"/>
                     </body>
                   </body>
                 </body>
@@ -254,6 +254,6 @@
   </equality>
 
   <keyframe>
-    <key name="stand" qpos="0 0 1 1 0 0 0 0.32775644 -0.0274008243 0.261595715 0.238517004 0 -0.238535981 0.147517504 -0.0548222483 -0.15 1.1 0 -0.145 -0.32775644 0.0274008243 -0.261595715 -0.238517004 0 0.238535981 -0.147517504 0.0548222483 0.15 -1.1 -0 0.145"/>
+    <key name="stand" qpos="0 0 1 1 0 0 0 0.32775644021090744 -0.027400824269214447 0.26159571529820769 0.23851700434455303 0 -0.23853598090196448 0.14751750382422057 -0.054822248294430075 -0.14999999999999999 1.1000000000000001 0 -0.14499999999999999 -0.32775644021090744 0.027400824269214443 -0.26159571529820774 -0.23851700434455303 0 0.23853598090196429 -0.14751750382422049 0.054822248294430068 0.14999999999999999 -1.1000000000000001 -0 0.14499999999999999"/>
   </keyframe>
 </mujoco>

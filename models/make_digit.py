@@ -229,7 +229,7 @@ def write_body(w, fig, name, coupling):
     if lumped:
         w("<!-- %s: lumped into this body at their qpos0 placement -->" % ", ".join(lumped))
     w('<inertial pos="%s" mass="%s" fullinertia="%s"/>' % (
-        fmt(c, 7), fnum(m), " ".join(fnum(v) for v in (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))))
+        fmt(c, 12), fnum(m), " ".join(fnum(v) for v in (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))))
     for j in b["joints"]:
         if j["type"] == "free":
             w('<freejoint name="base"/>')
@@ -262,23 +262,23 @@ def write_body(w, fig, name, coupling):
         q = mat2quat(R)
         w("<!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four")
         w("     sole sites are the lowest points of the contact spheres, on the sole plane -->")
-        w('<site name="%s-foot" pos="%s" quat="%s"/>' % (side, fmt(p, 7), fmt(q, 9)))
+        w('<site name="%s-foot" pos="%s" quat="%s"/>' % (side, fmt(p, 17), fmt(q, 17)))
         k = 0
         for sx in (1, -1):
             for sy in (1, -1):
                 corner = p + R @ np.array([sx * size[1], sy * size[0], 0.0])
-                w('<site name="%s-sole-%d" pos="%s" quat="%s"/>' % (side, k, fmt(corner, 7), fmt(q, 9)))
-                w('<geom name="%s-sole-%d" class="sole" pos="%s"/>' % (side, k, fmt(corner + R[:, 2] * SOLE_SPHERE_R, 7)))
+                w('<site name="%s-sole-%d" pos="%s" quat="%s"/>' % (side, k, fmt(corner, 17), fmt(q, 17)))
+                w('<geom name="%s-sole-%d" class="sole" pos="%s"/>' % (side, k, fmt(corner + R[:, 2] * SOLE_SPHERE_R, 17)))
                 k += 1
     if sname == "hip-pitch":
         # ends of the removed achilles rod, so a test can check that the coupling keeps its length
         _, ball = body_local(fig, f"{side}-achillies-rod")
-        w('<site name="%s-achilles-ball" pos="%s" size="0.005"/>' % (side, fmt(ball, 7)))
+        w('<site name="%s-achilles-ball" pos="%s" size="0.005"/>' % (side, fmt(ball, 17)))
     if sname == "tarsus":
         lc = next(l for l in fig["loop_closures"] if l["name"] == f"{side}-achillies-rod")
         R, p = chain(fig, [f"{side}-heel-spring"])
         anc = p + R @ np.asarray(lc["anchor_in_body1"])
-        w('<site name="%s-achilles-anchor" pos="%s" size="0.005"/>' % (side, fmt(anc, 7)))
+        w('<site name="%s-achilles-anchor" pos="%s" size="0.005"/>' % (side, fmt(anc, 17)))
     for child in fig["bodies"]:
         if child["parent"] == name and short(child["name"]) not in LUMP:
             write_body(w, fig, child["name"], coupling)
@@ -376,7 +376,7 @@ def build(fig, timestep):
     w.close("</equality>")
     w()
     w.open("<keyframe>")
-    w('<key name="stand" qpos="%s"/>' % " ".join("%.9g" % v for v in qpos))
+    w('<key name="stand" qpos="%s"/>' % " ".join("%.17g" % v for v in qpos))
     w.close("</keyframe>")
     w.close("</mujoco>")
     info = {"mass": total, "residual": residual, "ik_res": ik_res, "xf": xf, "com": com, "qpos": qpos}
