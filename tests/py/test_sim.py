@@ -1,0 +1,206 @@
+"""gaitctl sim: profiles, pushes, the CSV log, the fall path, seeds. Short runs only (< 2 s simulated)."""
+import csv
+import os
+import re
+import subprocess
+
+import pytest
+
+GAITCTL = os.environ.get("GAITCTL", "build/gaitctl")
+PLAN_DT = 0.02
+
+
+def run(*args, timeout=120):
+    return subprocess.run([GAITCTL, "sim", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def one_line_error(r, needle):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0], lines[0]
+
+
+def read_log(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], [[float(x) for x in r] for r in rows[1:]]
+
+
+def simulated_seconds(stdout):
+    m = re.search(r"^sim: .*?, ([0-9.]+) s simulated", stdout, re.M)
+    assert m, stdout
+    return float(m.group(1))
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("0 0.1\n", ":1: expected 'time vx vy [height]'"),
+        ("# header\n0 0 0\n1 abc 0\n", ":3: expected"),
+        ("0 0 0\n2 0.5 0\n1 0.5 0\n", ":3: times must be >= 0 and non-decreasing"),
+        ("0 0 0 1.0\n1 0.5 0\n", ":2: either every line has a height or none does"),
+        ("0 0 0 0.1\n", "height"),
+        ("# only a comment\n\n", "no points"),
+        ("0 0 0 1 2 3\n", ":1: expected"),
+    ],
+)
+def test_bad_profile_file(tmp_path, content, needle):
+    p = tmp_path / "prof.txt"
+    p.write_text(content)
+    one_line_error(run("--planner", "alip", "--profile", str(p), "--duration", "0.1"), needle)
+
+
+def test_missing_profile_file(tmp_path):
+    one_line_error(run("--planner", "alip", "--profile", str(tmp_path / "nope.txt")), "cannot open")
+
+
+def test_profile_excludes_speed(tmp_path):
+    p = tmp_path / "prof.txt"
+    p.write_text("0 0 0\n")
+    one_line_error(run("--planner", "alip", "--profile", str(p), "--speed", "0.3"), "exclude")
+
+
+@pytest.mark.parametrize("push", ["1,2,3", "a,b,c,d", "0.5,100,0,-1", "-1,100,0,0.2", "0.5,100,0,0.2,1",
+                                  "0.5;100;0;0.2", "", "0.5,100,0,0.2,"])
+def test_bad_push_syntax(push):
+    one_line_error(run("--planner", "alip", "--duration", "0.1", "--push", push), "--push")
+
+
+def test_push_needs_value():
+    one_line_error(run("--planner", "alip", "--push"), "--push needs a value")
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--planner", "foo"], "--planner: 'foo' is not alip or latent"),
+    (["--planner", "alip", "--latent", "3"], "--latent must be 2, 4 or 8"),
+    (["--planner", "alip", "--duration", "-1"], "--duration must be"),
+    (["--planner", "alip", "--height", "3"], "--height must be"),
+    (["--stand", "--speed", "0.5"], "--stand takes no velocity"),
+])
+def test_bad_options(args, needle):
+    one_line_error(run(*args), needle)
+
+
+def test_latent_default_refuses_until_built():
+    # the default planner is the latent policy, which does not exist yet: a clear one-line refusal
+    one_line_error(run("--speed", "0.5", "--duration", "0.1"), "only --planner alip walks")
+
+
+# --- the log -------------------------------------------------------------------------------------
+
+def test_log_columns_and_one_row_per_planner_step(tmp_path):
+    log = tmp_path / "run.csv"
+    r = run("--planner", "alip", "--speed", "0.3", "--lateral", "-0.1", "--duration", "0.3", "--log", str(log))
+    assert r.returncode in (0, 1), r.stderr  # 1 only if it fell; the log is written either way
+    head, rows = read_log(log)
+    q = [c for c in head if c.startswith("q_")]
+    qd = [c for c in head if c.startswith("qd_")]
+    assert len(q) == 31 and len(qd) == 30
+    assert head[0] == "t" and head[1:4] == ["q_base_x", "q_base_y", "q_base_z"]
+    assert head[4:8] == ["q_quat_w", "q_quat_x", "q_quat_y", "q_quat_z"]
+    assert head[32:35] == ["qd_base_vx", "qd_base_vy", "qd_base_vz"]
+    for c in ["cmd_vx", "cmd_vy", "cmd_height", "a_psw_x", "a_psw_y", "a_vx", "a_vy", "vbar_x", "vbar_y",
+              "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback"]:
+        assert c in head, c
+    assert len(head) == len(set(head)) == 1 + 61 + 17
+    assert all(len(row) == len(head) for row in rows)
+    # one row per 50 Hz planner period of the time actually simulated
+    tsim = simulated_seconds(r.stdout)
+    assert len(rows) == round(tsim / PLAN_DT + 0.4999), (len(rows), tsim)
+    if r.returncode == 0:
+        assert len(rows) == 15
+    ts = [row[0] for row in rows]
+    assert ts[0] == 0.0
+    assert all(abs((b - a) - PLAN_DT) < 1e-9 for a, b in zip(ts, ts[1:]))
+    col = {c: i for i, c in enumerate(head)}
+    assert all(row[col["cmd_vx"]] == pytest.approx(0.3) and row[col["cmd_vy"]] == pytest.approx(-0.1)
+               for row in rows)
+    assert all(row[col["stance"]] in (0.0, 1.0) for row in rows)
+    # unit quaternion, and the first row is the stand keyframe (no --seed: no noise)
+    for row in rows:
+        assert sum(row[col[c]] ** 2 for c in ["q_quat_w", "q_quat_x", "q_quat_y", "q_quat_z"]) == pytest.approx(1, abs=1e-6)
+    assert rows[0][col["qd_base_vx"]] == 0.0 and rows[0][col["q_base_x"]] == 0.0
+
+
+def test_profile_is_piecewise_linear_with_steps(tmp_path):
+    p = tmp_path / "prof.txt"
+    p.write_text("# t vx vy\n0, 0, 0\n0.1 0.5 0.1  # ramp\n0.1 -0.2 0.0\n")
+    log = tmp_path / "run.csv"
+    r = run("--planner", "alip", "--profile", str(p), "--duration", "0.2", "--log", str(log))
+    assert r.returncode in (0, 1), r.stderr
+    head, rows = read_log(log)
+    col = {c: i for i, c in enumerate(head)}
+    by_t = {round(row[0], 3): row for row in rows}
+    assert by_t[0.0][col["cmd_vx"]] == pytest.approx(0.0)
+    assert by_t[0.04][col["cmd_vx"]] == pytest.approx(0.2)
+    assert by_t[0.06][col["cmd_vy"]] == pytest.approx(0.06)
+    assert by_t[0.12][col["cmd_vx"]] == pytest.approx(-0.2)  # after the step, held
+    assert by_t[0.12][col["cmd_vy"]] == pytest.approx(0.0)
+
+
+def test_pushes_repeat_and_comma_list(tmp_path):
+    log = tmp_path / "run.csv"
+    r = run("--planner", "alip", "--duration", "0.3", "--log", str(log),
+            "--push", "0.04,10,-5,0.04", "--push=0.2,0,7,0.02,0.2,3,0,0.02")
+    assert r.returncode in (0, 1), r.stderr
+    head, rows = read_log(log)
+    col = {c: i for i, c in enumerate(head)}
+    f = {round(row[0], 3): (row[col["push_fx"]], row[col["push_fy"]]) for row in rows}
+    assert f[0.02] == (0, 0) and f[0.04] == (10, -5) and f[0.06] == (10, -5) and f[0.08] == (0, 0)
+    if 0.2 in f:
+        assert f[0.2] == (3, 7)  # overlapping pushes add
+
+
+# --- runs ----------------------------------------------------------------------------------------
+
+def test_stand_runs():
+    r = run("--stand", "--duration", "1.5")
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    assert "result: stood 1.50 s" in r.stdout
+    assert "falls: 0" in r.stdout
+    assert re.search(r"tick: median [0-9.]+ us  p99 [0-9.]+ us", r.stdout)
+    assert re.search(r"\(([0-9.]+)x real time\)", r.stdout)
+
+
+def test_fall_ends_the_run_with_status_1(tmp_path):
+    # 3000 N for 0.3 s on a 48 kg robot: no controller keeps that upright
+    log = tmp_path / "run.csv"
+    r = run("--stand", "--duration", "3", "--push", "0.1,3000,0,0.3", "--log", str(log))
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    assert "result: FELL at t =" in r.stdout
+    assert "falls: 1" in r.stdout
+    assert re.search(r"gaitctl sim: fell at t = [0-9.]+ s: (torso (pitch|roll)|base height)", r.stderr), r.stderr
+    tsim = simulated_seconds(r.stdout)
+    assert tsim < 3.0
+    head, rows = read_log(log)
+    assert len(rows) == round(tsim / PLAN_DT + 0.4999)
+
+
+def test_seed_is_deterministic(tmp_path):
+    def logged(*extra):
+        log = tmp_path / ("run%d.csv" % len(list(tmp_path.iterdir())))
+        r = run("--planner", "alip", "--speed", "0.4", "--duration", "0.2", "--log", str(log), *extra)
+        assert r.returncode in (0, 1), r.stderr
+        return log.read_text()
+
+    a, b = logged("--seed", "7"), logged("--seed", "7")
+    assert a == b
+    c = logged("--seed", "8")
+    assert c != a
+    plain = logged()
+    # the noise is about the keyframe: small, and absent without --seed
+    ha, ra = read_log_text(a)
+    hp, rp = read_log_text(plain)
+    col = {k: i for i, k in enumerate(ha)}
+    knee = col["q_l_knee"]
+    assert ra[0][knee] != rp[0][knee]
+    assert abs(ra[0][knee] - rp[0][knee]) < 0.1
+    assert rp[0][col["qd_base_vx"]] == 0.0
+
+
+def read_log_text(text):
+    rows = list(csv.reader(text.splitlines()))
+    return rows[0], [[float(x) for x in r] for r in rows[1:]]
