@@ -95,6 +95,13 @@ def git_rev():
         return "unknown"
 
 
+def _repo_rel(path):
+    """A path inside the repository relative to it (headers carry no machine-specific paths)."""
+    top = os.path.dirname(ds.TRAIN_DIR)
+    p = os.path.abspath(path)
+    return os.path.relpath(p, top) if p.startswith(top + os.sep) else p
+
+
 def standardiser(x):
     """Mean and std per feature; a feature that never moves gets std 1 (it is then only centred),
     so a constant input neither divides by zero nor turns float noise into unit-size signals."""
@@ -208,7 +215,7 @@ def train(args):
 
     meta = {
         "what": f"autoencoder 61-128-64-32-{args.latent} (ReLU), MSE on standardised inputs",
-        "data": os.path.abspath(args.data),
+        "data": _repo_rel(args.data),
         "data_sha256": data["sha256"],
         "data_meta": data["meta"],
         "samples_train": int(len(tr)), "samples_heldout": int(len(ho)),

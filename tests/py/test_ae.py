@@ -45,8 +45,14 @@ def make_dataset(path, gaits=6, n=250, seed=0, mode="walk (test manifold)"):
 
 
 def run_train(*args):
-    return subprocess.run([sys.executable, "-m", "train", "ae", *args], cwd=TOP, capture_output=True,
-                          text=True, timeout=300)
+    """`python -m train ae ARGS` in this process (torch is imported once for all the tests)."""
+    import contextlib
+    import io
+    from train.__main__ import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["ae", *args])
+    return subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="module")
@@ -133,15 +139,55 @@ def test_holdout_is_the_end_of_every_gait(tmp_path):
         assert len(t_ho) == 20 and t_ho.min() > t_tr.max()
 
 
+def c_arrays(path):
+    """name -> float32 array of every `static const float NAME[] = {...};` in a generated header."""
+    import re
+    text = open(path).read()
+    out = {}
+    for m in re.finditer(r"static const float (\w+)\[\][^=]*=\s*\{([^}]*)\};", text):
+        out[m.group(1)] = np.array([float(v.strip().rstrip("f")) for v in m.group(2).split(",") if v.strip()],
+                                   dtype=np.float32)
+    return out, text
+
+
 def test_export_round_trip(smoke, tmp_path):
-    """The checkpoint goes through the inference helper's exporter (train/export.py) into a C header
-    that carries the autoencoder's standardisation."""
-    try:
-        import importlib
-        importlib.import_module("train.export")
-    except ModuleNotFoundError:
-        pytest.skip("train/export.py is not there yet (the inference helper's)")
+    """The checkpoint through the inference helper's exporter (train/export.py): the encoder header,
+    evaluated from its own arrays, is the torch encoder on raw inputs, its test vectors are torch's,
+    the decoder header undoes the standardisation, and a smoke run is marked UNTRAINED."""
     _, _, out, _ = smoke
-    r = subprocess.run([sys.executable, "-m", "train", "export", "--help"], cwd=TOP, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "train", "export", str(out / "model.pt"), "--out", str(tmp_path)],
+                       cwd=TOP, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    pytest.skip("export's command line is not wired into this test yet")
+    model, mean, std, _ = ae.load_checkpoint(str(out / "model.pt"))
+    enc, text = c_arrays(tmp_path / "encoder_n2.h")
+    assert "UNTRAINED" in text and "#define GAIT_W_ENCODER_N2_TRAINED 0" in text
+    assert "/tmp" not in text.split("source:")[1].split("\n")[0]  # no absolute checkpoint path
+    np.testing.assert_array_equal(enc["gait_w_encoder_n2_in_mean"], mean)
+    np.testing.assert_array_equal(enc["gait_w_encoder_n2_in_std"], std)
+    tv, _ = c_arrays(tmp_path / "vectors" / "encoder_n2.h")
+    u = tv["gait_tv_encoder_n2_in"].reshape(-1, ds.NX)
+
+    def mlp(arr, pre, dims, h):
+        for l in range(len(dims) - 1):
+            h = h @ arr[f"{pre}_w{l}"].reshape(dims[l], dims[l + 1]) + arr[f"{pre}_b{l}"]
+            if l < len(dims) - 2:
+                h = np.maximum(h, 0)
+        return h
+
+    z_hdr = mlp(enc, "gait_w_encoder_n2", [61, 128, 64, 32, 2], (u - mean) / std)
+    with torch.no_grad():
+        z_torch = model.encoder(torch.from_numpy((u - mean) / std)).numpy()
+    np.testing.assert_allclose(z_hdr, z_torch, atol=1e-5)
+    np.testing.assert_allclose(tv["gait_tv_encoder_n2_out"].reshape(-1, 2), z_torch, atol=1e-5)
+    dec, _ = c_arrays(tmp_path / "decoder_n2.h")
+    np.testing.assert_array_equal(dec["gait_w_decoder_n2_out_scale"], std)
+    np.testing.assert_array_equal(dec["gait_w_decoder_n2_out_bias"], mean)
+    xh_hdr = mlp(dec, "gait_w_decoder_n2", [2, 32, 64, 128, 61], z_hdr) * std + mean
+    with torch.no_grad():
+        xh_torch = model(torch.from_numpy((u - mean) / std)).numpy() * std + mean
+    np.testing.assert_allclose(xh_hdr, xh_torch, atol=1e-4)
+
+
+def test_c_encoder_test_exists():
+    """The C-vs-torch encoder test belongs to the inference helper: it must be in the tree."""
+    assert os.path.exists(os.path.join(TOP, "tests", "c", "test_mlp.c")), "tests/c/test_mlp.c is missing"
