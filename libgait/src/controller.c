@@ -1,31 +1,91 @@
-/* Controller entry points. Until the task-space controller lands this is a joint PD that
- * holds the standing pose (mode STAND/WALK) or damps (DAMP/STOP). */
+/* The walking controller: gait timing, the 50 Hz planner step, task targets, and the task-space
+ * QP (tsc.cpp) on the robot model terms (robot.cpp) at 1 kHz. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
-#include "internal.h"
 #include "gait/controller.h"
+#include "gait/minjerk.h"
+#include "gait/planner.h"
+#include "robot.h"
+#include "tsc.h"
 
 #ifndef GAIT_DEFAULT_MODEL
 #define GAIT_DEFAULT_MODEL "models/digit.xml"
 #endif
+
+#define VBAR_HIST 128
+
+/* Task gains and weights (accelerations in m/s^2 and rad/s^2; weights are relative). */
+typedef struct {
+  double kp_z, kd_z, w_z;           /* base height */
+  double kp_xy, kd_xy, kv_xy, w_xy; /* base position (standing) and velocity (walking) */
+  double kp_rot, kd_rot, w_rot;     /* torso upright, heading held */
+  double kp_sw, kd_sw, w_sw;        /* swing-foot position */
+  double kp_swr, kd_swr, w_swr;     /* swing sole kept flat */
+  double kp_arm, kd_arm, w_arm;     /* arms at the nominal pose */
+  double kp_post, kd_post, w_post;  /* posture regulariser, all joints */
+  double w_force;
+  double mu;
+  double fz_max;                    /* per sole point, N */
+  double t_lift;                    /* unloading time of the lifting foot, s */
+  double kd_damp;                   /* joint damping of the fallback / DAMP mode, N m s */
+  double fallback_decay;            /* per tick */
+} gait_gains;
 
 struct gait_model {
   gait_config cfg;
   char model_path[1024];
   mjModel *mj;
   double stand_qpos[GAIT_NQ];
-  int motor_qpos[GAIT_NU], motor_qvel[GAIT_NU]; /* joint addresses of each motor */
+  int motor_qpos[GAIT_NU], motor_qvel[GAIT_NU];
   double tau_max[GAIT_NU];
-  double kp[GAIT_NU], kd[GAIT_NU];
+  gait_gains g;
+  gait_alip_params alip;
+  int planner_every;                /* ticks per planner step */
 };
 
 struct gait_data {
   int reset_done;
   long fallbacks;
+  long ticks;
+  gait_robot *robot;
+  gait_tsc *tsc;
+  gait_robot_terms terms;
+  gait_tsc_tasks tasks;
+  gait_tsc_result res;
+  /* gait state */
+  int walking;
+  int stance;
+  double step_t;
+  gait_swing swing;
+  double action[4], a_prev[4];
+  long planner_count;               /* ticks until the next planner step */
+  double yaw_des;
+  double stand_xy[2];
+  double hist[VBAR_HIST][2];
+  int hist_n, hist_i;
+  double vbar[2];
+  double tau_last[GAIT_NU];
+  gait_planner_input pin;
 };
+
+static void default_gains(gait_gains *g) {
+  g->kp_z = 100; g->kd_z = 20; g->w_z = 10;
+  g->kp_xy = 30; g->kd_xy = 10; g->kv_xy = 4; g->w_xy = 2;
+  g->kp_rot = 150; g->kd_rot = 25; g->w_rot = 10;
+  g->kp_sw = 400; g->kd_sw = 40; g->w_sw = 10;
+  g->kp_swr = 200; g->kd_swr = 30; g->w_swr = 3;
+  g->kp_arm = 100; g->kd_arm = 20; g->w_arm = 1;
+  g->kp_post = 50; g->kd_post = 10; g->w_post = 0.02;
+  g->w_force = 1e-3;
+  g->mu = 0.6;
+  g->fz_max = 600;
+  g->t_lift = 0.03;
+  g->kd_damp = 5;
+  g->fallback_decay = 0.98;
+}
 
 void gait_config_default(gait_config *c) {
   if (!c) return;
@@ -50,19 +110,32 @@ static void set_err(char *err, int n, const char *msg, const char *arg) {
   if (err && n > 0) snprintf(err, (size_t)n, "%s%s%s", msg, arg ? ": " : "", arg ? arg : "");
 }
 
+/* The 50 Hz planner. The latent policy is not wired into the controller yet: both planner kinds
+ * currently produce ALIP actions (see gait_model_load). */
+static int run_planner(const gait_model *m, const gait_planner_input *in, double a[4]) {
+  return gait_alip_plan(&m->alip, in, a);
+}
+
 int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int errlen) {
   if (!out) return GAIT_E_INVAL;
   *out = NULL;
   gait_model *m = calloc(1, sizeof *m);
   if (!m) return GAIT_E_NOMEM;
   if (cfg) m->cfg = *cfg; else gait_config_default(&m->cfg);
+  const gait_config *c = &m->cfg;
+  if (!(c->tick_dt > 0) || !(c->planner_dt >= c->tick_dt) || !(c->step_duration >= 0.1) ||
+      !(c->step_duration <= 2.0) || !(c->height > 0.5) || !(c->height < 1.3) || !(c->swing_apex >= 0) ||
+      !(c->step_width >= 0)) {
+    set_err(err, errlen, "bad controller configuration", "tick_dt, planner_dt, step_duration, height, apex or width");
+    free(m);
+    return GAIT_E_INVAL;
+  }
   const char *path = m->cfg.model_path ? m->cfg.model_path : gait_default_model_path();
   snprintf(m->model_path, sizeof m->model_path, "%s", path);
   m->cfg.model_path = m->model_path;
   char mjerr[512] = "";
   m->mj = mj_loadXML(m->model_path, NULL, mjerr, sizeof mjerr);
   if (!m->mj) {
-    gait_flatten_message(mjerr);
     set_err(err, errlen, "cannot load model", mjerr[0] ? mjerr : m->model_path);
     free(m);
     return GAIT_E_MODEL;
@@ -89,10 +162,17 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
     m->motor_qvel[i] = mj->jnt_dofadr[jnt];
     double gear = mj->actuator_gear[6 * i];
     m->tau_max[i] = fabs(gear) * fmax(fabs(mj->actuator_ctrlrange[2 * i]), fabs(mj->actuator_ctrlrange[2 * i + 1]));
-    /* stiff enough to hold the standing pose, within what the motors can give */
-    m->kp[i] = m->tau_max[i] > 200 ? 400 : (m->tau_max[i] > 60 ? 200 : 100);
-    m->kd[i] = 0.05 * m->kp[i];
   }
+  /* the robot-model checks (sites, tree, motors, equalities) run once here, with a clear error */
+  gait_robot *probe = NULL;
+  int rc = gait_robot_make(mj, &probe, err, errlen);
+  gait_robot_free(probe);
+  if (rc) { gait_model_free(m); return rc; }
+  default_gains(&m->g);
+  gait_alip_params_default(&m->alip);
+  m->alip.step_width = m->cfg.step_width;
+  m->planner_every = (int)lround(c->planner_dt / c->tick_dt);
+  if (m->planner_every < 1) m->planner_every = 1;
   *out = m;
   return GAIT_OK;
 }
@@ -107,11 +187,22 @@ const gait_config *gait_model_config(const gait_model *m) { return m ? &m->cfg :
 
 int gait_data_make(const gait_model *m, gait_data **out) {
   if (!m || !out) return GAIT_E_INVAL;
-  *out = calloc(1, sizeof **out);
-  return *out ? GAIT_OK : GAIT_E_NOMEM;
+  *out = NULL;
+  gait_data *d = calloc(1, sizeof *d);
+  if (!d) return GAIT_E_NOMEM;
+  int rc = gait_robot_make(m->mj, &d->robot, NULL, 0);
+  if (!rc) rc = gait_tsc_make(d->robot, &d->tsc, NULL, 0);
+  if (rc) { gait_data_free(d); return rc; }
+  *out = d;
+  return GAIT_OK;
 }
 
-void gait_data_free(gait_data *d) { free(d); }
+void gait_data_free(gait_data *d) {
+  if (!d) return;
+  gait_tsc_free(d->tsc);
+  gait_robot_free(d->robot);
+  free(d);
+}
 
 int gait_stand_pose(const gait_model *m, double qpos[GAIT_NQ]) {
   if (!m || !qpos) return GAIT_E_INVAL;
@@ -125,27 +216,281 @@ static int state_finite(const gait_state *s) {
   return 1;
 }
 
+static double yaw_of_quat(const double q[4]) {
+  return atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]));
+}
+
 int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   if (!m || !d || !s) return GAIT_E_INVAL;
   if (!state_finite(s)) return GAIT_E_NONFINITE;
-  memset(d, 0, sizeof *d);
+  double qn = 0;
+  for (int k = 3; k < 7; k++) qn += s->qpos[k] * s->qpos[k];
+  if (fabs(qn - 1) > 0.1) return GAIT_E_REJECTED;
+  int rc = gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
+  if (rc) return rc;
+  gait_tsc_cold_start(d->tsc);
   d->reset_done = 1;
+  d->fallbacks = 0;
+  d->ticks = 0;
+  d->walking = 0;
+  d->stance = GAIT_LEFT;
+  d->step_t = 0;
+  memset(d->action, 0, sizeof d->action);
+  memset(d->a_prev, 0, sizeof d->a_prev);
+  d->planner_count = 0;
+  d->yaw_des = yaw_of_quat(s->qpos + 3);
+  for (int k = 0; k < 2; k++) d->stand_xy[k] = 0.5 * (d->terms.foot_pos[0][k] + d->terms.foot_pos[1][k]);
+  d->hist_n = 0;
+  d->hist_i = 0;
+  d->vbar[0] = d->vbar[1] = 0;
+  memset(d->tau_last, 0, sizeof d->tau_last);
+  memset(&d->pin, 0, sizeof d->pin);
   return GAIT_OK;
+}
+
+/* Rotation vector e (world) with R_des = exp(e) R for the rotation R of a frame (row-major). */
+static void rot_error_world(double yaw_des, const double R[9], double e[3]) {
+  double qd[4] = {cos(0.5 * yaw_des), 0, 0, sin(0.5 * yaw_des)}, qc[4], loc[3];
+  mju_mat2Quat(qc, R);
+  mju_subQuat(loc, qd, qc);          /* qc * exp(loc) = qd: loc in the frame's axes */
+  mju_rotVecMat(e, loc, R);
+}
+
+static void heading_to_world(double yaw, const double a[2], double w[2]) {
+  double c = cos(yaw), s = sin(yaw);
+  w[0] = c * a[0] - s * a[1];
+  w[1] = s * a[0] + c * a[1];
+}
+
+static void fill_planner_input(const gait_model *m, gait_data *d, const gait_command *cmd, double height) {
+  const gait_robot_terms *t = &d->terms;
+  gait_planner_input *in = &d->pin;
+  int sw = 1 - d->stance;
+  in->t = d->step_t;
+  in->T = m->cfg.step_duration;
+  in->stance = d->stance;
+  in->mass = t->mass;
+  in->height = height;
+  in->step_width = m->cfg.step_width;
+  in->cmd_v[0] = cmd->vx;
+  in->cmd_v[1] = cmd->vy;
+  in->vbar[0] = d->vbar[0];
+  in->vbar[1] = d->vbar[1];
+  in->yaw = t->yaw;
+  memcpy(in->base_pos, t->base_pos, sizeof in->base_pos);
+  memcpy(in->base_vel, t->base_vel, sizeof in->base_vel);
+  memcpy(in->com, t->com, sizeof in->com);
+  memcpy(in->com_vel, t->com_vel, sizeof in->com_vel);
+  memcpy(in->stance_foot, t->foot_pos[d->stance], sizeof in->stance_foot);
+  memcpy(in->swing_foot, t->foot_pos[sw], sizeof in->swing_foot);
+  gait_robot_L_about(t, in->stance_foot, in->L_stance);
+  memcpy(in->L_com, t->L_com, sizeof in->L_com);
+  memcpy(in->a_prev, d->a_prev, sizeof in->a_prev);
+  /* x (encoder features) stays zero until gait/features.h provides the transform */
+  memset(in->x, 0, sizeof in->x);
+}
+
+/* Landing target (world) of the swing foot from the current action. */
+static void swing_target(const gait_data *d, double target[3]) {
+  double w[2];
+  heading_to_world(d->terms.yaw, d->action, w);
+  target[0] = d->terms.base_pos[0] + w[0];
+  target[1] = d->terms.base_pos[1] + w[1];
+  target[2] = d->terms.foot_pos[d->stance][2];
+}
+
+static int planner_step(const gait_model *m, gait_data *d, const gait_command *cmd, double height) {
+  /* average velocity over the last step from base positions at the planner rate */
+  int n_step = (int)lround(m->cfg.step_duration / m->cfg.planner_dt);
+  if (n_step > VBAR_HIST - 1) n_step = VBAR_HIST - 1;
+  d->hist[d->hist_i][0] = d->terms.base_pos[0];
+  d->hist[d->hist_i][1] = d->terms.base_pos[1];
+  if (d->hist_n < VBAR_HIST) d->hist_n++;
+  int back = d->hist_n - 1 < n_step ? d->hist_n - 1 : n_step;
+  if (back > 0) {
+    int j = (d->hist_i - back + VBAR_HIST) % VBAR_HIST;
+    for (int k = 0; k < 2; k++) d->vbar[k] = (d->hist[d->hist_i][k] - d->hist[j][k]) / (back * m->cfg.planner_dt);
+  }
+  d->hist_i = (d->hist_i + 1) % VBAR_HIST;
+  fill_planner_input(m, d, cmd, height);
+  double a[4];
+  int rc = run_planner(m, &d->pin, a);
+  if (rc) return rc;
+  for (int k = 0; k < 4; k++) if (!isfinite(a[k])) return GAIT_E_NONFINITE;
+  memcpy(d->a_prev, d->action, sizeof d->a_prev);
+  memcpy(d->action, a, sizeof d->action);
+  return GAIT_OK;
+}
+
+static void start_step(const gait_model *m, gait_data *d, int stance) {
+  d->stance = stance;
+  d->step_t = 0;
+  double target[3];
+  swing_target(d, target);
+  gait_swing_start(&d->swing, m->cfg.step_duration, m->cfg.swing_apex, d->terms.foot_pos[1 - stance], target);
+}
+
+static void fallback_torque(const gait_model *m, gait_data *d, const gait_state *s, double tau[GAIT_NU]) {
+  for (int i = 0; i < GAIT_NU; i++) {
+    d->tau_last[i] *= m->g.fallback_decay;
+    double t = d->tau_last[i] - m->g.kd_damp * s->qvel[m->motor_qvel[i]];
+    tau[i] = fmin(m->tau_max[i], fmax(-m->tau_max[i], t));
+  }
+}
+
+/* Task targets for this tick into d->tasks. */
+static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
+                        double height, int contact[2], double fz_scale[2]) {
+  const gait_gains *g = &m->g;
+  const gait_robot_terms *t = &d->terms;
+  gait_tsc_tasks *k = &d->tasks;
+  memset(k, 0, sizeof *k);
+  k->mu = g->mu;
+  k->w_force = g->w_force;
+  for (int f = 0; f < 2; f++) {
+    k->contact[f] = contact[f];
+    k->fz_max[f] = g->fz_max * fz_scale[f];
+  }
+  /* base height and horizontal motion */
+  k->base_acc[2] = g->kp_z * (height - t->base_pos[2]) - g->kd_z * t->base_vel[2];
+  k->w_base[2] = g->w_z;
+  if (d->walking) {
+    double off[2];
+    heading_to_world(t->yaw, d->action + 2, off);
+    k->base_acc[0] = g->kv_xy * (cmd->vx + off[0] - t->base_vel[0]);
+    k->base_acc[1] = g->kv_xy * (cmd->vy + off[1] - t->base_vel[1]);
+  } else {
+    /* the CoM over the middle of the feet, through the base's acceleration */
+    for (int a = 0; a < 2; a++)
+      k->base_acc[a] = g->kp_xy * (d->stand_xy[a] - t->com[a]) - g->kd_xy * t->com_vel[a];
+  }
+  k->w_base[0] = k->w_base[1] = g->w_xy;
+  /* torso upright with the held heading (base frame) */
+  double ew[3], eb[3];
+  rot_error_world(d->yaw_des, t->base_R, ew);
+  mju_rotVecMatT(eb, ew, t->base_R);
+  for (int a = 0; a < 3; a++) {
+    k->rot_acc[a] = g->kp_rot * eb[a] - g->kd_rot * t->base_omega[a];
+    k->w_rot[a] = g->w_rot;
+  }
+  /* swing foot on its minimum-jerk trajectory, sole flat */
+  for (int f = 0; f < 2; f++) {
+    if (contact[f]) continue;
+    double p[3], v[3], a[3];
+    gait_swing_eval(&d->swing, d->step_t, p, v, a);
+    for (int c = 0; c < 3; c++) {
+      k->foot_acc[f][c] = a[c] + g->kp_sw * (p[c] - t->foot_pos[f][c]) + g->kd_sw * (v[c] - t->foot_vel[f][c]);
+      k->w_foot[f][c] = g->w_sw;
+    }
+    rot_error_world(d->yaw_des, t->foot_R[f], ew);
+    for (int c = 0; c < 3; c++) {
+      k->foot_acc[f][3 + c] = g->kp_swr * ew[c] - g->kd_swr * t->foot_vel[f][3 + c];
+      k->w_foot[f][3 + c] = g->w_swr;
+    }
+  }
+  /* arms at the nominal pose; every joint lightly pulled to it */
+  for (int j = 0; j < GAIT_NJ; j++) {
+    int qi = GAIT_QPOS_J(j), vi = GAIT_QVEL_J(j);
+    int arm = (j >= GAIT_J_L_SHOULDER_ROLL && j <= GAIT_J_L_ELBOW) || j >= GAIT_J_R_SHOULDER_ROLL;
+    double kp = arm ? g->kp_arm : g->kp_post, kd = arm ? g->kd_arm : g->kd_post;
+    k->qdd_des[vi] = kp * (m->stand_qpos[qi] - s->qpos[qi]) - kd * s->qvel[vi];
+    k->w_q[vi] = arm ? g->w_arm : g->w_post;
+  }
 }
 
 int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
               gait_output *out) {
   if (!m || !d || !s || !cmd || !out) return GAIT_E_INVAL;
   if (!d->reset_done) return GAIT_E_STATE;
-  if (!state_finite(s)) return GAIT_E_NONFINITE;
+  if (!state_finite(s) || !isfinite(cmd->vx) || !isfinite(cmd->vy) || !isfinite(cmd->height))
+    return GAIT_E_NONFINITE;
+  if (cmd->mode < GAIT_MODE_STAND || cmd->mode > GAIT_MODE_STOP) return GAIT_E_INVAL;
   memset(out, 0, sizeof *out);
-  int hold = cmd->mode == GAIT_MODE_STAND || cmd->mode == GAIT_MODE_WALK;
-  for (int i = 0; i < GAIT_NU; i++) {
-    double q = s->qpos[m->motor_qpos[i]], qd = s->qvel[m->motor_qvel[i]];
-    double t = hold ? m->kp[i] * (m->stand_qpos[m->motor_qpos[i]] - q) - m->kd[i] * qd
-                    : -m->kd[i] * qd;
-    out->tau[i] = fmin(m->tau_max[i], fmax(-m->tau_max[i], t));
+  const double dt = m->cfg.tick_dt;
+  const double T = m->cfg.step_duration;
+  double height = cmd->height > 0 ? cmd->height : m->cfg.height;
+  int rc = gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
+  if (rc) return rc;
+  d->ticks++;
+
+  if (cmd->mode == GAIT_MODE_DAMP || cmd->mode == GAIT_MODE_STOP) {
+    for (int i = 0; i < GAIT_NU; i++) {
+      out->tau[i] = fmin(m->tau_max[i], fmax(-m->tau_max[i], -m->g.kd_damp * s->qvel[m->motor_qvel[i]]));
+      d->tau_last[i] = 0;
+    }
+    d->walking = 0;
+    out->stance = d->stance;
+    out->fallbacks = d->fallbacks;
+    return GAIT_OK;
   }
+
+  /* gait timing: start walking, switch stance at the planned time or on touchdown, stop at a touchdown */
+  int want_walk = cmd->mode == GAIT_MODE_WALK;
+  if (want_walk && !d->walking) {
+    d->walking = 1;
+    d->planner_count = 0;
+    d->yaw_des = d->terms.yaw;
+    /* first swing: the foot on the side of the commanded lateral motion, else the right */
+    int stance = cmd->vy > 0.05 ? GAIT_RIGHT : GAIT_LEFT;
+    d->stance = stance;
+    d->step_t = 0;
+    if ((rc = planner_step(m, d, cmd, height))) return rc;
+    out->planner_ran = 1;
+    start_step(m, d, stance);
+  } else if (d->walking) {
+    d->step_t += dt;
+    int sw = 1 - d->stance;
+    double target_z = d->swing.target[2];
+    int touchdown = d->step_t >= T;
+    if (d->step_t > 0.6 * T) {
+      if (s->contact_valid) touchdown |= s->contact[sw] != 0;
+      else touchdown |= (d->terms.foot_pos[sw][2] - target_z < 0.005 && d->terms.foot_vel[sw][2] < 0.05);
+    }
+    if (touchdown) {
+      if (!want_walk) {
+        d->walking = 0;
+        for (int k = 0; k < 2; k++) d->stand_xy[k] = 0.5 * (d->terms.foot_pos[0][k] + d->terms.foot_pos[1][k]);
+      } else {
+        d->step_t = 0;
+        d->stance = sw;
+        if ((rc = planner_step(m, d, cmd, height))) return rc;
+        out->planner_ran = 1;
+        d->planner_count = 0;
+        start_step(m, d, sw);
+      }
+    } else if (++d->planner_count >= m->planner_every) {
+      d->planner_count = 0;
+      if ((rc = planner_step(m, d, cmd, height))) return rc;
+      out->planner_ran = 1;
+      double target[3];
+      swing_target(d, target);
+      gait_swing_retarget(&d->swing, d->step_t, target);
+    }
+  }
+
+  int contact[2] = {1, 1};
+  double fz_scale[2] = {1, 1};
+  if (d->walking) {
+    int sw = 1 - d->stance;
+    if (d->step_t < m->g.t_lift) fz_scale[sw] = 1.0 - d->step_t / m->g.t_lift;  /* unload, then lift */
+    else contact[sw] = 0;
+  }
+  build_tasks(m, d, s, cmd, height, contact, fz_scale);
+  rc = gait_tsc_solve(d->tsc, &d->terms, &d->tasks, &d->res);
+  out->qp_iter = d->res.iter;
+  if (rc == GAIT_OK) {
+    memcpy(out->tau, d->res.tau, sizeof out->tau);
+    memcpy(d->tau_last, d->res.tau, sizeof d->tau_last);
+  } else {
+    fallback_torque(m, d, s, out->tau);
+    out->fallback = 1;
+    d->fallbacks++;
+  }
+  memcpy(out->action, d->action, sizeof out->action);
+  out->stance = d->stance;
+  out->phase = d->walking ? fmin(1.0, d->step_t / T) : 0.0;
+  out->vbar[0] = d->vbar[0];
+  out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
   return GAIT_OK;
 }

@@ -1,0 +1,227 @@
+// Task-space QP: build dense blocks with Eigen (fixed sizes, no heap), gather them into OSQP's
+// fixed CSC pattern, update the generated solver and solve warm-started from the last tick.
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <new>
+#include <Eigen/Dense>
+#include "tsc.h"
+#include "gait/status.h"
+#include "osqp.h"
+#include "tsc_pattern.h"
+#include "tsc_workspaces.h"
+
+namespace {
+constexpr int NV = GAIT_NV, NF = 3 * GAIT_NPT, NX = NV + NF;
+constexpr int ROW_DYN = 0, ROW_EQ = 6, ROW_FOOT = 10, ROW_FRIC = 22, ROW_FBOX = 54, ROW_TAU = 78;
+constexpr int NC = ROW_TAU + GAIT_NU;
+static_assert(TSC_QP_N == NX, "generated QP has the wrong number of variables");
+static_assert(TSC_QP_M == NC, "generated QP has the wrong number of rows");
+constexpr double INF = OSQP_INFTY;
+
+// one flag per generated workspace (the only mutable global state in libgait)
+std::atomic<bool> g_in_use[TSC_QP_NWORK];
+
+using MatA = Eigen::Matrix<double, NC, NX>;   // column-major, like CSC
+using MatP = Eigen::Matrix<double, NX, NX>;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+}  // namespace
+
+struct gait_tsc {
+  const gait_robot *robot;
+  int slot;
+  OSQPSolver *solver;
+  int eq_row[GAIT_MAX_EQ];
+  int motor_dof[GAIT_NU];
+  double tau_max[GAIT_NU];
+  MatA A;
+  MatP P;
+  Eigen::Matrix<double, NX, 1> q;
+  Eigen::Matrix<double, NC, 1> l, u;
+  double Px[TSC_QP_P_NNZ], Ax[TSC_QP_A_NNZ];
+  double t0[GAIT_NU];
+  int have_qp;
+};
+
+int gait_tsc_capacity(void) { return TSC_QP_NWORK; }
+
+int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
+  if (!r || !out) return GAIT_E_INVAL;
+  *out = nullptr;
+  int slot = -1;
+  for (int k = 0; k < TSC_QP_NWORK && slot < 0; k++) {
+    bool expect = false;
+    if (g_in_use[k].compare_exchange_strong(expect, true)) slot = k;
+  }
+  if (slot < 0) {
+    if (err && errlen > 0)
+      std::snprintf(err, (size_t)errlen, "all %d generated QP workspaces are in use (rebuild with TSC_NWORK=N)", TSC_QP_NWORK);
+    return GAIT_E_NOMEM;
+  }
+  gait_tsc *t = new (std::nothrow) gait_tsc();
+  if (!t) { g_in_use[slot] = false; return GAIT_E_NOMEM; }
+  t->robot = r;
+  t->slot = slot;
+  t->solver = tsc_solvers[slot];
+  int per_leg[2] = {0, 0};
+  const gait_robot_eq *eq = gait_robot_eqs(r);
+  for (int i = 0; i < gait_robot_neq(r); i++) {
+    int leg = eq[i].leg;
+    if (per_leg[leg] >= 2) {
+      if (err && errlen > 0) std::snprintf(err, (size_t)errlen, "more than two passive joints in one leg");
+      gait_tsc_free(t);
+      return GAIT_E_MODEL;
+    }
+    t->eq_row[i] = ROW_EQ + 2 * leg + per_leg[leg]++;
+  }
+  for (int i = 0; i < GAIT_NU; i++) {
+    t->motor_dof[i] = gait_robot_motor_dof(r, i);
+    t->tau_max[i] = gait_robot_tau_max(r, i);
+  }
+  gait_tsc_cold_start(t);
+  *out = t;
+  return GAIT_OK;
+}
+
+void gait_tsc_free(gait_tsc *t) {
+  if (!t) return;
+  g_in_use[t->slot] = false;
+  delete t;
+}
+
+void gait_tsc_cold_start(gait_tsc *t) {
+  if (t) osqp_cold_start(t->solver);
+}
+
+int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks *ts, gait_tsc_result *res) {
+  if (!t || !tm || !ts || !res) return GAIT_E_INVAL;
+  using Eigen::Map;
+  const double sf = GAIT_TSC_FSCALE;
+  Map<const Eigen::Matrix<double, NV, NV, Eigen::RowMajor>> M(tm->M);
+  Map<const Eigen::Matrix<double, NV, 1>> h(tm->h);
+  // contact Jacobian of the sole points (24 x 30)
+  Eigen::Matrix<double, NF, NV> Jc;
+  for (int k = 0; k < GAIT_NPT; k++) Jc.middleRows<3>(3 * k) = Map<const Eigen::Matrix<double, 3, NV, Eigen::RowMajor>>(tm->pt_J[k]);
+  // generalised force balance r(x) = M qdd + h - Jc^T f = [M, -sf Jc^T] x + h
+  Eigen::Matrix<double, NV, NX> R;
+  R.leftCols<NV>() = M;
+  R.rightCols<NF>() = -sf * Jc.transpose();
+
+  MatA &A = t->A;
+  auto &l = t->l, &u = t->u;
+  A.setZero();
+  A.middleRows<6>(ROW_DYN) = R.topRows<6>();
+  l.segment<6>(ROW_DYN) = -h.head<6>();
+  u.segment<6>(ROW_DYN) = -h.head<6>();
+  // passive joints (rows of an absent equality stay 0 = 0)
+  l.segment<4>(ROW_EQ).setZero();
+  u.segment<4>(ROW_EQ).setZero();
+  for (int i = 0; i < tm->neq; i++) {
+    int row = t->eq_row[i];
+    for (int j = 0; j < NV; j++) A(row, j) = tm->eq_G[i][j];
+    double b = -tm->eq_drift[i] - ts->eq_kp * tm->eq_r[i] - ts->eq_kd * tm->eq_rd[i];
+    l(row) = b;
+    u(row) = b;
+  }
+  for (int s = 0; s < 2; s++) {
+    int row = ROW_FOOT + 6 * s;
+    A.block<6, NV>(row, 0) = Map<const Eigen::Matrix<double, 6, NV, Eigen::RowMajor>>(tm->foot_J[s]);
+    for (int k = 0; k < 6; k++) {
+      l(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : -INF;
+      u(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : INF;
+    }
+  }
+  for (int k = 0; k < GAIT_NPT; k++) {
+    int row = ROW_FRIC + 4 * k, c = NV + 3 * k;
+    for (int a = 0; a < 2; a++) {
+      A(row + 2 * a, c + a) = 1.0;  A(row + 2 * a, c + 2) = -ts->mu;     // f_a - mu fz <= 0
+      A(row + 2 * a + 1, c + a) = 1.0;  A(row + 2 * a + 1, c + 2) = ts->mu; // f_a + mu fz >= 0
+      l(row + 2 * a) = -INF;  u(row + 2 * a) = 0.0;
+      l(row + 2 * a + 1) = 0.0;  u(row + 2 * a + 1) = INF;
+    }
+    int s = k / 4;
+    for (int a = 0; a < 3; a++) {
+      A(ROW_FBOX + 3 * k + a, c + a) = 1.0;
+      if (!ts->contact[s]) { l(ROW_FBOX + 3 * k + a) = 0.0; u(ROW_FBOX + 3 * k + a) = 0.0; }
+      else if (a < 2) { l(ROW_FBOX + 3 * k + a) = -INF; u(ROW_FBOX + 3 * k + a) = INF; }
+      else { l(ROW_FBOX + 3 * k + a) = 0.0; u(ROW_FBOX + 3 * k + a) = ts->fz_max[s] / sf; }
+    }
+  }
+  // motor torque = its joint's row of r, plus the reaction of a passive joint coupled to it
+  const gait_robot_eq *eq = gait_robot_eqs(t->robot);
+  for (int i = 0; i < GAIT_NU; i++) {
+    int dof = t->motor_dof[i], row = ROW_TAU + i;
+    A.row(row) = R.row(dof);
+    double t0 = h(dof);
+    for (int e = 0; e < tm->neq; e++) {
+      if (eq[e].dof2 != dof) continue;
+      double g = tm->eq_G[e][dof];
+      A.row(row) -= g * R.row(eq[e].dof1);
+      t0 -= g * h(eq[e].dof1);
+    }
+    t->t0[i] = t0;
+    l(row) = -t->tau_max[i] - t0;
+    u(row) = t->tau_max[i] - t0;
+  }
+
+  // cost: sum of w |J qdd + drift - a_des|^2 over the tasks
+  MatP &P = t->P;
+  auto &q = t->q;
+  P.setZero();
+  q.setZero();
+  for (int k = 0; k < 3; k++) {
+    P(k, k) += ts->w_base[k];
+    q(k) -= ts->w_base[k] * ts->base_acc[k];
+    P(3 + k, 3 + k) += ts->w_rot[k];
+    q(3 + k) -= ts->w_rot[k] * ts->rot_acc[k];
+  }
+  for (int s = 0; s < 2; s++) {
+    if (ts->contact[s]) continue;
+    Map<const Eigen::Matrix<double, 6, NV, Eigen::RowMajor>> J(tm->foot_J[s]);
+    Eigen::Matrix<double, 6, 1> w, b;
+    for (int k = 0; k < 6; k++) { w(k) = ts->w_foot[s][k]; b(k) = ts->foot_acc[s][k] - tm->foot_dJdq[s][k]; }
+    P.topLeftCorner<NV, NV>().noalias() += J.transpose() * w.asDiagonal() * J;
+    q.head<NV>().noalias() -= J.transpose() * (w.cwiseProduct(b));
+  }
+  for (int j = 6; j < NV; j++) {
+    P(j, j) += ts->w_q[j];
+    q(j) -= ts->w_q[j] * ts->qdd_des[j];
+  }
+  for (int j = 0; j < NV; j++) P(j, j) += 1e-6;
+  for (int k = 0; k < NF; k++) P(NV + k, NV + k) += ts->w_force;
+
+  // gather into the generated pattern
+  for (int c = 0; c < NX; c++) {
+    for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) t->Px[p] = P(tsc_P_i[p], c);
+    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->Ax[p] = A(tsc_A_i[p], c);
+  }
+  t->have_qp = 1;
+  OSQPSolver *sv = t->solver;
+  OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, TSC_QP_P_NNZ, t->Ax, OSQP_NULL, TSC_QP_A_NNZ);
+  if (!rc) rc = osqp_update_data_vec(sv, q.data(), l.data(), u.data());
+  if (!rc) rc = osqp_solve(sv);
+  res->iter = (int)sv->info->iter;
+  res->status = (int)sv->info->status_val;
+  res->ok = !rc && (res->status == OSQP_SOLVED || res->status == OSQP_SOLVED_INACCURATE);
+  if (!res->ok) return GAIT_E_QP;
+  Map<const Eigen::Matrix<double, NX, 1>> x(sv->solution->x);
+  for (int j = 0; j < NV; j++) res->qdd[j] = x(j);
+  for (int k = 0; k < GAIT_NPT; k++)
+    for (int a = 0; a < 3; a++) res->f[k][a] = sf * x(NV + 3 * k + a);
+  for (int i = 0; i < GAIT_NU; i++) {
+    double tau = A.row(ROW_TAU + i).dot(x) + t->t0[i];
+    if (!std::isfinite(tau)) { res->ok = 0; return GAIT_E_QP; }
+    res->tau[i] = std::fmin(t->tau_max[i], std::fmax(-t->tau_max[i], tau));
+  }
+  return GAIT_OK;
+}
+
+int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
+  if (!t || !qp) return GAIT_E_INVAL;
+  if (!t->have_qp) return GAIT_E_STATE;
+  qp->n = NX; qp->m = NC; qp->p_nnz = TSC_QP_P_NNZ; qp->a_nnz = TSC_QP_A_NNZ;
+  qp->P_p = tsc_P_p; qp->P_i = tsc_P_i; qp->A_p = tsc_A_p; qp->A_i = tsc_A_i;
+  qp->Px = t->Px; qp->q = t->q.data(); qp->Ax = t->Ax; qp->l = t->l.data(); qp->u = t->u.data();
+  return GAIT_OK;
+}

@@ -1,0 +1,67 @@
+/* Task-space controller: one QP per tick on OSQP's generated solver (libgait/codegen/gen_tsc_qp.py).
+ * Internal to libgait.
+ *
+ * Variables x = (qdd [30], f~ [24]): joint accelerations and the forces at the 8 sole points in
+ * units of GAIT_TSC_FSCALE newtons (so newtons and m/s^2 are of one size for the solver). Torques
+ * are eliminated through the dynamics: only the 6 floating-base rows are constraints, and each motor
+ * torque is a linear function of x that the torque-limit rows bound.
+ * Rows: 0-5 floating-base dynamics; 6-9 passive joints (G qdd = -Gdot qd, MuJoCo's joint equalities,
+ * two per leg); 10-21 6-D sole acceleration (= 0 for a stance foot, free otherwise); 22-53 friction
+ * pyramid (4 per point); 54-77 force bounds (normal force >= 0, everything 0 on a swing foot);
+ * 78-97 motor torque limits. Cost: weighted task accelerations plus small regularisers.
+ *
+ * OSQP's generated workspace is static data: TSC_QP_NWORK of them are generated (prefixes tsc0_...),
+ * and each gait_tsc claims one, so that many controllers run in one process (one thread each). */
+#ifndef GAIT_TSC_H
+#define GAIT_TSC_H
+#include "robot.h"
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define GAIT_TSC_FSCALE 100.0
+
+typedef struct gait_tsc gait_tsc;
+
+typedef struct {
+  int contact[2];               /* foot in stance: sole acceleration held at zero, forces allowed */
+  double fz_max[2];             /* per-point normal force limit of each stance foot, N */
+  double mu;                    /* friction coefficient of the pyramid */
+  double base_acc[3], w_base[3];    /* base linear acceleration (world), weights */
+  double rot_acc[3], w_rot[3];      /* base angular acceleration (base frame), weights */
+  double foot_acc[2][6], w_foot[2][6]; /* sole acceleration (linear, angular; world) of a swing foot */
+  double qdd_des[GAIT_NV], w_q[GAIT_NV]; /* joint-space tasks (entries 6..29) */
+  double w_force;               /* regulariser on the scaled forces */
+  double eq_kp, eq_kd;          /* stabilisation of the passive-joint constraints */
+} gait_tsc_tasks;
+
+typedef struct {
+  double tau[GAIT_NU];          /* motor torques, Digit's motor order, clamped to the limits */
+  double qdd[GAIT_NV];
+  double f[GAIT_NPT][3];        /* N, world */
+  int iter;
+  int status;                   /* OSQP status value */
+  int ok;                       /* solved (or solved inaccurately) */
+} gait_tsc_result;
+
+/* Claims one of the generated workspaces; GAIT_E_NOMEM when all are in use. */
+int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen);
+void gait_tsc_free(gait_tsc *t);
+/* Forget the warm start (after a reset). */
+void gait_tsc_cold_start(gait_tsc *t);
+int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *terms, const gait_tsc_tasks *tasks,
+                   gait_tsc_result *res);
+/* The last QP as OSQP takes it (P upper triangle and A values in the generated CSC order). */
+typedef struct {
+  int n, m, p_nnz, a_nnz;
+  const int *P_p, *P_i, *A_p, *A_i;
+  const double *Px, *q, *Ax, *l, *u;
+} gait_tsc_qp;
+int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
+/* How many controllers can exist at once (generated workspaces). */
+int gait_tsc_capacity(void);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,27 @@
+# Task-space controller: the QP solver is generated at build time by OSQP's code generation
+# (PyPI wheel in the venv) into $(BUILD)/gen; OSQP's sources are never committed.
+TSC_NWORK ?= 8
+TSC_GEN := $(BUILD)/gen/tsc
+TSC_STAMP := $(TSC_GEN)/.stamp
+TSC_OSQP_SRC := algebra_libs auxil csc_math csc_utils error kkt matrix osqp_api qdldl qdldl_interface \
+  scaling util vector
+TSC_GEN_SRCS := $(TSC_OSQP_SRC:%=$(TSC_GEN)/osqp/src/%.c) \
+  $(shell seq -f '$(TSC_GEN)/osqp/tsc%g_workspace.c' 0 $$(($(TSC_NWORK) - 1)))
+
+LIB_GEN_SRCS += $(TSC_GEN_SRCS)
+PRE_BUILD += $(TSC_STAMP)
+TSC_INC := -I$(TSC_GEN) -isystem $(TSC_GEN)/osqp -isystem $(TSC_GEN)/osqp/inc/public -isystem $(TSC_GEN)/osqp/inc/private
+GEN_CFLAGS += $(TSC_INC)
+CXXFLAGS += $(TSC_INC)
+CFLAGS += $(TSC_INC)
+
+$(TSC_STAMP): libgait/codegen/gen_tsc_qp.py mk/tsc.mk
+	@mkdir -p $(TSC_GEN)
+	$(PY) libgait/codegen/gen_tsc_qp.py $(TSC_GEN) --workspaces $(TSC_NWORK)
+	@touch $@
+$(TSC_GEN_SRCS): $(TSC_STAMP) ;
+
+BENCH_TARGETS += bench-tick
+.PHONY: bench-tick
+bench-tick: $(GAITCTL)
+	$(GAITCTL) bench tick
