@@ -1,0 +1,112 @@
+/* Milestones (b) and (c): stepping in place, and walking 5 s at 0.5 m/s under the ALIP planner and
+ * the task-space QP in MuJoCo. No fall, no QP fallback, no heap allocation inside gait_tick. */
+#include <math.h>
+#include <string.h>
+#include "gait/gait.h"
+#include "testlib.h"
+
+typedef struct {
+  int fell, failed, steps;
+  long fallbacks, allocs, ticks, iters;
+  double x_end, y_end, v_mean, tilt_max, zmin, zmax, max_iter;
+} walk_result;
+
+static void tilt(const double q[4], double *roll, double *pitch) {
+  *roll = atan2(2 * (q[0] * q[1] + q[2] * q[3]), 1 - 2 * (q[1] * q[1] + q[2] * q[2]));
+  *pitch = asin(fmax(-1.0, fmin(1.0, 2 * (q[0] * q[2] - q[3] * q[1]))));
+}
+
+/* stand 0.5 s, then walk at vx for `walk_s`; v_mean over the last `avg_s` seconds */
+static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double vx, double walk_s, double avg_s) {
+  walk_result r;
+  memset(&r, 0, sizeof r);
+  r.zmin = 1e9;
+  r.zmax = -1e9;
+  double q0[GAIT_NQ];
+  gait_stand_pose(gm, q0);
+  gait_plant_reset(plant, q0, NULL);
+  gait_state s;
+  gait_output out;
+  gait_plant_state(plant, &s);
+  if (gait_reset(gm, gd, &s)) { r.failed = 1; return r; }
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  const int n_stand = 500, n = n_stand + (int)lround(walk_s * 1000), n_avg = (int)lround(avg_s * 1000);
+  double x_avg0 = 0;
+  int stance = -1;
+  for (int k = 0; k < n; k++) {
+    if (k == n_stand) { cmd.mode = GAIT_MODE_WALK; cmd.vx = vx; }
+    if (k == n - n_avg) x_avg0 = s.qpos[0];
+    gait_plant_state(plant, &s);
+    if (k > n_stand + 50) alloc_count_begin();
+    int rc = gait_tick(gm, gd, &s, &cmd, &out);
+    if (k > n_stand + 50) r.allocs += alloc_count_end();
+    if (rc) { r.failed = 1; break; }
+    if (out.stance != stance && k > n_stand) r.steps++;
+    stance = out.stance;
+    r.ticks++;
+    r.iters += out.qp_iter;
+    r.max_iter = fmax(r.max_iter, out.qp_iter);
+    gait_plant_set_torque(plant, out.tau);
+    if (gait_plant_step(plant, 1e-3)) { r.failed = 1; break; }
+    double roll, pitch;
+    tilt(s.qpos + 3, &roll, &pitch);
+    r.tilt_max = fmax(r.tilt_max, fmax(fabs(roll), fabs(pitch)));
+    if (k > n_stand) { r.zmin = fmin(r.zmin, s.qpos[2]); r.zmax = fmax(r.zmax, s.qpos[2]); }
+    if (s.qpos[2] < 0.8 || fabs(roll) > 1 || fabs(pitch) > 1) { r.fell = 1; break; }
+  }
+  r.fallbacks = out.fallbacks;
+  r.x_end = s.qpos[0];
+  r.y_end = s.qpos[1];
+  r.v_mean = (s.qpos[0] - x_avg0) / avg_s;
+  return r;
+}
+
+static void report(const char *what, const walk_result *r) {
+  printf("%s: steps %d, end (%.3f, %.3f) m, mean vx %.3f m/s, height %.3f..%.3f m, tilt max %.3f rad, "
+         "QP iterations mean %.1f max %.0f, fallbacks %ld, allocations %ld\n", what, r->steps, r->x_end,
+         r->y_end, r->v_mean, r->zmin, r->zmax, r->tilt_max, (double)r->iters / (r->ticks ? r->ticks : 1),
+         r->max_iter, r->fallbacks, r->allocs);
+}
+
+int main(void) {
+  char err[600] = "";
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  gait_model *gm = NULL;
+  gait_data *gd = NULL;
+  gait_plant *plant = NULL;
+  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  CHECK(rc == GAIT_OK, "model: %s", err);
+  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
+  CHECK(rc == GAIT_OK, "plant: %s", err);
+  if (!rc) rc = gait_data_make(gm, &gd);
+  CHECK(rc == GAIT_OK, "data: %s", gait_strerror(rc));
+  if (rc) return test_report("test_walk");
+
+  /* (b) stepping in place: 3 s */
+  walk_result r = run(gm, gd, plant, 0.0, 3.0, 2.0);
+  report("stepping in place", &r);
+  CHECK(!r.failed && !r.fell, "stepping in place: failed %d fell %d", r.failed, r.fell);
+  CHECK(r.steps >= 3.0 / cfg.step_duration - 1, "only %d steps in 3 s", r.steps);
+  CHECK(hypot(r.x_end, r.y_end) < 0.2, "stepping in place drifted to (%.3f, %.3f)", r.x_end, r.y_end);
+  CHECK(fabs(r.v_mean) < 0.1, "stepping in place moved at %.3f m/s", r.v_mean);
+  CHECK(r.fallbacks == 0, "%ld QP fallbacks", r.fallbacks);
+  CHECK(r.allocs == 0, "%ld allocations inside gait_tick", r.allocs);
+
+  /* (c) walking 5 s at 0.5 m/s; mean velocity over the last 2 s */
+  r = run(gm, gd, plant, 0.5, 5.0, 2.0);
+  report("walking 0.5 m/s", &r);
+  CHECK(!r.failed && !r.fell, "walking: failed %d fell %d", r.failed, r.fell);
+  CHECK(fabs(r.v_mean - 0.5) < 0.1, "mean velocity %.3f m/s, commanded 0.5", r.v_mean);
+  CHECK(fabs(r.y_end) < 0.3, "walked sideways to y = %.3f", r.y_end);
+  CHECK(r.zmin > 0.95 && r.zmax < 1.05, "base height %.3f..%.3f", r.zmin, r.zmax);
+  CHECK(r.tilt_max < 0.15, "torso tilt %.3f rad", r.tilt_max);
+  CHECK(r.fallbacks == 0, "%ld QP fallbacks", r.fallbacks);
+  CHECK(r.allocs == 0, "%ld allocations inside gait_tick", r.allocs);
+
+  gait_data_free(gd);
+  gait_plant_free(plant);
+  gait_model_free(gm);
+  return test_report("test_walk");
+}
