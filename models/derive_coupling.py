@@ -23,7 +23,7 @@ import sys
 import numpy as np
 from scipy.optimize import brentq
 
-from digit_kin import body_local, chain, load_figures
+from digit_kin import axis_angle, body_local, chain, load_figures
 
 DEGREE = 4
 GRID = 1201  # knee samples over the joint's range
@@ -32,17 +32,32 @@ GRID = 1201  # knee samples over the joint's range
 def loop_points(fig, side):
     """Ball centre in the hip-pitch frame, a function giving the anchor in that frame for
     (knee, tarsus), and the rod length."""
+    key = (id(fig), side)
+    if key in _LOOP_CACHE:
+        return _LOOP_CACHE[key]
     lc = next(l for l in fig["loop_closures"] if l["name"] == f"{side}-achillies-rod")
     anchor = np.asarray(lc["anchor_in_body1"], float)
     _, ball = body_local(fig, f"{side}-achillies-rod")  # ball joint sits at the rod body's origin
-    names = [f"{side}-knee", f"{side}-shin", f"{side}-tarsus", f"{side}-heel-spring"]
+    # fixed parts of the chain hip-pitch -> knee -> shin -> tarsus -> heel-spring (shin, heel = 0)
+    Rk, pk = body_local(fig, f"{side}-knee")
+    Rst, pst = chain(fig, [f"{side}-shin"])
+    Rt, pt = body_local(fig, f"{side}-tarsus")
+    Rh, ph = body_local(fig, f"{side}-heel-spring")
+    ak = np.asarray(fig["by_name"][f"{side}-knee"]["joints"][0]["axis"], float)
+    at = np.asarray(fig["by_name"][f"{side}-tarsus"]["joints"][0]["axis"], float)
+    a_t = ph + Rh @ anchor  # anchor in the tarsus frame
 
     def anchor_at(qk, qt):
-        R, p = chain(fig, names, {f"{side}-knee": qk, f"{side}-tarsus": qt})
-        return p + R @ anchor
+        R1 = Rk @ axis_angle(ak, qk)
+        R2 = R1 @ Rst
+        return pk + R1 @ pst + R2 @ (pt + Rt @ axis_angle(at, qt) @ a_t)
 
     length = np.linalg.norm(anchor_at(0.0, 0.0) - ball)
-    return ball, anchor_at, length
+    _LOOP_CACHE[key] = (ball, anchor_at, length)
+    return _LOOP_CACHE[key]
+
+
+_LOOP_CACHE = {}
 
 
 def knee_range(fig, side):
@@ -72,14 +87,41 @@ def solve_tarsus(fig, side, knee, guess=None):
 
 
 def loop_samples(fig, side, n=GRID):
+    """Knee grid over the joint's range and the loop-closing tarsus angles: vectorised Newton from
+    tarsus = -knee (the branch through (0, 0)), each result checked to close the loop to 1e-12 m."""
     lo, hi = knee_range(fig, side)
     ks = np.linspace(lo, hi, n)
-    ts = np.array([solve_tarsus(fig, side, k) for k in ks])
+    ball, anchor_at, length = loop_points(fig, side)
+
+    def f(qt):
+        return np.array([np.linalg.norm(anchor_at(k, t) - ball) for k, t in zip(ks, qt)]) - length
+
+    ts = -ks.copy()
+    h = 1e-7
+    for _ in range(30):
+        r = f(ts)
+        if np.max(np.abs(r)) < 1e-13:
+            break
+        ts = ts - r * 2 * h / (f(ts + h) - f(ts - h))
+    bad = np.abs(f(ts)) > 1e-12
+    for i in np.flatnonzero(bad):  # fall back to the bracketing solver
+        ts[i] = solve_tarsus(fig, side, ks[i])
     return ks, ts
 
 
 def fit(fig, side, degree=DEGREE):
     """polycoef (a0..a4, a0 = 0) and the max |residual| (rad) over the knee range."""
+    key = (id(fig), side, degree)
+    if key not in _FIT_CACHE:
+        _FIT_CACHE[key] = _fit(fig, side, degree)
+    coef, res = _FIT_CACHE[key]
+    return coef.copy(), res
+
+
+_FIT_CACHE = {}
+
+
+def _fit(fig, side, degree):
     ks, ts = loop_samples(fig, side)
     A = np.stack([ks ** i for i in range(1, degree + 1)], axis=1)
     c, *_ = np.linalg.lstsq(A, ts, rcond=None)
@@ -101,14 +143,14 @@ def read_polycoef(xml_text, side):
     return np.array([float(v) for v in m.group(1).split()])
 
 
-def main(argv=None):
+def main(argv=None, fig=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--check", metavar="FILE", help="verify the polycoef in this MJCF")
     ap.add_argument("--json", action="store_true", help="print the fit as JSON")
     ap.add_argument("--tol", type=float, default=1e-9,
                     help="largest allowed |f_file(knee) - f_fit(knee)| in rad for --check")
     args = ap.parse_args(argv)
-    fig = load_figures()
+    fig = fig or load_figures()
     out = {}
     for side in ("left", "right"):
         coef, res = fit(fig, side)

@@ -19,7 +19,7 @@
        only through four spheres (r 0.005 m) at its sole corners; no self-collision.
      - total mass 47.9254 kg (all figures' bodies, nothing dropped).
      - keyframe stand: base upright at 1.000 m, soles flat on the floor (z = 0), sole centres
-       0.270 m apart at x = -0.0479 m under the whole-body CoM; IK residual 2.2e-16.
+       0.270 m apart at x = -0.0479 m under the whole-body CoM; IK residual 1.6e-16.
 -->
 <mujoco model="digit">
   <compiler angle="degree" eulerseq="xyz" inertiafromgeom="false"/>
@@ -247,13 +247,13 @@
   <equality>
     <joint name="left-shin-fixed" joint1="left-shin" polycoef="0 0 0 0 0"/>
     <!-- tarsus = a0 + a1 knee + ... + a4 knee^4 (rad); derive_coupling.py, residual 3.17e-05 rad -->
-    <joint name="left-achilles-coupling" joint1="left-tarsus" joint2="left-knee" polycoef="0 -1.00001708462 -0.000225588656879 -9.50400458998e-05 -0.000240424211785"/>
+    <joint name="left-achilles-coupling" joint1="left-tarsus" joint2="left-knee" polycoef="0 -1.00001708462 -0.000225588656844 -9.50400458949e-05 -0.000240424211831"/>
     <joint name="right-shin-fixed" joint1="right-shin" polycoef="0 0 0 0 0"/>
     <!-- tarsus = a0 + a1 knee + ... + a4 knee^4 (rad); derive_coupling.py, residual 3.17e-05 rad -->
-    <joint name="right-achilles-coupling" joint1="right-tarsus" joint2="right-knee" polycoef="0 -1.00001708462 0.000225588656878 -9.50400458999e-05 0.000240424211785"/>
+    <joint name="right-achilles-coupling" joint1="right-tarsus" joint2="right-knee" polycoef="0 -1.00001708462 0.000225588656845 -9.50400458946e-05 0.000240424211831"/>
   </equality>
 
   <keyframe>
-    <key name="stand" qpos="0 0 1 1 0 0 0 0.32775644021090744 -0.027400824269214447 0.26159571529820769 0.23851700434455303 0 -0.23853598090196448 0.14751750382422057 -0.054822248294430075 -0.14999999999999999 1.1000000000000001 0 -0.14499999999999999 -0.32775644021090744 0.027400824269214443 -0.26159571529820774 -0.23851700434455303 0 0.23853598090196429 -0.14751750382422049 0.054822248294430068 0.14999999999999999 -1.1000000000000001 -0 0.14499999999999999"/>
+    <key name="stand" qpos="0 0 1 1 0 0 0 0.32775644021090744 -0.027400824269214457 0.26159571529820846 0.23851700434455395 0 -0.23853598090196429 0.14751750382422041 -0.054822248294430095 -0.14999999999999999 1.1000000000000001 0 -0.14499999999999999 -0.32775644021090744 0.027400824269214443 -0.26159571529820858 -0.23851700434455428 0 0.23853598090196457 -0.14751750382422046 0.054822248294430068 0.14999999999999999 -1.1000000000000001 -0 0.14499999999999999"/>
   </keyframe>
 </mujoco>
