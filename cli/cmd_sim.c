@@ -497,7 +497,7 @@ int cmd_sim(int argc, char **argv) {
   gait_plant_state(plant, &s);
   double dx = s.qpos[0] - p_start[0], dy = s.qpos[1] - p_start[1];
   long fallbacks = out.fallbacks > fallback_ticks ? out.fallbacks : fallback_ticks;
-  printf("sim: %s, %.2f s simulated in %.2f s wall (%.2fx real time)\n",
+  printf("sim: %s, %.3f s simulated in %.2f s wall (%.2fx real time)\n",
          stand ? "standing" : (kind == GAIT_PLANNER_ALIP ? "ALIP planner" : "latent planner"), tsim, wall,
          wall > 0 ? tsim / wall : 0.0);
   printf("distance: %.3f m (x %.3f, y %.3f), %ld steps\n", hypot(dx, dy), dx, dy, steps);

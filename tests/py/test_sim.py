@@ -1,5 +1,6 @@
 """gaitctl sim: profiles, pushes, the CSV log, the fall path, seeds. Short runs only (< 2 s simulated)."""
 import csv
+import math
 import os
 import re
 import subprocess
@@ -25,6 +26,11 @@ def read_log(path):
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     return rows[0], [[float(x) for x in r] for r in rows[1:]]
+
+
+def planner_steps(tsim):
+    """Planner instants 0, 0.02, ... before the end of the simulated time."""
+    return math.ceil(tsim / PLAN_DT - 1e-6)
 
 
 def simulated_seconds(stdout):
@@ -109,7 +115,7 @@ def test_log_columns_and_one_row_per_planner_step(tmp_path):
     assert all(len(row) == len(head) for row in rows)
     # one row per 50 Hz planner period of the time actually simulated
     tsim = simulated_seconds(r.stdout)
-    assert len(rows) == round(tsim / PLAN_DT + 0.4999), (len(rows), tsim)
+    assert len(rows) == planner_steps(tsim), (len(rows), tsim)
     if r.returncode == 0:
         assert len(rows) == 15
     ts = [row[0] for row in rows]
@@ -176,7 +182,7 @@ def test_fall_ends_the_run_with_status_1(tmp_path):
     tsim = simulated_seconds(r.stdout)
     assert tsim < 3.0
     head, rows = read_log(log)
-    assert len(rows) == round(tsim / PLAN_DT + 0.4999)
+    assert len(rows) == planner_steps(tsim)
 
 
 def test_seed_is_deterministic(tmp_path):
