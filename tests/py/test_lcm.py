@@ -1,0 +1,104 @@
+"""gaitctl lcm against a simulated robot on a real LCM bus (UDP multicast), each test in its own
+private network namespace (lo up, multicast routed on lo, ttl=0): no packet leaves the machine."""
+import json
+import os
+
+import pytest
+
+import lcm_netns as ns
+
+# The closed loop of test_controller_and_robot_over_multicast. One-line switch for the lead:
+# None = stand 5 s; 0.5 = "walk 5 s at 0.5 m/s" once walking lands.
+WALK_SPEED = None
+DURATION = 5.0
+
+_why = ns.netns_problem() or ns.bindings_problem()
+pytestmark = pytest.mark.skipif(_why is not None, reason=f"LCM tests need a private network namespace: {_why}")
+
+FAULTS = ["decode", "nonfinite", "quaternion", "joint_range", "utime", "reject_storm", "state_timeout",
+          "command", "tick", "signal"]
+DAMP, STAND, WALK = 2, 0, 1
+
+
+def driver(tmp_path, scenario, *args, timeout=180):
+    out = str(tmp_path / f"{scenario}.json")
+    r = ns.run_driver(scenario, out, *map(str, args), timeout=timeout)
+    assert r.returncode == 0 and os.path.exists(out), f"driver {scenario} failed:\n{r.stdout}\n{r.stderr}"
+    return json.load(open(out))
+
+
+def test_controller_and_robot_over_multicast(tmp_path):
+    res = driver(tmp_path, "loop", DURATION, *([WALK_SPEED] if WALK_SPEED is not None else []))
+    sim = res["sim"]
+    assert res["controller_up"], res["controller_stderr"]
+    assert sim is not None and sim["started"], res["sim_stdout"] + res["sim_stderr"]
+    assert res["controller_alive_at_end"], res["controller_stderr"]
+    # every state the robot published once the controller was up got its own answer
+    answered = sim["motor_answers"] / max(1, sim["states_published"] - round(1000 * sim["first_command_wall_s"]))
+    assert answered > 0.98, sim
+    assert sim["motor_bad"] == 0 and sim["motor_damping"] == 0 and sim["hold_timeouts"] == 0, sim
+    assert res["status_damping_during_run"] == 0, res["status_last"]
+    assert res["status_during_last"] and res["status_during_last"]["fault_names"] == "", res["status_during_last"]
+    assert "signal" in res["status_last"]["fault_names"].split(","), res["status_last"]
+    # SIGINT: a damping command goes out before the controller exits, and it exits cleanly
+    assert res["controller_rc"] == 0, res["controller_stderr"]
+    assert any(m["mode"] == DAMP and m["state_utime"] == -1 and sum(m["kd"]) > 0 and not any(m["tau"])
+               for m in res["after_signal"]), res["after_signal"]
+    # the bus changes nothing: the robot does over LCM what it does in-process with `gaitctl sim`
+    ref_t, ref_fell = ns.sim_reference(DURATION, WALK_SPEED)
+    assert sim["fell"] == ref_fell, (sim, ref_t, ref_fell)
+    if ref_fell:  # the controller cannot hold it yet: the same fall, within a few ticks
+        assert abs(sim["fall_time"] - ref_t) < 0.03, (sim["fall_time"], ref_t)
+    else:
+        assert sim["sim_time"] >= DURATION - 1e-3 and sim["z_min"] > 0.8, sim
+        if WALK_SPEED is not None:
+            assert sim["dx"] > 0.7 * WALK_SPEED * DURATION, sim
+
+
+def test_fault_injection(tmp_path):
+    res = driver(tmp_path, "inject")
+    assert res["controller_up"]
+    assert res["answered_first"] > 20
+    seen = []
+    for st in res["steps"]:
+        name = FAULTS[st["kind"]]
+        seen.append(name)
+        assert st["alive"], st
+        assert st["counted"], f"{st['name']} not counted as {name}"
+        assert st["answers_to_bad"] == 0, f"{st['name']} was answered"
+        assert not st["damping"], f"one {st['name']} latched damping"
+        assert st["status"]["last_fault"].startswith(name + ":"), st["status"]["last_fault"]
+        for n in seen:
+            assert n in st["status"]["fault_names"].split(","), (n, st["status"]["fault_names"])
+    assert [s["name"] for s in res["steps"]] == ["malformed", "truncated", "nan", "inf", "stale", "out_of_order",
+                                                 "quaternion", "joint_range"]
+    assert res["after_isolated"]["damping"] is False and res["answer_after_isolated"]["mode"] == STAND
+    # a run of rejects: damping latched, named, and valid states are answered with damping
+    storm = res["storm"]
+    assert storm["status"] and storm["status"]["damping"] and storm["status"]["damping_reason"] == "reject_storm"
+    a = storm["answer"]
+    assert a["mode"] == DAMP and sum(a["kd"]) > 0 and not any(a["tau"]) and not any(a["kp"]), a
+    assert res["after_stand"]["mode"] == STAND, "a STAND command ends damping"
+    # silence: damping after the timeout, repeated while silent; states alone do not end it
+    sil = res["silence"]
+    assert sil["status"] and sil["status"]["damping_reason"] == "state_timeout", sil
+    assert "state_timeout" in sil["status"]["fault_names"].split(",")
+    assert sil["damping_cmds"] >= 2, sil
+    assert res["after_silence"]["mode"] == DAMP, res["after_silence"]
+    assert res["after_walk"]["mode"] == WALK, "a WALK command ends damping"
+    assert res["alive_before_signal"]
+    # SIGTERM: damping first, a last status naming the signal, a clean exit
+    ex = res["exit"]
+    assert ex["rc"] == 0, ex["stderr"]
+    assert any(m["mode"] == DAMP and m["state_utime"] == -1 for m in ex["motor_after"]), ex["motor_after"]
+    assert ex["status_after"] and "signal" in ex["status_after"][-1]["fault_names"].split(","), ex["status_after"]
+
+
+def test_logger_replay_answers_the_same(tmp_path):
+    res = driver(tmp_path, "replay", 2.0, tmp_path)
+    assert res["up"] and res["rc_a"] == 0 and res["rc_b"] == 0 and res["play_rc"] == 0, res
+    assert res["log_states"] > 300, res
+    assert res["answers_a"] > 0.95 * res["log_states"], res
+    assert res["common"] > 0.95 * res["answers_a"], res
+    assert res["nonzero_tau"] > 0.5 * res["common"], "the compared commands carry torque"
+    assert res["mode_diff"] == 0 and res["max_abs_diff"] <= 1e-9, res
