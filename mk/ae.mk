@@ -25,3 +25,11 @@ ae-report: $(AE_MODELS)
 
 ae-all: ae-report
 	@$(MAKE) --no-print-directory weights
+
+# stance_fk: forward kinematics of logged states (the stance sole's pose), for the dataset's
+# stance-foot-frame features; built with everything else so `train collect` and its test find it.
+AE_FK := $(BUILD)/stance_fk
+all: $(AE_FK)
+$(AE_FK): train/csrc/stance_fk.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -o $@ $< -lmujoco -lm

@@ -21,6 +21,8 @@ TRAIN_DIR = os.path.dirname(os.path.abspath(__file__))
 RUNS_DIR = os.path.join(TRAIN_DIR, "runs")
 DEFAULT_PATH = os.path.join(RUNS_DIR, "dataset.npz")
 NX = 61
+NQ = 31
+NV = 30
 FIELDS = {"x": (NX,), "qpos": (31,), "qvel": (30,), "cmd": (2,), "vbar": (2,), "action": (4,),
           "stance": (), "phase": (), "t": (), "gait": ()}
 
