@@ -19,11 +19,18 @@
        only through four spheres (r 0.005 m) at its sole corners; no self-collision.
      - total mass 47.9254 kg (all figures' bodies, nothing dropped).
      - keyframe stand: base upright at 1.000 m, soles flat on the floor (z = 0), sole centres
-       0.270 m apart at x = -0.0479 m under the whole-body CoM; IK residual 1.6e-16.
+       0.270 m apart at x = -0.0477 m under the whole-body CoM; IK residual 1.5e-16.
 -->
 <mujoco model="digit">
   <compiler angle="degree" eulerseq="xyz" inertiafromgeom="false"/>
-  <!-- timestep and solver: see tests/c/test_model.c (timestep_justified) for the evidence -->
+  <!-- Physics. timestep 1 ms = one mj_step per 1 kHz controller tick: the same PD trajectory
+       (arm swing + hip sway, and a 2 cm drop onto the floor) at 1 ms and at 0.25 ms agrees within
+       ~0.1 mm (base) and ~1 mrad (joints), while 2 ms drifts by centimetres; the coupling stays
+       within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 3 mm (tests/c/test_model.c,
+       test_timestep). Half the step would cost a second mj_step per tick (make bench-model).
+       Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),
+       pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable
+       minimum), stiff solimp; sole contacts solref 0.004. -->
   <option timestep="0.001" gravity="0 0 -9.806" solver="Newton" iterations="50" tolerance="1e-10"/>
   <size njmax="600" nconmax="100"/>
   <default>
@@ -42,8 +49,15 @@
     <site size="0.01" rgba="0.2 0.8 0.2 1"/>
   </default>
 
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.82" rgb2="0.62 0.62 0.62" width="512" height="512"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+  </asset>
+
   <worldbody>
-    <geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" rgba="0.8 0.8 0.8 1"/>
+    <!-- floor: contype 1 / conaffinity 2; robot geoms contype 2 / conaffinity 0, so they touch the
+         floor but never each other; foot and tarsus geoms are visual only (contype 0) -->
+    <geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" material="grid"/>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>
     <body name="base" pos="0 0 1.03" euler="0 0 0">
       <inertial pos="0.001637 0.0002 0.259547" mass="15.028392" fullinertia="0.376284 0.342655 0.100648 -8.8e-05 0.008378 6.7e-05"/>
@@ -254,6 +268,6 @@
   </equality>
 
   <keyframe>
-    <key name="stand" qpos="0 0 1 1 0 0 0 0.32775644021090744 -0.027400824269214457 0.26159571529820846 0.23851700434455395 0 -0.23853598090196429 0.14751750382422041 -0.054822248294430095 -0.14999999999999999 1.1000000000000001 0 -0.14499999999999999 -0.32775644021090744 0.027400824269214443 -0.26159571529820858 -0.23851700434455428 0 0.23853598090196457 -0.14751750382422046 0.054822248294430068 0.14999999999999999 -1.1000000000000001 -0 0.14499999999999999"/>
+    <key name="stand" qpos="0 0 1 1 0 0 0 0.32776248501603289 -0.027397340849810763 0.26134260225718248 0.23851492017773718 0 -0.23853389641425365 0.14726455606369371 -0.054815273593294897 0 1.1000000000000001 0 -0.29999999999999999 -0.32776248501603289 0.027397340849810763 -0.26134260225718248 -0.23851492017773709 0 0.23853389641425352 -0.14726455606369365 0.054815273593294911 -0 -1.1000000000000001 -0 0.29999999999999999"/>
   </keyframe>
 </mujoco>

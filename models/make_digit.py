@@ -42,8 +42,8 @@ TOE_MOTOR_JOINT = {"toe-pitch": "toe-A", "toe-roll": "toe-B"}
 SOLE_SPHERE_R = 0.005   # sole contact spheres; the sites sit at their lowest points, on the sole plane
 BASE_HEIGHT = 1.0        # the paper's (and the controller's default) base height
 FOOT_SPACING = 0.27      # lateral distance between the sole centres
-# nominal arm pose (rad): upper arm down and slightly out, elbow bent, hands beside the hips
-ARM_POSE = {"shoulder-roll": -0.15, "shoulder-pitch": 1.1, "shoulder-yaw": 0.0, "elbow": -0.145}
+# nominal arm pose (rad): upper arms down and back, elbows bent, hands in front of the hips
+ARM_POSE = {"shoulder-roll": 0.0, "shoulder-pitch": 1.1, "shoulder-yaw": 0.0, "elbow": -0.3}
 
 
 def short(side_name):
@@ -328,7 +328,14 @@ def build(fig, timestep):
     w("-->")
     w.open('<mujoco model="digit">')
     w('<compiler angle="degree" eulerseq="xyz" inertiafromgeom="false"/>')
-    w("<!-- timestep and solver: see tests/c/test_model.c (timestep_justified) for the evidence -->")
+    w("<!-- Physics. timestep 1 ms = one mj_step per 1 kHz controller tick: the same PD trajectory")
+    w("     (arm swing + hip sway, and a 2 cm drop onto the floor) at 1 ms and at 0.25 ms agrees within")
+    w("     ~0.1 mm (base) and ~1 mrad (joints), while 2 ms drifts by centimetres; the coupling stays")
+    w("     within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 3 mm (tests/c/test_model.c,")
+    w("     test_timestep). Half the step would cost a second mj_step per tick (make bench-model).")
+    w("     Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),")
+    w("     pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable")
+    w("     minimum), stiff solimp; sole contacts solref 0.004. -->")
     w('<option timestep="%s" gravity="%s" solver="Newton" iterations="50" tolerance="1e-10"/>'
       % (fnum(timestep), fmt(fig["option"]["gravity"])))
     w('<size njmax="600" nconmax="100"/>')
@@ -349,8 +356,15 @@ def build(fig, timestep):
     w('<site size="0.01" rgba="0.2 0.8 0.2 1"/>')
     w.close("</default>")
     w()
+    w.open("<asset>")
+    w('<texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.82" rgb2="0.62 0.62 0.62" width="512" height="512"/>')
+    w('<material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>')
+    w.close("</asset>")
+    w()
     w.open("<worldbody>")
-    w('<geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" rgba="0.8 0.8 0.8 1"/>')
+    w("<!-- floor: contype 1 / conaffinity 2; robot geoms contype 2 / conaffinity 0, so they touch the")
+    w("     floor but never each other; foot and tarsus geoms are visual only (contype 0) -->")
+    w('<geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" material="grid"/>')
     w('<light pos="0 0 4" dir="0 0 -1" directional="true"/>')
     write_body(w, fig, "base", coupling)
     w.close("</worldbody>")

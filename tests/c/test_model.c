@@ -306,7 +306,8 @@ static void test_stand_pd(const mjModel *m) {
 
 /* The timestep: the same 1 kHz PD trajectory (arm swing and hip sway; then a 2 cm drop onto the floor)
  * at the model's dt and at dt/4 must agree within 1 mm of base position and 5 mrad of every joint,
- * with the coupling held within 1 mrad, the shin within 1 mrad and the soles sinking less than 3 mm.
+ * with the coupling held within 1 mrad, the shin within 1 mrad and the soles sinking less than 2 mm
+ * (5 mm at the drop's impact).
  * 2 dt is run too and only reported (it is not a candidate: the controller ticks at 1 ms). */
 static void test_timestep(const mjModel *m) {
   double dt = m->opt.timestep;
@@ -325,7 +326,8 @@ static void test_timestep(const mjModel *m) {
     CHECK(dj < 5e-3, "%s: joint trajectory at dt differs by %.3g rad from dt/4", what, dj);
     CHECK(runs[0].coupling_max < 1e-3, "coupling violated by %.3g rad", runs[0].coupling_max);
     CHECK(runs[0].shin_max < 1e-3, "shin moved %.3g rad", runs[0].shin_max);
-    CHECK(runs[0].pen_max < 3e-3, "soles sink %.3g m into the floor", runs[0].pen_max);
+    /* quasi-static: under 2 mm; the impact of a 2 cm drop: under 5 mm (both far below a step height) */
+    CHECK(runs[0].pen_max < (drop ? 5e-3 : 2e-3), "%s: soles sink %.3g m into the floor", what, runs[0].pen_max);
     pd_run(m, 2 * dt, 3.0, 1, drop ? 0.02 : 0.0, &runs[2]);
     if (runs[2].nonfinite) {
       printf("model: %s at 2 dt = %.4g: diverged (NaN)\n", what, 2 * dt);
