@@ -20,7 +20,8 @@ static const char *USAGE =
   "controller tick and is answered by a libgait.motor_command_t on the motor channel. No valid state\n"
   "for --timeout-ms, or --max-rejects rejected states in a row, latch damping, which only a STAND or\n"
   "WALK command_t ends. SIGINT/SIGTERM publish a damping command, then exit. A status_t goes out\n"
-  "at --status-hz.";
+  "at --status-hz. Every state is checked; when several wait, only the newest is ticked and answered\n"
+  "(the others count as skipped) unless --no-skip.";
 
 static int on_pub(void *user, const char *ch, const void *buf, int len) {
   return lcm_publish((lcm_t *)user, ch, buf, (unsigned)len);
@@ -37,7 +38,7 @@ static void on_command(const lcm_recv_buf_t *rb, const char *ch, void *user) {
 int cmd_lcm(int argc, char **argv) {
   const char *url = LCM_LOOP_DEFAULT_URL, *planner = "latent", *model = NULL, *start = "stand";
   const char *state_ch = "GAIT_STATE", *command_ch = "GAIT_COMMAND";
-  int latent = 2, allow_untrained = 0, max_rejects = 10, quiet = 0;
+  int latent = 2, allow_untrained = 0, max_rejects = 10, quiet = 0, no_skip = 0;
   double timeout_ms = 5, status_hz = 20, duration = 0, quat_tol = 0.01, margin = 0.1, vx = 0, vy = 0, height = 0;
   lcm_loop_opts lo;
   lcm_loop_opts_default(&lo);
@@ -61,6 +62,7 @@ int cmd_lcm(int argc, char **argv) {
     {"--vy", OPT_DOUBLE, &vy, "VY", "with --start walk: lateral speed, m/s", NULL},
     {"--height", OPT_DOUBLE, &height, "H", "base height target, m (default: the controller's)", NULL},
     {"--duration", OPT_DOUBLE, &duration, "S", "exit after S wall seconds (default: until a signal)", NULL},
+    {"--no-skip", OPT_FLAG, &no_skip, "", "tick every state in order even when behind (log replays)", NULL},
     {"--quiet", OPT_FLAG, &quiet, "", "no summary on exit", NULL},
   };
   int rc = cli_parse("lcm", USAGE, opts, sizeof opts / sizeof opts[0], argc, argv);
@@ -111,6 +113,7 @@ int cmd_lcm(int argc, char **argv) {
     return CLI_FAIL;
   }
   lcm_loop_init(&loop, gm, gd, &lim, &lo, on_pub, lc);
+  loop.defer = !no_skip;  /* behind: answer the newest state, skip the backlog */
   lcm_subscription_t *s1 = lcm_subscribe(lc, state_ch, on_state, &loop);
   lcm_subscription_t *s2 = lcm_subscribe(lc, command_ch, on_command, &loop);
   if (!s1 || !s2) { fprintf(stderr, "gaitctl lcm: cannot subscribe\n"); lcm_destroy(lc); return CLI_FAIL; }
@@ -138,13 +141,26 @@ int cmd_lcm(int argc, char **argv) {
     FD_SET(fd, &fds);
     int n = select(fd + 1, &fds, NULL, NULL, &tv);
     if (n < 0 && errno != EINTR) { perror("gaitctl lcm: select"); break; }
-    if (n > 0 && lcm_handle(lc) != 0) { fprintf(stderr, "gaitctl lcm: lcm_handle failed\n"); break; }
+    if (n > 0) {
+      /* drain what is waiting, then tick only the newest state */
+      int failed = 0;
+      for (int k = 0; k < 10000; k++) {
+        if (lcm_handle(lc) != 0) { failed = 1; break; }
+        struct timeval zero = {0, 0};
+        FD_ZERO(&fds);
+        FD_SET(fd, &fds);
+        if (select(fd + 1, &fds, NULL, NULL, &zero) <= 0) break;
+      }
+      if (failed) { fprintf(stderr, "gaitctl lcm: lcm_handle failed\n"); break; }
+      lcm_loop_flush(&loop, cli_now());
+    }
     lcm_loop_poll(&loop, cli_now());
   }
   lcm_loop_shutdown(&loop, cli_now(), got_signal ? LIBGAIT_STATUS_T_FAULT_SIGNAL : -1);
   if (!quiet) {
-    printf("lcm: %lld states (%lld accepted), %lld commands, %lld motor commands sent, faults: %s%s%s\n",
-           (long long)loop.states_received, (long long)loop.states_accepted, (long long)loop.commands_received,
+    printf("lcm: %lld states (%lld accepted, %lld skipped as superseded), %lld commands, %lld motor commands sent, faults: %s%s%s\n",
+           (long long)loop.states_received, (long long)loop.states_accepted, (long long)loop.states_skipped,
+           (long long)loop.commands_received,
            (long long)loop.motor_sent, loop.fault_names[0] ? loop.fault_names : "none",
            loop.last_fault[0] ? "; last: " : "", loop.last_fault);
     fflush(stdout);

@@ -178,8 +178,18 @@ void lcm_loop_on_state(lcm_loop *L, const void *buf, int len, double now) {
   L->last_utime = L->in.utime;
   L->last_state_time = now;
   L->silent_damp_sent = 0;
+  if (L->pending) L->states_skipped++;
   lcm_state_to_gait(&L->in, &L->st);
-  if (L->damping) { publish_damping(L, L->in.utime, now); return; }
+  L->pending = 1;
+  L->t_in = t_in;
+  if (!L->defer) lcm_loop_flush(L, now);
+}
+
+void lcm_loop_flush(lcm_loop *L, double now) {
+  if (!L->pending) return;
+  L->pending = 0;
+  double t_in = L->t_in;
+  if (L->damping) { publish_damping(L, L->st.utime, now); return; }
   int rc = GAIT_OK;
   if (L->need_reset) {
     rc = gait_reset(L->gm, L->gd, &L->st);
@@ -193,7 +203,7 @@ void lcm_loop_on_state(lcm_loop *L, const void *buf, int len, double now) {
     L->need_reset = 1;
     L->damping = 1;
     L->damping_reason = F_TICK;
-    publish_damping(L, L->in.utime, now);
+    publish_damping(L, L->st.utime, now);
     return;
   }
   L->tick_us_last = tick_us;
@@ -204,7 +214,7 @@ void lcm_loop_on_state(lcm_loop *L, const void *buf, int len, double now) {
 
   libgait_motor_command_t *mc = &L->mc;
   mc->utime = (int64_t)(now * 1e6);
-  mc->state_utime = L->in.utime;
+  mc->state_utime = L->st.utime;
   mc->mode = (int8_t)L->cmd.mode;
   memcpy(mc->tau, L->out.tau, sizeof mc->tau);
   memcpy(mc->q_target, L->out.q_target, sizeof mc->q_target);
@@ -267,6 +277,7 @@ static void publish_status(lcm_loop *L, double now) {
   s->commands_received = L->commands_received;
   s->motor_commands_sent = L->motor_sent;
   s->consecutive_rejects = L->consecutive_rejects;
+  s->states_skipped = L->states_skipped;
   s->last_state_utime = L->have_state ? L->last_utime : -1;
   s->tick_us_last = L->tick_us_last;
   s->tick_us_mean = L->tick_n ? L->tick_sum_us / (double)L->tick_n : 0;

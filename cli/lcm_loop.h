@@ -63,7 +63,10 @@ typedef struct {
   /* counters (status_t) */
   int64_t fault_count[LCM_LOOP_NFAULT];
   int32_t faults_seen, faults_now;
-  int64_t states_received, states_accepted, commands_received, motor_sent;
+  int64_t states_received, states_accepted, states_skipped, commands_received, motor_sent;
+  int defer;               /* on_state only checks and keeps the newest; lcm_loop_flush ticks it */
+  int pending;             /* an accepted state waits for its tick */
+  double t_in;             /* when it came in (handler time) */
   int32_t consecutive_rejects;
   char last_fault[160];
   double tick_us_last, tick_sum_us, tick_max_us, handle_max_us;
@@ -88,6 +91,10 @@ int lcm_loop_init(lcm_loop *L, const gait_model *gm, gait_data *gd, const lcm_li
                   const lcm_loop_opts *o, lcm_loop_publish_fn publish, void *user);
 /* A state_t arrived: checked, ticked, answered on the motor channel (or rejected and counted). */
 void lcm_loop_on_state(lcm_loop *L, const void *buf, int len, double now);
+/* With defer set: tick the newest accepted state, if any, and answer it. Call it once the
+ * messages waiting have been drained, so a controller that fell behind answers the freshest
+ * state instead of working through a backlog (the older ones count as skipped). */
+void lcm_loop_flush(lcm_loop *L, double now);
 /* A command_t arrived. */
 void lcm_loop_on_command(lcm_loop *L, const void *buf, int len, double now);
 /* Timeouts and the steady status; call after each wake-up. */

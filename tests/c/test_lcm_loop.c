@@ -232,6 +232,28 @@ int main(void) {
   CHECK(nalloc == 0, "%ld allocations in 2000 handled states", nalloc);
   CHECK(ok, "no damping in the allocation run (reason %d)", L.damping_reason);
 
+  /* deferred: a backlog of states is checked whole, only the newest is ticked and answered */
+  L.defer = 1;
+  int nm0 = rec.n_motor;
+  int64_t sk = L.states_skipped;
+  for (int k = 0; k < 3; k++) {
+    st.utime = ut += 1000;
+    lcm_loop_on_state(&L, buf, enc_state(), now);
+  }
+  st.utime = ut + 1000;
+  st.qpos[3] = 3;  /* a bad one in the backlog is still counted */
+  int64_t nq = L.fault_count[LIBGAIT_STATUS_T_FAULT_QUATERNION];
+  lcm_loop_on_state(&L, buf, enc_state(), now);
+  st.qpos[3] = gs.qpos[3];
+  CHECK(rec.n_motor == nm0, "nothing answered before the flush");
+  lcm_loop_flush(&L, now);
+  CHECK(rec.n_motor == nm0 + 1 && last_motor(&rec).state_utime == ut, "the newest state answered");
+  CHECK(L.states_skipped == sk + 2, "two superseded states skipped (%lld)", (long long)(L.states_skipped - sk));
+  CHECK(L.fault_count[LIBGAIT_STATUS_T_FAULT_QUATERNION] == nq + 1, "reject in the backlog counted");
+  lcm_loop_flush(&L, now);
+  CHECK(rec.n_motor == nm0 + 1, "a second flush answers nothing");
+  L.defer = 0;
+
   /* shutdown: damping, then a status naming the signal */
   nm = rec.n_motor;
   lcm_loop_shutdown(&L, now, LIBGAIT_STATUS_T_FAULT_SIGNAL);

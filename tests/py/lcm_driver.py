@@ -36,7 +36,7 @@ def stop(p, sig=signal.SIGINT, timeout=10):
 
 def status_dict(s):
     return {k: getattr(s, k) for k in ("mode", "damping", "damping_reason", "fault_names", "last_fault",
-                                        "states_received", "states_accepted", "motor_commands_sent",
+                                        "states_received", "states_accepted", "states_skipped", "motor_commands_sent",
                                         "faults_seen", "planner", "latent_n", "tick_us_mean")} | {
         "fault_count": list(s.fault_count)}
 
@@ -48,10 +48,12 @@ def motor_dict(m):
 
 def scenario_loop(out, duration, speed=None):
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
-    ctl = start_controller("--timeout-ms", "50")
+    # timeouts sized for this shared 2-core machine; the defaults (5 ms, 20 ms) are for a robot
+    ctl = start_controller("--timeout-ms", "100")
     up = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)
     sim_json = out + ".sim.json"
-    args = [GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet", "--json", sim_json]
+    args = [GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet", "--json", sim_json,
+            "--hold-ms", "100"]
     args += ["--speed", str(speed)] if speed is not None else ["--stand"]
     sim = subprocess.run(args, capture_output=True, text=True, timeout=duration * 10 + 60)
     t_sim_end = time.monotonic() - 0.01  # the controller times out once the robot is gone
@@ -240,6 +242,8 @@ def read_log(path):
 
 
 def scenario_replay(out, duration, logdir):
+    """Records a closed-loop run with lcm-logger, then replays the states that controller A ticked
+    into a fresh controller B with lcm-logplayer; B must answer each of them as A did."""
     log = os.path.join(logdir, "run.lcmlog")
     logger = subprocess.Popen(["lcm-logger", "-f", "-q", "--lcm-url", URL, log], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
@@ -247,35 +251,60 @@ def scenario_replay(out, duration, logdir):
     time.sleep(0.3)
     ctl = start_controller("--timeout-ms", "100")
     up = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)  # every logged state reaches it
-    sim = subprocess.run([GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet"],
-                         capture_output=True, text=True, timeout=duration * 10 + 60)
-    rc_a = stop(ctl)[0]
+    sim = subprocess.run([GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet",
+                          "--hold-ms", "100"], capture_output=True, text=True, timeout=duration * 10 + 60)
+    rc_a, out_a, _ = stop(ctl)
     time.sleep(0.3)
     stop(logger)
     lis.close()
+    # A answered the newest state whenever it fell behind: B gets exactly the states A ticked
+    answered = {motor_command_t.decode(e.data).state_utime for e in lcm.EventLog(log, "r")
+                if e.channel == "GAIT_MOTOR"}
+    replay = os.path.join(logdir, "ticked.lcmlog")
+    w = lcm.EventLog(replay, "w", overwrite=True)
+    n_states = 0
+    logged = set()
+    for e in lcm.EventLog(log, "r"):
+        if e.channel == "GAIT_STATE":
+            n_states += 1
+            u = state_t.decode(e.data).utime
+            logged.add(u)
+            if u in answered:
+                w.write_event(e.timestamp, e.channel, e.data)
+        elif e.channel == "GAIT_COMMAND":
+            w.write_event(e.timestamp, e.channel, e.data)
+    w.close()
     rec = read_log(log)
-    # replay only what the robot said into a fresh controller; record its answers
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
-    ctl = start_controller("--timeout-ms", "100")
+    ctl = start_controller("--timeout-ms", "1000", "--no-skip")
     up_b = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)
-    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-e", "^GAIT_(STATE|COMMAND)$", log],
-                          capture_output=True, text=True, timeout=duration * 10 + 60)
-    time.sleep(0.3)
-    rc_b = stop(ctl)[0]
+    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-s", "0.5", replay],
+                          capture_output=True, text=True, timeout=duration * 20 + 60)
+    time.sleep(0.5)
+    rc_b, out_b, _ = stop(ctl)
     lis.close()
     a = {m.state_utime: m for m in rec["GAIT_MOTOR"] if m.state_utime > 0}
     b = {m.state_utime: m for m in lis.get("GAIT_MOTOR") if m.state_utime > 0}
     common = sorted(set(a) & set(b))
-    maxdiff = 0.0
+    # a state A ticked that the logger missed (a loaded machine) changes B's history from there on
+    # (warm starts, filters): answers before it must be identical, after it only close
+    missing = sorted(u for u in a if u not in logged)
+    cut = missing[0] if missing else float("inf")
+    diff = {"exact": 0.0, "after": 0.0}
     mode_diff = 0
     for u in common:
-        for f in ("tau", "kp", "kd", "q_target", "qd_target"):
-            maxdiff = max(maxdiff, max(abs(x - y) for x, y in zip(getattr(a[u], f), getattr(b[u], f))))
+        d = max(max(abs(x - y) for x, y in zip(getattr(a[u], f), getattr(b[u], f)))
+                for f in ("tau", "kp", "kd", "q_target", "qd_target"))
+        k = "exact" if u < cut else "after"
+        diff[k] = max(diff[k], d)
         mode_diff += a[u].mode != b[u].mode
     res = {"up": up is not None and up_b is not None, "sim_rc": sim.returncode, "sim_stdout": sim.stdout,
-           "rc_a": rc_a, "rc_b": rc_b, "play_rc": play.returncode, "play_stderr": play.stderr[-1000:],
-           "log_states": len(rec["GAIT_STATE"]), "answers_a": len(a), "answers_b": len(b),
-           "common": len(common), "max_abs_diff": maxdiff if common else None, "mode_diff": mode_diff,
+           "rc_a": rc_a, "rc_b": rc_b, "out_a": out_a, "out_b": out_b, "play_rc": play.returncode,
+           "play_stderr": play.stderr[-1000:], "log_states": n_states, "answers_a": len(a), "answers_b": len(b),
+           "common": len(common), "missing_in_log": len(missing),
+           "common_before_gap": sum(1 for u in common if u < cut),
+           "max_abs_diff": diff["exact"], "max_abs_diff_after_gap": diff["after"], "mode_diff": mode_diff,
+           "a_damping": sum(1 for m in rec["GAIT_MOTOR"] if m.mode == command_t.MODE_DAMP and m.state_utime > 0),
            "nonzero_tau": sum(1 for u in common if any(abs(x) > 1e-6 for x in a[u].tau))}
     json.dump(res, open(out, "w"))
 

@@ -33,9 +33,13 @@ def test_controller_and_robot_over_multicast(tmp_path):
     assert res["controller_up"], res["controller_stderr"]
     assert sim is not None and sim["started"], res["sim_stdout"] + res["sim_stderr"]
     assert res["controller_alive_at_end"], res["controller_stderr"]
-    # every state the robot published once the controller was up got its own answer
-    answered = sim["motor_answers"] / max(1, sim["states_published"] - round(1000 * sim["first_command_wall_s"]))
-    assert answered > 0.98, sim
+    # the controller checked every state; it answered each one or, when it had fallen behind, skipped
+    # it for a newer one (how many it skips depends on the machine's load, so only a floor here)
+    st = res["status_last"]
+    assert st["states_received"] >= 0.98 * sim["states_published"] - 100, (st, sim)
+    assert st["states_accepted"] == st["states_received"], st
+    assert sim["motor_answers"] + st["states_skipped"] >= st["states_accepted"] - 5, (st, sim)
+    assert sim["motor_answers"] > 0.1 * sim["states_published"], sim
     assert sim["motor_bad"] == 0 and sim["motor_damping"] == 0 and sim["hold_timeouts"] == 0, sim
     assert res["status_damping_during_run"] == 0, res["status_last"]
     assert res["status_during_last"] and res["status_during_last"]["fault_names"] == "", res["status_during_last"]
@@ -97,8 +101,15 @@ def test_fault_injection(tmp_path):
 def test_logger_replay_answers_the_same(tmp_path):
     res = driver(tmp_path, "replay", 2.0, tmp_path)
     assert res["up"] and res["rc_a"] == 0 and res["rc_b"] == 0 and res["play_rc"] == 0, res
-    assert res["log_states"] > 300, res
-    assert res["answers_a"] > 0.95 * res["log_states"], res
-    assert res["common"] > 0.95 * res["answers_a"], res
+    assert res["log_states"] > 1500, res
+    assert res["answers_a"] > 0.1 * res["log_states"], res
+    # B answers every state A ticked that the log holds
+    assert res["answers_b"] >= res["answers_a"] - res["missing_in_log"] - 1, res
+    assert res["common"] >= 0.99 * (res["answers_a"] - res["missing_in_log"]), res
     assert res["nonzero_tau"] > 0.5 * res["common"], "the compared commands carry torque"
+    assert res["a_damping"] == 0, res
+    # the same states in the same order give the same commands, bit for bit
+    assert res["common_before_gap"] >= 50, res
     assert res["mode_diff"] == 0 and res["max_abs_diff"] <= 1e-9, res
+    # past a state the logger lost, the histories differ by one tick: close, not identical
+    assert res["max_abs_diff_after_gap"] <= 0.05, res
