@@ -26,8 +26,9 @@
   <!-- Physics. timestep 1 ms = one mj_step per 1 kHz controller tick: the same PD trajectory
        (arm swing + hip sway, and a 2 cm drop onto the floor) at 1 ms and at 0.25 ms agrees within
        ~0.1 mm (base) and ~1 mrad (joints), while 2 ms drifts by centimetres; the coupling stays
-       within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 3 mm (tests/c/test_model.c,
-       test_timestep). Half the step would cost a second mj_step per tick (make bench-model).
+       within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 1 mm standing and < 3 mm at
+       the drop's impact (tests/c/test_model.c, test_timestep). Half the step would cost a second
+       mj_step per tick for no visible gain (make bench-model).
        Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),
        pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable
        minimum), stiff solimp; sole contacts solref 0.004. -->
@@ -84,7 +85,7 @@
             <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
-            <site name="left-achilles-ball" pos="0 0 0.045999999999999999" size="0.005"/>
+            <site name="left-achilles-ball" pos="0 0 0.046" size="0.005"/>
             <body name="left-knee" pos="0.12 0 0.0045" euler="0 0 -90">
               <inertial pos="0.045641 0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 -0.001832 6.6e-05 4.5e-05"/>
               <joint name="left-knee" axis="0 0 1" limited="true" range="-71 50" damping="1" frictionloss="0.5" armature="0.120576"/>
@@ -100,7 +101,7 @@
                   <!-- tarsus: driven by the knee through the achilles rod, now the equality left-achilles-coupling -->
                   <joint name="left-tarsus" axis="0 0 1" limited="true" range="-50.3 71.6"/>
                   <geom type="capsule" size="0.02 0.18" pos="0.21 -0.03 0" euler="0 90 0" class="visual"/>
-                  <site name="left-achilles-anchor" pos="-0.11691557878596488 0.027057373158533054 0.0060139713617505253" size="0.005"/>
+                  <site name="left-achilles-anchor" pos="-0.116915578785965 0.0270573731585331 0.00601397136175053" size="0.005"/>
                   <body name="left-toe-pitch" pos="0.408 -0.04 0" euler="0 0 68.5">
                     <inertial pos="-0.000141 2e-06 3e-06" mass="0.043881" fullinertia="5e-06 8e-06 4e-06 0 0 0"/>
                     <!-- driven directly by the left-toe-A motor: that joint's damping, friction loss, armature -->
@@ -110,17 +111,19 @@
                       <!-- driven directly by the left-toe-B motor: that joint's damping, friction loss, armature -->
                       <joint name="left-toe-roll" axis="0 0 1" limited="true" range="-35 35" damping="1" frictionloss="1" armature="0.035"/>
                       <geom type="box" size="0.04 0.1175 0.0115" pos="0 -0.0437 -0.0255" euler="-60 0 0" class="visual"/>
-                      <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four
-                           sole sites are the lowest points of the contact spheres, on the sole plane -->
-                      <site name="left-foot" pos="0 -0.053659292143521047 -0.03125" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
-                      <site name="left-sole-0" pos="0.040000000000000008 -0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
-                      <geom name="left-sole-0" class="sole" pos="0.040000000000000008 -0.10807916512459886 0.073007984944671533"/>
-                      <site name="left-sole-1" pos="-0.039999999999999994 -0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
-                      <geom name="left-sole-1" class="sole" pos="-0.039999999999999994 -0.10807916512459886 0.073007984944671533"/>
-                      <site name="left-sole-2" pos="0.039999999999999994 0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
-                      <geom name="left-sole-2" class="sole" pos="0.039999999999999994 0.0094208348754011573 -0.13050798494467153"/>
-                      <site name="left-sole-3" pos="-0.040000000000000008 0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 -0.35355339059327379 -0.35355339059327373 -0.61237243569579458"/>
-                      <geom name="left-sole-3" class="sole" pos="-0.040000000000000008 0.0094208348754011573 -0.13050798494467153"/>
+                      <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe. Sole sites are
+                           the lowest points of the contact spheres, on the sole plane, in the foot frame at
+                           0 (+L/2, +W/2) toe-left, 1 (+L/2, -W/2) toe-right, 2 (-L/2, +W/2) heel-left,
+                           3 (-L/2, -W/2) heel-right; L = 0.235 m, W = 0.08 m (the foot box) -->
+                      <site name="left-foot" pos="0 -0.053659292143521 -0.03125" quat="0.612372435695795 -0.353553390593274 -0.353553390593274 -0.612372435695795"/>
+                      <site name="left-sole-0" pos="0.04 -0.112409292143521 0.0705079849446715" quat="0.612372435695795 -0.353553390593274 -0.353553390593274 -0.612372435695795"/>
+                      <geom name="left-sole-0" class="sole" pos="0.04 -0.108079165124599 0.0730079849446715"/>
+                      <site name="left-sole-1" pos="-0.04 -0.112409292143521 0.0705079849446715" quat="0.612372435695795 -0.353553390593274 -0.353553390593274 -0.612372435695795"/>
+                      <geom name="left-sole-1" class="sole" pos="-0.04 -0.108079165124599 0.0730079849446715"/>
+                      <site name="left-sole-2" pos="0.04 0.00509070785647896 -0.133007984944672" quat="0.612372435695795 -0.353553390593274 -0.353553390593274 -0.612372435695795"/>
+                      <geom name="left-sole-2" class="sole" pos="0.04 0.00942083487540116 -0.130507984944672"/>
+                      <site name="left-sole-3" pos="-0.04 0.00509070785647896 -0.133007984944672" quat="0.612372435695795 -0.353553390593274 -0.353553390593274 -0.612372435695795"/>
+                      <geom name="left-sole-3" class="sole" pos="-0.04 0.00942083487540116 -0.130507984944672"/>
                     </body>
                   </body>
                 </body>
@@ -164,7 +167,7 @@
             <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
             <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
-            <site name="right-achilles-ball" pos="0 0 0.045999999999999999" size="0.005"/>
+            <site name="right-achilles-ball" pos="0 0 0.046" size="0.005"/>
             <body name="right-knee" pos="0.12 0 0.0045" euler="0 0 90">
               <inertial pos="0.045641 -0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 0.001832 6.6e-05 -4.5e-05"/>
               <joint name="right-knee" axis="0 0 1" limited="true" range="-50 71" damping="1" frictionloss="0.5" armature="0.120576"/>
@@ -180,7 +183,7 @@
                   <!-- tarsus: driven by the knee through the achilles rod, now the equality right-achilles-coupling -->
                   <joint name="right-tarsus" axis="0 0 1" limited="true" range="-71.6 50.3"/>
                   <geom type="capsule" size="0.02 0.18" pos="0.21 0.03 0" euler="0 90 0" class="visual"/>
-                  <site name="right-achilles-anchor" pos="-0.11691557878596488 -0.027057373158533054 0.0060139713617505253" size="0.005"/>
+                  <site name="right-achilles-anchor" pos="-0.116915578785965 -0.0270573731585331 0.00601397136175053" size="0.005"/>
                   <body name="right-toe-pitch" pos="0.408 0.04 0" euler="0 0 -68.5">
                     <inertial pos="-0.000141 -2e-06 3e-06" mass="0.043881" fullinertia="5e-06 8e-06 4e-06 0 0 0"/>
                     <!-- driven directly by the right-toe-A motor: that joint's damping, friction loss, armature -->
@@ -190,17 +193,19 @@
                       <!-- driven directly by the right-toe-B motor: that joint's damping, friction loss, armature -->
                       <joint name="right-toe-roll" axis="0 0 1" limited="true" range="-35 35" damping="1" frictionloss="1" armature="0.035"/>
                       <geom type="box" size="0.04 0.1175 0.0115" pos="0 0.0437 -0.0255" euler="60 0 0" class="visual"/>
-                      <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four
-                           sole sites are the lowest points of the contact spheres, on the sole plane -->
-                      <site name="right-foot" pos="0 0.053659292143521047 -0.03125" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
-                      <site name="right-sole-0" pos="-0.039999999999999994 0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
-                      <geom name="right-sole-0" class="sole" pos="-0.039999999999999994 0.10807916512459886 0.073007984944671533"/>
-                      <site name="right-sole-1" pos="0.040000000000000008 0.11240929214352105 0.070507984944671531" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
-                      <geom name="right-sole-1" class="sole" pos="0.040000000000000008 0.10807916512459886 0.073007984944671533"/>
-                      <site name="right-sole-2" pos="-0.040000000000000008 -0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
-                      <geom name="right-sole-2" class="sole" pos="-0.040000000000000008 -0.0094208348754011573 -0.13050798494467153"/>
-                      <site name="right-sole-3" pos="0.039999999999999994 -0.005090707856478964 -0.13300798494467153" quat="0.61237243569579458 0.35355339059327379 -0.35355339059327373 0.61237243569579458"/>
-                      <geom name="right-sole-3" class="sole" pos="0.039999999999999994 -0.0094208348754011573 -0.13050798494467153"/>
+                      <!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe. Sole sites are
+                           the lowest points of the contact spheres, on the sole plane, in the foot frame at
+                           0 (+L/2, +W/2) toe-left, 1 (+L/2, -W/2) toe-right, 2 (-L/2, +W/2) heel-left,
+                           3 (-L/2, -W/2) heel-right; L = 0.235 m, W = 0.08 m (the foot box) -->
+                      <site name="right-foot" pos="0 0.053659292143521 -0.03125" quat="0.612372435695795 0.353553390593274 -0.353553390593274 0.612372435695795"/>
+                      <site name="right-sole-0" pos="-0.04 0.112409292143521 0.0705079849446715" quat="0.612372435695795 0.353553390593274 -0.353553390593274 0.612372435695795"/>
+                      <geom name="right-sole-0" class="sole" pos="-0.04 0.108079165124599 0.0730079849446715"/>
+                      <site name="right-sole-1" pos="0.04 0.112409292143521 0.0705079849446715" quat="0.612372435695795 0.353553390593274 -0.353553390593274 0.612372435695795"/>
+                      <geom name="right-sole-1" class="sole" pos="0.04 0.108079165124599 0.0730079849446715"/>
+                      <site name="right-sole-2" pos="-0.04 -0.00509070785647896 -0.133007984944672" quat="0.612372435695795 0.353553390593274 -0.353553390593274 0.612372435695795"/>
+                      <geom name="right-sole-2" class="sole" pos="-0.04 -0.00942083487540116 -0.130507984944672"/>
+                      <site name="right-sole-3" pos="0.04 -0.00509070785647896 -0.133007984944672" quat="0.612372435695795 0.353553390593274 -0.353553390593274 0.612372435695795"/>
+                      <geom name="right-sole-3" class="sole" pos="0.04 -0.00942083487540116 -0.130507984944672"/>
                     </body>
                   </body>
                 </body>
@@ -268,6 +273,6 @@
   </equality>
 
   <keyframe>
-    <key name="stand" qpos="0 0 1 1 0 0 0 0.32776248501603289 -0.027397340849810763 0.26134260225718248 0.23851492017773718 0 -0.23853389641425365 0.14726455606369371 -0.054815273593294897 0 1.1000000000000001 0 -0.29999999999999999 -0.32776248501603289 0.027397340849810763 -0.26134260225718248 -0.23851492017773709 0 0.23853389641425352 -0.14726455606369365 0.054815273593294911 -0 -1.1000000000000001 -0 0.29999999999999999"/>
+    <key name="stand" qpos="0 0 1 1 0 0 0 0.327762485016033 -0.0273973408498108 0.261342602257182 0.238514920177737 0 -0.238533896414254 0.147264556063694 -0.0548152735932949 0 1.1 0 -0.3 -0.327762485016033 0.0273973408498108 -0.261342602257182 -0.238514920177737 0 0.238533896414254 -0.147264556063694 0.0548152735932949 -0 -1.1 -0 0.3"/>
   </keyframe>
 </mujoco>

@@ -260,25 +260,27 @@ def write_body(w, fig, name, coupling):
     if sname == "toe-roll":
         R, p, size = foot_frame_in_toe_roll(fig, side)
         q = mat2quat(R)
-        w("<!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe; the four")
-        w("     sole sites are the lowest points of the contact spheres, on the sole plane -->")
-        w('<site name="%s-foot" pos="%s" quat="%s"/>' % (side, fmt(p, 17), fmt(q, 17)))
+        w("<!-- sole-centre frame: z normal to the sole (up when flat), x toward the toe. Sole sites are")
+        w("     the lowest points of the contact spheres, on the sole plane, in the foot frame at")
+        w("     0 (+L/2, +W/2) toe-left, 1 (+L/2, -W/2) toe-right, 2 (-L/2, +W/2) heel-left,")
+        w("     3 (-L/2, -W/2) heel-right; L = %g m, W = %g m (the foot box) -->" % (2 * size[1], 2 * size[0]))
+        w('<site name="%s-foot" pos="%s" quat="%s"/>' % (side, fmt(p, 15), fmt(q, 15)))
         k = 0
         for sx in (1, -1):
             for sy in (1, -1):
                 corner = p + R @ np.array([sx * size[1], sy * size[0], 0.0])
-                w('<site name="%s-sole-%d" pos="%s" quat="%s"/>' % (side, k, fmt(corner, 17), fmt(q, 17)))
-                w('<geom name="%s-sole-%d" class="sole" pos="%s"/>' % (side, k, fmt(corner + R[:, 2] * SOLE_SPHERE_R, 17)))
+                w('<site name="%s-sole-%d" pos="%s" quat="%s"/>' % (side, k, fmt(corner, 15), fmt(q, 15)))
+                w('<geom name="%s-sole-%d" class="sole" pos="%s"/>' % (side, k, fmt(corner + R[:, 2] * SOLE_SPHERE_R, 15)))
                 k += 1
     if sname == "hip-pitch":
         # ends of the removed achilles rod, so a test can check that the coupling keeps its length
         _, ball = body_local(fig, f"{side}-achillies-rod")
-        w('<site name="%s-achilles-ball" pos="%s" size="0.005"/>' % (side, fmt(ball, 17)))
+        w('<site name="%s-achilles-ball" pos="%s" size="0.005"/>' % (side, fmt(ball, 15)))
     if sname == "tarsus":
         lc = next(l for l in fig["loop_closures"] if l["name"] == f"{side}-achillies-rod")
         R, p = chain(fig, [f"{side}-heel-spring"])
         anc = p + R @ np.asarray(lc["anchor_in_body1"])
-        w('<site name="%s-achilles-anchor" pos="%s" size="0.005"/>' % (side, fmt(anc, 17)))
+        w('<site name="%s-achilles-anchor" pos="%s" size="0.005"/>' % (side, fmt(anc, 15)))
     for child in fig["bodies"]:
         if child["parent"] == name and short(child["name"]) not in LUMP:
             write_body(w, fig, child["name"], coupling)
@@ -331,8 +333,9 @@ def build(fig, timestep):
     w("<!-- Physics. timestep 1 ms = one mj_step per 1 kHz controller tick: the same PD trajectory")
     w("     (arm swing + hip sway, and a 2 cm drop onto the floor) at 1 ms and at 0.25 ms agrees within")
     w("     ~0.1 mm (base) and ~1 mrad (joints), while 2 ms drifts by centimetres; the coupling stays")
-    w("     within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 3 mm (tests/c/test_model.c,")
-    w("     test_timestep). Half the step would cost a second mj_step per tick (make bench-model).")
+    w("     within 1e-4 rad, the shin within 2e-5 rad, the soles sink < 1 mm standing and < 3 mm at")
+    w("     the drop's impact (tests/c/test_model.c, test_timestep). Half the step would cost a second")
+    w("     mj_step per tick for no visible gain (make bench-model).")
     w("     Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),")
     w("     pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable")
     w("     minimum), stiff solimp; sole contacts solref 0.004. -->")
@@ -390,7 +393,7 @@ def build(fig, timestep):
     w.close("</equality>")
     w()
     w.open("<keyframe>")
-    w('<key name="stand" qpos="%s"/>' % " ".join("%.17g" % v for v in qpos))
+    w('<key name="stand" qpos="%s"/>' % " ".join("%.15g" % v for v in qpos))
     w.close("</keyframe>")
     w.close("</mujoco>")
     info = {"mass": total, "residual": residual, "ik_res": ik_res, "xf": xf, "com": com, "qpos": qpos}

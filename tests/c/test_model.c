@@ -105,6 +105,17 @@ static void test_keyframe(const mjModel *m, mjData *d) {
     CHECK(R[0] > 1 - 1e-9, "%s x axis not forward (x.x=%.9f)", name, R[0]);
     CHECK(fabs(d->site_xpos[3 * f + 2]) < 1e-9, "%s at z=%.3g, not on the floor", name, d->site_xpos[3 * f + 2]);
     foot_y[s] = d->site_xpos[3 * f + 1];
+    /* corner order: 0 toe-left, 1 toe-right, 2 heel-left, 3 heel-right (foot frame, x toe, y left) */
+    double c[4][3];
+    for (int k = 0; k < 4; k++) {
+      snprintf(name, sizeof name, "%s-sole-%d", sides[s], k);
+      int id = mj_name2id(m, mjOBJ_SITE, name);
+      for (int i = 0; i < 3; i++) c[k][i] = id >= 0 ? d->site_xpos[3 * id + i] : 0;
+    }
+    CHECK(c[0][0] > c[2][0] + 0.2 && c[1][0] > c[3][0] + 0.2, "%s sole corners 0,1 not at the toe", sides[s]);
+    CHECK(c[0][1] > c[1][1] + 0.05 && c[2][1] > c[3][1] + 0.05, "%s sole corners 0,2 not on the left", sides[s]);
+    for (int i = 0; i < 2; i++)
+      CHECK_NEAR(0.25 * (c[0][i] + c[1][i] + c[2][i] + c[3][i]), d->site_xpos[3 * f + i], 1e-9);
     for (int k = 0; k < 4; k++) {
       snprintf(name, sizeof name, "%s-sole-%d", sides[s], k);
       int c = id_of(m, mjOBJ_SITE, name);
