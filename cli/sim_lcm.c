@@ -23,7 +23,8 @@ static const char *USAGE =
   "time and applies the libgait.motor_command_t it receives, tau + kp (q_target - q) + kd (qd_target - qd)\n"
   "with its own joint readings, --delay-ms after arrival. Without a fresh command for --hold-ms it\n"
   "damps on its own. Physics starts when the first motor command arrives. --speed or --stand also\n"
-  "publish operator commands at --command-hz.";
+  "publish operator commands at --command-hz. --lockstep steps as soon as the answer to the last\n"
+  "state arrived instead of in real time: the same loop on a machine too loaded for 1 kHz.";
 
 typedef struct {
   double arrival;
@@ -38,6 +39,7 @@ typedef struct {
   queued *q;
   int q_head, q_len;
   long received, bad, answers, damp_cmds, dropped;
+  int64_t last_answered;  /* state_utime of the latest answer */
   double *rtt;
   long rtt_n, rtt_cap;
   libgait_motor_command_t tmp;
@@ -63,6 +65,7 @@ static void on_motor(const lcm_recv_buf_t *rb, const char *ch, void *user) {
     int idx = (int)((su / 1000) % RING);
     if (b->ring_utime[idx] == su) {
       b->answers++;
+      b->last_answered = su;
       if (b->rtt_n < b->rtt_cap) b->rtt[b->rtt_n++] = now - b->ring_t[idx];
     }
   }
@@ -81,7 +84,7 @@ static int cmp_double(const void *a, const void *b) {
 int cmd_sim_lcm(int argc, char **argv) {
   const char *url = LCM_LOOP_DEFAULT_URL, *model = NULL, *json = NULL;
   const char *state_ch = "GAIT_STATE", *motor_ch = "GAIT_MOTOR", *command_ch = "GAIT_COMMAND";
-  int lcm_flag = 0, stand = 0, speed_seen = 0, quiet = 0;
+  int lcm_flag = 0, stand = 0, speed_seen = 0, quiet = 0, lockstep = 0;
   double duration = 10, delay_ms = 0, hold_ms = 20, wait_s = 10, vx = 0, vy = 0, height = 0, command_hz = 10;
   const cli_opt opts[] = {
     {"--lcm", OPT_FLAG, &lcm_flag, "", "be the robot on the LCM bus (this mode)", NULL},
@@ -99,6 +102,7 @@ int cmd_sim_lcm(int argc, char **argv) {
     {"--motor-channel", OPT_STRING, &motor_ch, "CH", "motor commands in (default GAIT_MOTOR)", NULL},
     {"--command-channel", OPT_STRING, &command_ch, "CH", "operator commands out (default GAIT_COMMAND)", NULL},
     {"--model", OPT_STRING, &model, "FILE", "MJCF model (default: models/digit.xml)", NULL},
+    {"--lockstep", OPT_FLAG, &lockstep, "", "step when the answer to the last state came (or after 1 s), not in real time", NULL},
     {"--json", OPT_STRING, &json, "FILE", "write the summary as JSON", NULL},
     {"--quiet", OPT_FLAG, &quiet, "", "no progress line", NULL},
   };
@@ -109,6 +113,7 @@ int cmd_sim_lcm(int argc, char **argv) {
   if (!(hold_ms > 0)) return cli_usage_error("sim", "--hold-ms must be positive");
   if (!(wait_s > 0)) return cli_usage_error("sim", "--wait-s must be positive");
   if (stand && speed_seen) return cli_usage_error("sim", "--stand and --speed exclude each other");
+  if (lockstep && delay_ms > 0) return cli_usage_error("sim", "--lockstep and --delay-ms exclude each other");
   if (!(command_hz > 0 && command_hz <= 1000)) return cli_usage_error("sim", "--command-hz must be in (0, 1000]");
 
   const char *path = cli_model_path(model);
@@ -157,7 +162,7 @@ int cmd_sim_lcm(int argc, char **argv) {
   libgait_motor_command_t cur;
   memset(&cur, 0, sizeof cur);
   int have_cmd = 0, damping = 0, fell = 0, started = 0;
-  long k = 0, hold_timeouts = 0, damp_ticks = 0, overruns = 0, published = 0;
+  long k = 0, hold_timeouts = 0, damp_ticks = 0, overruns = 0, published = 0, cur_k = 0, lock_missed = 0;
   double cur_arrival = 0, z_min = 1e9, z_max = -1e9, fall_time = -1, t_first = -1;
   const double x0 = md->qpos[0], y0 = md->qpos[1];
   const double t0_wall = cli_now();
@@ -186,8 +191,14 @@ int cmd_sim_lcm(int argc, char **argv) {
     bus.ring_t[idx] = cli_now();
     if (n > 0 && lcm_publish(bus.lc, state_ch, tx, (unsigned)n) == 0) published++;
 
-    /* wait for the next tick, handling what arrives */
+    /* wait for the next tick (or in lockstep for the answer), handling what arrives */
     double deadline = t0 + (double)(k + 1) * dt;
+    if (lockstep && started) {
+      double give_up = cli_now() + 1.0;
+      while (bus.last_answered != ls.utime && cli_now() < give_up && !got_signal) lcm_handle_timeout(bus.lc, 10);
+      if (bus.last_answered != ls.utime) lock_missed++;
+      deadline = cli_now();
+    }
     for (;;) {
       double rem = deadline - cli_now();
       if (rem < 0) rem = 0;
@@ -201,12 +212,16 @@ int cmd_sim_lcm(int argc, char **argv) {
       if (r <= 0 || rem <= 0) { if (cli_now() >= deadline) break; }
     }
     double now = cli_now();
-    if (now - deadline > 0.05) { t0 = now - (double)(k + 1) * dt; overruns++; }  /* fell behind: resync */
+    if (now - deadline > 0.05 || lockstep) {  /* fell behind (or lockstep): resync the real-time clock */
+      if (!lockstep) overruns++;
+      t0 = now - (double)(k + 1) * dt;
+    }
 
     /* the delay line */
     while (bus.q_len > 0 && bus.q[bus.q_head].arrival + 1e-3 * delay_ms <= now) {
       cur = bus.q[bus.q_head].mc;
       cur_arrival = bus.q[bus.q_head].arrival;
+      cur_k = k;
       bus.q_head = (bus.q_head + 1) % QUEUE;
       bus.q_len--;
       have_cmd = 1;
@@ -217,7 +232,8 @@ int cmd_sim_lcm(int argc, char **argv) {
       k++;
       continue;
     }
-    int stale = now - cur_arrival > 1e-3 * (hold_ms + delay_ms);
+    /* lockstep holds for --hold-ms of simulated time, real time for wall time */
+    int stale = lockstep ? (double)(k - cur_k) > hold_ms : now - cur_arrival > 1e-3 * (hold_ms + delay_ms);
     if (stale && !damping) hold_timeouts++;
     damping = stale;
     double tau[GAIT_NU];
@@ -256,8 +272,10 @@ int cmd_sim_lcm(int argc, char **argv) {
   printf("sim --lcm: %.2f s simulated in %.2f s wall, walked %+.3f m (x) %+.3f m (y), base height %.3f..%.3f m, %s\n",
          sim_t, wall, dx, dy, started ? z_min : md->qpos[2], started ? z_max : md->qpos[2], verdict);
   printf("  states published %ld, motor commands %ld (answers %ld, damping %ld, bad %ld, dropped %ld), hold timeouts %ld"
-         " (%ld ticks damped), overruns %ld, round trip median %.0f us p99 %.0f us\n",
-         published, bus.received, bus.answers, bus.damp_cmds, bus.bad, bus.dropped, hold_timeouts, damp_ticks, overruns, med, p99);
+         " (%ld ticks damped), overruns %ld, round trip median %.0f us p99 %.0f us%s\n",
+         published, bus.received, bus.answers, bus.damp_cmds, bus.bad, bus.dropped, hold_timeouts, damp_ticks, overruns, med, p99,
+         lockstep ? " (lockstep)" : "");
+  if (lockstep && lock_missed) printf("  lockstep: %ld states without an answer within 1 s\n", lock_missed);
   if (json) {
     FILE *f = fopen(json, "w");
     if (!f) { fprintf(stderr, "gaitctl sim: cannot write %s\n", json); rc = CLI_FAIL; }
@@ -267,11 +285,12 @@ int cmd_sim_lcm(int argc, char **argv) {
               "\"dy\": %.6f, \"z_min\": %.6f, \"z_max\": %.6f, \"fell\": %s, \"fall_time\": %.4f, \"states_published\": %ld, "
               "\"motor_received\": %ld, \"motor_answers\": %ld, \"motor_damping\": %ld, \"motor_bad\": %ld, "
               "\"motor_dropped\": %ld, \"hold_timeouts\": %ld, \"damp_ticks\": %ld, \"overruns\": %ld, "
-              "\"rtt_n\": %ld, \"rtt_median_us\": %.3f, \"rtt_p99_us\": %.3f, \"delay_ms\": %.3f}\n",
+              "\"rtt_n\": %ld, \"rtt_median_us\": %.3f, \"rtt_p99_us\": %.3f, \"delay_ms\": %.3f, "
+              "\"lockstep\": %s, \"lockstep_missed\": %ld}\n",
               started ? "true" : "false", t_first, sim_t, wall, dx, dy, started ? z_min : md->qpos[2],
               started ? z_max : md->qpos[2], fell ? "true" : "false", fall_time, published, bus.received, bus.answers,
               bus.damp_cmds, bus.bad, bus.dropped, hold_timeouts, damp_ticks, overruns, bus.rtt_n,
-              bus.rtt_n ? med : -1.0, bus.rtt_n ? p99 : -1.0, delay_ms);
+              bus.rtt_n ? med : -1.0, bus.rtt_n ? p99 : -1.0, delay_ms, lockstep ? "true" : "false", lock_missed);
       fclose(f);
     }
   }

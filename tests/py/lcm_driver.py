@@ -1,5 +1,6 @@
 """Scenarios for the LCM tests, run inside a private network namespace by lcm_netns.run_driver:
-    lcm_driver.py loop   OUT.json DURATION [SPEED]   controller + simulated robot over multicast
+    lcm_driver.py loop   OUT.json DURATION PLANNER realtime|lockstep [SPEED]
+                                                     controller + simulated robot over multicast
     lcm_driver.py inject OUT.json                    fault-injection client against the controller
     lcm_driver.py replay OUT.json DURATION LOGDIR    lcm-logger records, lcm-logplayer replays
 Each writes what it observed to OUT.json; the test files make the assertions."""
@@ -46,14 +47,14 @@ def motor_dict(m):
             "kd": list(m.kd), "q_target": list(m.q_target), "qd_target": list(m.qd_target)}
 
 
-def scenario_loop(out, duration, speed=None):
+def scenario_loop(out, duration, planner, realtime, speed=None):
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
-    # timeouts sized for this shared 2-core machine; the defaults (5 ms, 20 ms) are for a robot
-    ctl = start_controller("--timeout-ms", "100")
+    # timeouts sized for a shared, loaded machine; the defaults (5 ms, 20 ms) are for a robot
+    ctl = start_controller("--timeout-ms", "100" if realtime else "2000", "--planner", planner)
     up = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)
     sim_json = out + ".sim.json"
     args = [GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet", "--json", sim_json,
-            "--hold-ms", "100"]
+            "--hold-ms", "100"] + ([] if realtime else ["--lockstep"])
     args += ["--speed", str(speed)] if speed is not None else ["--stand"]
     sim = subprocess.run(args, capture_output=True, text=True, timeout=duration * 10 + 60)
     t_sim_end = time.monotonic() - 0.01  # the controller times out once the robot is gone
@@ -312,7 +313,8 @@ def scenario_replay(out, duration, logdir):
 if __name__ == "__main__":
     which, out = sys.argv[1], sys.argv[2]
     if which == "loop":
-        scenario_loop(out, float(sys.argv[3]), float(sys.argv[4]) if len(sys.argv) > 4 else None)
+        scenario_loop(out, float(sys.argv[3]), sys.argv[4], sys.argv[5] == "realtime",
+                      float(sys.argv[6]) if len(sys.argv) > 6 else None)
     elif which == "inject":
         scenario_inject(out)
     elif which == "replay":

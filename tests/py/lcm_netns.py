@@ -60,14 +60,17 @@ def stand_qpos(model=None):
     return q
 
 
-def sim_reference(duration, speed=None):
-    """The same run in-process (`gaitctl sim`): (simulated seconds, fell)."""
-    args = [GAITCTL, "sim", "--duration", str(duration)] + (["--speed", str(speed)] if speed else ["--stand"])
-    r = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    m = re.search(r"([0-9.]+) s simulated", r.stdout)
-    if not m:
+def sim_reference(duration, speed=None, planner="alip"):
+    """The same run in-process (`gaitctl sim`): (simulated seconds, fell, distance in x)."""
+    args = [GAITCTL, "sim", "--duration", str(duration), "--planner", planner]
+    args += ["--speed", str(speed)] if speed else ["--stand"]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    t = re.search(r"([0-9.]+) s simulated", r.stdout)
+    x = re.search(r"distance: [-0-9.]+ m \(x ([-0-9.]+)", r.stdout)
+    if not t or not x:
         raise RuntimeError(f"cannot read gaitctl sim's summary: {r.stdout} {r.stderr}")
-    return float(m.group(1)), "FELL" in r.stdout
+    fell = r.returncode == 1 and ("fell" in r.stdout.lower() or "FELL" in r.stdout)
+    return float(t.group(1)), fell, float(x.group(1))
 
 
 class Listener:

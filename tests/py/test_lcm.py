@@ -7,9 +7,14 @@ import pytest
 
 import lcm_netns as ns
 
-# The closed loop of test_controller_and_robot_over_multicast. One-line switch for the lead:
-# None = stand 5 s; 0.5 = "walk 5 s at 0.5 m/s" once walking lands.
-WALK_SPEED = None
+# The closed loop of test_controller_and_robot_over_multicast, one line each:
+#   WALK_SPEED  None: stand DURATION s; 0.5: "walk 5 s at 0.5 m/s"
+#   PLANNER     "alip" until the latent planner is built, then "latent"
+#   REALTIME    False: the robot steps when the answer came (sim --lockstep), so the result does
+#               not depend on how loaded this shared machine is; True: 1 kHz wall clock, as on hardware
+WALK_SPEED = 0.5
+PLANNER = "alip"
+REALTIME = False
 DURATION = 5.0
 
 _why = ns.netns_problem() or ns.bindings_problem()
@@ -28,7 +33,8 @@ def driver(tmp_path, scenario, *args, timeout=180):
 
 
 def test_controller_and_robot_over_multicast(tmp_path):
-    res = driver(tmp_path, "loop", DURATION, *([WALK_SPEED] if WALK_SPEED is not None else []))
+    res = driver(tmp_path, "loop", DURATION, PLANNER, "realtime" if REALTIME else "lockstep",
+                 *([WALK_SPEED] if WALK_SPEED is not None else []), timeout=600)
     sim = res["sim"]
     assert res["controller_up"], res["controller_stderr"]
     assert sim is not None and sim["started"], res["sim_stdout"] + res["sim_stderr"]
@@ -48,15 +54,16 @@ def test_controller_and_robot_over_multicast(tmp_path):
     assert res["controller_rc"] == 0, res["controller_stderr"]
     assert any(m["mode"] == DAMP and m["state_utime"] == -1 and sum(m["kd"]) > 0 and not any(m["tau"])
                for m in res["after_signal"]), res["after_signal"]
-    # the bus changes nothing: the robot does over LCM what it does in-process with `gaitctl sim`
-    ref_t, ref_fell = ns.sim_reference(DURATION, WALK_SPEED)
-    assert sim["fell"] == ref_fell, (sim, ref_t, ref_fell)
-    if ref_fell:  # the controller cannot hold it yet: the same fall, within a few ticks
-        assert abs(sim["fall_time"] - ref_t) < 0.03, (sim["fall_time"], ref_t)
-    else:
-        assert sim["sim_time"] >= DURATION - 1e-3 and sim["z_min"] > 0.8, sim
-        if WALK_SPEED is not None:
-            assert sim["dx"] > 0.7 * WALK_SPEED * DURATION, sim
+    assert sim["lockstep_missed"] == 0, sim
+    assert not sim["fell"] and sim["sim_time"] >= DURATION - 1e-3 and sim["z_min"] > 0.8, sim
+    if WALK_SPEED is not None:
+        assert sim["dx"] > 0.7 * WALK_SPEED * DURATION, sim
+    if not REALTIME:
+        # every state answered before the next step: the loop over the bus is the in-process loop
+        # (`gaitctl sim`, the command applied one tick later in both), so it walks the same way
+        assert sim["motor_answers"] >= sim["states_published"] - 2, sim
+        ref_t, ref_fell, ref_dx = ns.sim_reference(DURATION, WALK_SPEED, PLANNER)
+        assert not ref_fell and abs(sim["dx"] - ref_dx) < 0.02, (sim["dx"], ref_dx)
 
 
 def test_fault_injection(tmp_path):
