@@ -100,13 +100,15 @@ static int round_trips(lcm_t *lc, const char *out_ch, waiter *w, libgait_state_t
 int bench_lcm(int argc, char **argv) {
   const char *url = LCM_LOOP_DEFAULT_URL, *model = NULL, *planner = "alip";
   int n = 3000, allow_untrained = 0;
-  double rate = 1000;
+  double rate = 1000, speed = 0;
+  int speed_seen = 0;
   const cli_opt opts[] = {
     {"--n", OPT_INT, &n, "N", "round trips per measurement (default 3000)", NULL},
     {"--rate", OPT_DOUBLE, &rate, "HZ", "state rate, as a robot would send them (default 1000)", NULL},
     {"--url", OPT_STRING, &url, "URL", "LCM URL (default " LCM_LOOP_DEFAULT_URL ")", NULL},
     {"--planner", OPT_STRING, &planner, "NAME", "controller's planner: alip (default) or latent", NULL},
     {"--allow-untrained", OPT_FLAG, &allow_untrained, "", "let the latent planner run on untrained weights", NULL},
+    {"--speed", OPT_DOUBLE, &speed, "VX", "command WALK at VX (default: STAND)", &speed_seen},
     {"--model", OPT_STRING, &model, "FILE", "MJCF model (default: models/digit.xml)", NULL},
   };
   int rc = cli_parse("bench lcm", "[--n N] [--rate HZ] [--url URL]\n\nRun it inside a network namespace with "
@@ -136,22 +138,31 @@ int bench_lcm(int argc, char **argv) {
   gait_data_make(gm, &gd);
   double *a = malloc(sizeof(double) * (size_t)n), *b = malloc(sizeof(double) * (size_t)n);
   double *c = malloc(sizeof(double) * (size_t)n), *d = malloc(sizeof(double) * (size_t)n);
-  if (!a || !b || !c || !d) { fprintf(stderr, "gaitctl bench lcm: out of memory\n"); return CLI_FAIL; }
+  double *e = malloc(sizeof(double) * (size_t)n);
+  if (!a || !b || !c || !d || !e) { fprintf(stderr, "gaitctl bench lcm: out of memory\n"); return CLI_FAIL; }
   gait_state gs;
   memset(&gs, 0, sizeof gs);
   gait_stand_pose(gm, gs.qpos);
   gait_output out;
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  gait_command cmd = {speed_seen ? GAIT_MODE_WALK : GAIT_MODE_STAND, speed, 0, 0};
   gait_reset(gm, gd, &gs);
+  int tick_rc = GAIT_OK;
   for (int k = 0; k < n; k++) {
     gs.utime += 1000;
+    struct timespec c0, c1;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
     double t0 = cli_now();
-    gait_tick(gm, gd, &gs, &cmd, &out);
+    int r = gait_tick(gm, gd, &gs, &cmd, &out);
     a[k] = cli_now() - t0;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+    e[k] = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
+    if (r && !tick_rc) tick_rc = r;
   }
+  if (tick_rc) fprintf(stderr, "gaitctl bench lcm: gait_tick: %s\n", gait_strerror(tick_rc));
   lcm_loop_opts lo;
   lcm_loop_opts_default(&lo);
   lo.timeout_s = 1.0;
+  lo.start = cmd;
   lcm_loop_init(&loop, gm, gd, &lim, &lo, null_publish, NULL);
   libgait_state_t st;
   lcm_state_from_gait(&gs, &st);
@@ -178,9 +189,12 @@ int bench_lcm(int argc, char **argv) {
   exe[el] = 0;
   pid_t ctl = fork();
   if (ctl == 0) {
+    char sp[32];
+    snprintf(sp, sizeof sp, "%.17g", speed);
     char *args[] = {exe, "lcm", "--url", (char *)url, "--model", (char *)path, "--planner", (char *)planner,
                     "--quiet", "--timeout-ms", "1000", "--state-channel", "BENCH_STATE", "--motor-channel",
-                    "BENCH_MOTOR", "--status-channel", "BENCH_STATUS", allow_untrained ? "--allow-untrained" : NULL, NULL};
+                    "BENCH_MOTOR", "--status-channel", "BENCH_STATUS", "--start", speed_seen ? "walk" : "stand",
+                    "--speed", sp, allow_untrained ? "--allow-untrained" : NULL, NULL};
     execv(exe, args);
     _exit(127);
   }
@@ -205,21 +219,23 @@ int bench_lcm(int argc, char **argv) {
   }
   lcm_destroy(lc);
 
-  double m1, p1, m2, p2, m3 = NAN, p3 = NAN, m4 = NAN, p4 = NAN;
+  double m0, p0, m1, p1, m2, p2, m3 = NAN, p3 = NAN, m4 = NAN, p4 = NAN;
+  stats(e, n, &m0, &p0);
   stats(a, n, &m1, &p1);
   stats(b, n, &m2, &p2);
   if (me_n > 0) stats(c, me_n, &m3, &p3);
   if (mc_n > 0) stats(d, mc_n, &m4, &p4);
-  printf("bench lcm: MuJoCo %d, %s planner, state_t %d bytes, motor_command_t %d bytes, states at %.0f Hz over %s\n",
-         mj_version(), planner, state_bytes, motor_bytes, rate, url);
+  printf("bench lcm: MuJoCo %d, %s planner, %s, state_t %d bytes, motor_command_t %d bytes, states at %.0f Hz over %s\n",
+         mj_version(), planner, speed_seen ? "WALK" : "STAND", state_bytes, motor_bytes, rate, url);
   printf("  %-52s %9s %9s %7s\n", "", "median us", "p99 us", "n");
-  printf("  %-52s %9.2f %9.2f %7d\n", "gait_tick alone (in-process)", m1, p1, n);
+  printf("  %-52s %9.2f %9.2f %7d\n", "gait_tick alone, CPU time (thread clock)", m0, p0, n);
+  printf("  %-52s %9.2f %9.2f %7d\n", "gait_tick alone, wall time (in-process)", m1, p1, n);
   printf("  %-52s %9.2f %9.2f %7d%s\n", "loop handler: decode, checks, tick, encode", m2, p2, n,
          handled_ok ? "" : "  (NOT all accepted)");
   printf("  %-52s %9.1f %9.1f %7d\n", "LCM echo round trip, no controller (2 processes)", m3, p3, me_n);
   printf("  %-52s %9.1f %9.1f %7d\n", "gaitctl lcm round trip: state in -> motor command out", m4, p4, mc_n);
   if (mc_n < n || me_n < n) printf("  lost round trips: echo %d, controller %d (50 ms without an answer)\n", n - me_n, n - mc_n);
-  free(a); free(b); free(c); free(d);
+  free(a); free(b); free(c); free(d); free(e);
   gait_data_free(gd);
   gait_model_free(gm);
   return (mc_n > 0 && me_n > 0) ? CLI_OK : CLI_FAIL;
