@@ -57,4 +57,6 @@ int sim_view_open(sim_view **v, const sim_view_opts *o, struct gait_plant *plant
 /* Called once per control tick; renders when a frame is due. Returns 1 when the user closed the
  * viewer (end the run), 0 otherwise. May block while the interactive viewer is paused. */
 int sim_view_frame(sim_view *v, struct gait_plant *plant, const sim_view_overlay *ov);
-void sim_view_close(sim_view *v);
+/* Returns CLI_OK, or CLI_FAIL when the video could not be written completely (reason printed);
+ * callers may ignore it. */
+int sim_view_close(sim_view *v);

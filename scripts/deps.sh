@@ -10,7 +10,7 @@ venv=${VENV:-$top/.venv}
 say() { printf 'deps: %s\n' "$*"; }
 die() { printf 'deps: FAILED: %s\n' "$*" >&2; exit 1; }
 
-debs=(libmujoco-dev libeigen3-dev liblcm-dev liblcm-bin python3-venv pkg-config liblcm-java)
+debs=(libmujoco-dev libeigen3-dev liblcm-dev liblcm-bin python3-venv pkg-config liblcm-java ffmpeg libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libglfw3-dev xvfb xauth)
 missing=()
 for p in "${debs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")

@@ -10,6 +10,8 @@ struct gait_plant {
   mjModel *m;
   mjData *d;
   int base_body;
+  int pert_body;      /* viewer perturbation (gait_plant_set_perturb), -1: none */
+  double pert[6];
 };
 
 int gait_plant_make(const char *model_path, gait_plant **out, char *err, int errlen) {
@@ -35,6 +37,7 @@ int gait_plant_make(const char *model_path, gait_plant **out, char *err, int err
   p->m = m;
   p->d = mj_makeData(m);
   if (!p->d) { mj_deleteModel(m); free(p); return GAIT_E_NOMEM; }
+  p->pert_body = -1;
   p->base_body = mj_name2id(m, mjOBJ_BODY, "base");
   if (p->base_body < 0) p->base_body = 1;
   int key = mj_name2id(m, mjOBJ_KEY, "stand");
@@ -56,6 +59,7 @@ int gait_plant_reset(gait_plant *p, const double qpos[GAIT_NQ], const double qve
   for (int i = 0; i < GAIT_NQ; i++) if (!isfinite(qpos[i])) return GAIT_E_NONFINITE;
   if (qvel) for (int i = 0; i < GAIT_NV; i++) if (!isfinite(qvel[i])) return GAIT_E_NONFINITE;
   mj_resetData(p->m, p->d);
+  p->pert_body = -1;
   memcpy(p->d->qpos, qpos, sizeof(double) * GAIT_NQ);
   if (qvel) memcpy(p->d->qvel, qvel, sizeof(double) * GAIT_NV);
   mj_forward(p->m, p->d);
@@ -88,7 +92,24 @@ int gait_plant_set_push(gait_plant *p, double fx, double fy, double fz) {
   if (!p) return GAIT_E_INVAL;
   if (!isfinite(fx) || !isfinite(fy) || !isfinite(fz)) return GAIT_E_NONFINITE;
   double *f = p->d->xfrc_applied + 6 * p->base_body;
-  f[0] = fx; f[1] = fy; f[2] = fz;
+  const double *w = p->pert_body == p->base_body ? p->pert : NULL;
+  f[0] = fx + (w ? w[0] : 0); f[1] = fy + (w ? w[1] : 0); f[2] = fz + (w ? w[2] : 0);
+  return GAIT_OK;
+}
+
+int gait_plant_set_perturb(gait_plant *p, int body, const double wrench[6]) {
+  if (!p || body >= p->m->nbody) return GAIT_E_INVAL;
+  if (wrench) for (int i = 0; i < 6; i++) if (!isfinite(wrench[i])) return GAIT_E_NONFINITE;
+  /* xfrc_applied also holds the push: take the old perturbation out, put the new one in */
+  if (p->pert_body > 0)
+    for (int i = 0; i < 6; i++) p->d->xfrc_applied[6 * p->pert_body + i] -= p->pert[i];
+  p->pert_body = -1;
+  if (body <= 0 || !wrench) return GAIT_OK;
+  p->pert_body = body;
+  for (int i = 0; i < 6; i++) {
+    p->pert[i] = wrench[i];
+    p->d->xfrc_applied[6 * body + i] += wrench[i];
+  }
   return GAIT_OK;
 }
 

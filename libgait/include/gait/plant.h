@@ -21,6 +21,10 @@ int gait_plant_state(const gait_plant *p, gait_state *s);
 int gait_plant_set_torque(gait_plant *p, const double tau[GAIT_NU]);
 /* External force (world frame, N) on the base, held until changed. */
 int gait_plant_set_push(gait_plant *p, double fx, double fy, double fz);
+/* A viewer's mouse perturbation: a wrench (world frame; force N, then torque N m, about the body's
+ * centre of mass) on MuJoCo body `body`, on top of the push, held until changed; body <= 0 or a
+ * NULL wrench removes it. Cleared by gait_plant_reset. */
+int gait_plant_set_perturb(gait_plant *p, int body, const double wrench[6]);
 /* Advance by dt seconds (a whole number of physics steps). GAIT_E_NONFINITE if the state blew up. */
 int gait_plant_step(gait_plant *p, double dt);
 double gait_plant_time(const gait_plant *p);
