@@ -340,3 +340,45 @@ def main(args):
             print(f"{os.path.relpath(path)}: {sp.kind} N={sp.n} {'trained' if sp.trained else 'UNTRAINED'} "
                   f"sha256 {sp.sha256[:16]} from {sp.source}")
     return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# reading a header back (bench and tests): the tensors as float32 arrays, plus the #defines
+def read_header(path):
+    import re
+    text = open(path).read()
+    defs = dict(re.findall(r"^#define (GAIT_\w+) (.+)$", text, flags=re.M))
+    arrays = {}
+    for name, body in re.findall(r"static const float (\w+)\[\] GAIT_ALIGNED\(64\) = \{(.*?)\};", text, flags=re.S):
+        vals = [v.strip().rstrip("f") for v in body.split(",") if v.strip()]
+        arrays[name] = np.array([float(v) for v in vals], dtype=np.float32)
+    return defs, arrays
+
+
+def module_from_header(path):
+    """nets.Normalised rebuilt from a header: the network exactly as the C code has it."""
+    import torch
+    from train import nets
+    defs, arrays = read_header(path)
+    stem = os.path.splitext(os.path.basename(path))[0]
+    P, p = f"GAIT_W_{stem.upper()}", f"gait_w_{stem}"
+    nl = int(defs[f"{P}_NLAYERS"])
+    d = [int(defs[f"{P}_DIM{i}"]) for i in range(nl + 1)]
+    layers = []
+    for l in range(nl):
+        lin = nn_linear(d[l], d[l + 1], arrays[f"{p}_w{l}"].reshape(d[l], d[l + 1]).T, arrays[f"{p}_b{l}"])
+        layers.append(lin)
+        if l < nl - 1:
+            layers.append(torch.nn.ReLU())
+    act = "tanh" if defs[f"{P}_OUT_ACT"] == "GAIT_ACT_TANH" else "linear"
+    return nets.Normalised(torch.nn.Sequential(*layers), arrays[f"{p}_in_mean"], arrays[f"{p}_in_std"],
+                           arrays[f"{p}_out_scale"], arrays[f"{p}_out_bias"], act).eval()
+
+
+def nn_linear(nin, nout, w, b):
+    import torch
+    lin = torch.nn.Linear(nin, nout)
+    with torch.no_grad():
+        lin.weight.copy_(torch.from_numpy(np.ascontiguousarray(w)))
+        lin.bias.copy_(torch.from_numpy(b))
+    return lin

@@ -12,29 +12,75 @@
 
 #if defined(__GNUC__) || defined(__clang__)
 #define INLINE static inline __attribute__((always_inline))
-#define NOINLINE static __attribute__((noinline))
+#define NOINLINE static __attribute__((noinline)) GAIT_MLP_CLONES
 #else
 #define INLINE static inline
 #define NOINLINE static
 #endif
 
-/* Output block kept in registers: 64 floats = 8 AVX or 4 AVX-512 accumulators, enough independent
+/* x86-64 with GCC: each forward function is compiled for AVX-512, AVX2+FMA and baseline SSE2, and
+ * the loader picks the best the CPU has (function multi-versioning), so the library stays portable
+ * while using the wide units. Elsewhere: one plain build. */
+#if !defined(GAIT_MLP_CLONES)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__ELF__) && !defined(GAIT_SAN)
+#define GAIT_MLP_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#else
+#define GAIT_MLP_CLONES
+#endif
+#endif
+
+/* Output block kept in registers: 128 floats = 16 AVX or 8 AVX-512 accumulators, enough independent
  * multiply-add chains to cover the FMA latency. Measured in cli/bench_mlp.c. */
 #ifndef GAIT_MLP_BLOCK
-#define GAIT_MLP_BLOCK 64
+#define GAIT_MLP_BLOCK 128
 #endif
+
+/* Independent partial sums per output for narrow blocks: a block of few outputs has few
+ * multiply-add chains, and each chain waits out the FMA latency; splitting the sum over i into ns
+ * interleaved partial sums (added up in a fixed order at the end) gives ns times as many chains.
+ * Blocks of 64 and more already have enough (splitting them measured no gain). The order of the
+ * sums is the code's, so results stay deterministic. */
+#ifdef GAIT_MLP_NOSPLIT /* for measuring the split's effect */
+#define SPLIT(bs, nin) 1
+#else
+#define SPLIT(bs, nin) ((bs) <= 4 ? MIN_(16, nin) : (bs) <= 8 ? MIN_(8, nin) : (bs) <= 16 ? MIN_(4, nin) : \
+                        (bs) <= 32 ? MIN_(2, nin) : 1)
+#endif
+#define MIN_(a, b) ((a) < (b) ? (a) : (b))
 
 /* y[o0 .. o0+bs) = act(b + sum_i x[i] W[i][o]); bs <= GAIT_MLP_BLOCK, all sizes constant after
  * inlining. */
 INLINE void dense_block(const float *restrict w, const float *restrict b, const float *restrict x,
                         float *restrict y, const int nin, const int nout, const int o0, const int bs,
                         const int relu) {
+  const int ns = SPLIT(bs, nin);
   float acc[GAIT_MLP_BLOCK];
-  for (int k = 0; k < bs; k++) acc[k] = b[o0 + k];
-  for (int i = 0; i < nin; i++) {
-    const float xi = x[i];
-    const float *restrict wr = w + (size_t)i * nout + o0;
-    for (int k = 0; k < bs; k++) acc[k] += xi * wr[k];
+  if (ns == 1 || bs != nout) {
+    for (int k = 0; k < bs; k++) acc[k] = b[o0 + k];
+    for (int i = 0; i < nin; i++) {
+      const float xi = x[i];
+      const float *restrict wr = w + (size_t)i * nout + o0;
+      for (int k = 0; k < bs; k++) acc[k] += xi * wr[k];
+    }
+  } else {
+    /* Narrow layer (all of it in this block): rows i..i+ns-1 of W are contiguous, so the ns
+     * partial sums are one flat array p[j*bs + k] += x[i+j] W[i+j][k], updated by an elementwise
+     * multiply-add with x spread to match (xs). */
+    float p[GAIT_MLP_BLOCK], xs[GAIT_MLP_BLOCK];
+    const int m = ns * bs;
+    for (int q = 0; q < m; q++) p[q] = 0.0f;
+    int i = 0;
+    for (; i + ns <= nin; i += ns) {
+      for (int j = 0; j < ns; j++)
+        for (int k = 0; k < bs; k++) xs[j * bs + k] = x[i + j];
+      const float *restrict wr = w + (size_t)i * nout;
+      for (int q = 0; q < m; q++) p[q] += xs[q] * wr[q];
+    }
+    for (int k = 0; k < bs; k++) acc[k] = b[k] + p[k];
+    for (int j = 1; j < ns; j++)
+      for (int k = 0; k < bs; k++) acc[k] += p[j * bs + k];
+    for (; i < nin; i++)
+      for (int k = 0; k < bs; k++) acc[k] += x[i] * w[(size_t)i * nout + k];
   }
   if (relu)
     for (int k = 0; k < bs; k++) y[o0 + k] = acc[k] > 0.0f ? acc[k] : 0.0f;
