@@ -6,6 +6,7 @@
 #include "gait/layout.h"
 #include "gait/minjerk.h"
 #include "gait/mlp.h"
+#include "gait/features.h"
 #include "gait/controller.h"
 #include "gait/plant.h"
 #endif
