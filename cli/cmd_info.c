@@ -3,6 +3,23 @@
 #include "cli.h"
 #include "gait/gait.h"
 
+/* The networks compiled in from weights/ (libgait/src/weights.c), with their metadata. */
+static void print_weights(void) {
+  printf("weights    %d networks compiled in from weights/ (regenerate: make weights)\n", gait_net_count());
+  for (int i = 0; i < gait_net_count(); i++) {
+    const gait_net *n;
+    if (gait_net_get(i, &n)) continue;
+    char dims[64];
+    int len = 0;
+    for (int l = 0; l <= n->n_layers && len < (int)sizeof dims; l++)
+      len += snprintf(dims + len, sizeof dims - (size_t)len, l ? "-%d" : "%d", n->dims[l]);
+    printf("  %-11s %-18s %-9s sha256 %.16s  %s\n", n->name, dims, n->trained ? "trained" : "UNTRAINED", n->sha256,
+           n->source);
+    printf("    producer: %s\n    data: %s\n    training: %s; final loss: %s\n", n->producer, n->data, n->training,
+           n->final_loss);
+  }
+}
+
 int cmd_info(int argc, char **argv) {
   const char *model = NULL;
   const cli_opt opts[] = {{"--model", OPT_STRING, &model, "FILE", "MJCF model (default: models/digit.xml)", NULL}};
@@ -30,5 +47,6 @@ int cmd_info(int argc, char **argv) {
     printf(" %s(%.0f)", mj_id2name(m, mjOBJ_ACTUATOR, i), m->actuator_gear[6 * i] * m->actuator_ctrlrange[2 * i + 1]);
   printf("\n");
   gait_plant_free(p);
+  print_weights();
   return CLI_OK;
 }

@@ -5,8 +5,10 @@
 
 --all writes every network libgait registers (encoder, decoder, policy for N = 2, 4, 8). For each it
 takes the checkpoint given, else the one found in --runs (ae_nN/model.pt for the autoencoder,
-ppo_nN/model.pt for the policy), else a seeded random initialisation marked untrained. `make weights`
-runs exactly this, so "retrain, then `make weights`" regenerates the headers.
+ppo_nN/model.pt for the policy), else a seeded random initialisation marked untrained -- except that
+a header already marked trained is kept (checkpoints are not committed, so a fresh clone must not
+turn trained weights back into noise; --replace-trained overrides). `make weights` runs exactly
+this, so "retrain, then `make weights`" regenerates the headers.
 
 Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, output scale, the
 tensors, a sha256 of the tensors and metadata strings) and weights/vectors/<kind>_n<N>.h (inputs and
@@ -304,6 +306,8 @@ def add_args(p):
     p.add_argument("--runs", default=os.path.join(REPO, "train", "runs"), help="where --all looks for checkpoints")
     p.add_argument("--out", default=os.path.join(REPO, "weights"), help="output folder (default weights/)")
     p.add_argument("--seed", type=int, default=0, help="base seed of the random initialisation fallback")
+    p.add_argument("--replace-trained", action="store_true",
+                   help="with --all: replace trained headers that have no checkpoint by the random init")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -324,10 +328,15 @@ def main(args):
                     path = given.get(n) or os.path.join(args.runs, found)
                     if os.path.exists(path):
                         specs += from_checkpoint(path)
-                    else:
-                        if n in given:
-                            raise ValueError(f"{path}: no such checkpoint")
-                        specs += [random_spec(k, m, args.seed) for k, m in want]
+                        continue
+                    if n in given:
+                        raise ValueError(f"{path}: no such checkpoint")
+                    for k, m in want:
+                        if trained_header(os.path.join(args.out, f"{k}_n{m}.h")) and not args.replace_trained:
+                            # checkpoints are not committed: never downgrade a trained header to noise
+                            print(f"export: kept {k}_n{m}.h (trained; no checkpoint here to regenerate it from)")
+                        else:
+                            specs.append(random_spec(k, m, args.seed))
         elif not args.checkpoints:
             print("export: give checkpoints or --all (python -m train export --help)", file=sys.stderr)
             return 2
@@ -353,6 +362,15 @@ def read_header(path):
         vals = [v.strip().rstrip("f") for v in body.split(",") if v.strip()]
         arrays[name] = np.array([float(v) for v in vals], dtype=np.float32)
     return defs, arrays
+
+
+def trained_header(path):
+    """True if the header exists and says it holds trained weights."""
+    if not os.path.exists(path):
+        return False
+    import re
+    m = re.search(r"^#define GAIT_W_\w+_TRAINED (\d)$", open(path).read(), flags=re.M)
+    return bool(m and m.group(1) == "1")
 
 
 def module_from_header(path):
