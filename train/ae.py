@@ -21,48 +21,13 @@ import time
 import numpy as np
 
 from train import dataset as ds
-
-NX = 61
-HIDDEN = (128, 64, 32)
+from train.dataset import NX, git_rev  # noqa: F401 (git_rev: re-exported)
 
 
-def _nets():
-    """The inference helper's torch modules when they exist (one definition shared with export)."""
-    import importlib
-    try:
-        nets = importlib.import_module("train.nets")
-    except ModuleNotFoundError as e:
-        if e.name != "train.nets":
-            raise
-        return None
-    return nets
-
-
-def build_model(latent, torch):
-    nets = _nets()
-    if nets is not None and hasattr(nets, "Autoencoder"):
-        return nets.Autoencoder(latent)
-    nn = torch.nn
-
-    def mlp(sizes):
-        layers = []
-        for i in range(len(sizes) - 1):
-            layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-            if i < len(sizes) - 2:
-                layers.append(nn.ReLU())
-        return nn.Sequential(*layers)
-
-    class Autoencoder(nn.Module):
-        def __init__(self, n):
-            super().__init__()
-            self.latent = n
-            self.encoder = mlp((NX, *HIDDEN, n))
-            self.decoder = mlp((n, *HIDDEN[::-1], NX))
-
-        def forward(self, x):
-            return self.decoder(self.encoder(x))
-
-    return Autoencoder(latent)
+def build_model(latent, torch=None):
+    """The Autoencoder of train/nets.py (one definition shared with export and the C headers)."""
+    from train import nets
+    return nets.Autoencoder(latent)
 
 
 def add_args(p):
@@ -82,17 +47,6 @@ def add_args(p):
     p.add_argument("--ckpt-every", type=int, default=50, metavar="E", help="write last.pt every E epochs")
     p.add_argument("--force", action="store_true", help="overwrite an existing output folder's model.pt")
     p.add_argument("--quiet", action="store_true", help="no per-epoch progress line")
-
-
-def git_rev():
-    try:
-        r = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
-                           cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=os.path.dirname(os.path.abspath(__file__)), timeout=10)
-        return r.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "") if r.returncode == 0 else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _repo_rel(path):
@@ -117,7 +71,7 @@ def save_checkpoint(path, torch, model, latent, mean, std, meta, loss_curve):
         "kind": "autoencoder",
         "latent": latent,
         "nx": NX,
-        "hidden": list(HIDDEN),
+        "hidden": list(model.encoder[i].out_features for i in range(0, len(model.encoder) - 1, 2)),
         "state_dict": model.state_dict(),
         "encoder": model.encoder.state_dict(),
         "decoder": model.decoder.state_dict(),
@@ -228,7 +182,8 @@ def train(args):
     }
     rows = []
     n = len(xtr)
-    t0 = time.perf_counter()
+    meta["loadavg_1min_start"] = round(os.getloadavg()[0], 2)
+    t0, cpu0 = time.perf_counter(), time.process_time()
     loss0 = evaluate(model, xtr, torch)
     for ep in range(1, args.epochs + 1):
         model.train()
@@ -262,6 +217,8 @@ def train(args):
     model.to("cpu")
     # "trained" gates what weights/ may call trained: the whole run on walking data, not a smoke run
     walk = str(data["meta"].get("mode", "")).startswith("walk")
+    # the machine is shared: the wall time means little without the load it ran under
+    meta.update(loadavg_1min_end=round(os.getloadavg()[0], 2), cpu_s=round(time.process_time() - cpu0, 2))
     meta.update(epochs_done=args.epochs, wall_s=round(wall, 2), loss_initial=loss0,
                 loss_train=rows[-1][1], loss_heldout=rows[-1][2], final_loss=f"held-out MSE {rows[-1][2]:.6f}",
                 trained=bool(walk and not args.subset and args.epochs >= 400))

@@ -280,14 +280,13 @@ def main(args):
     arrays["gait"] = np.concatenate([np.full(len(results[g]["t"]), g, np.int32) for g in order])
     arrays["grid"] = np.array(grid, dtype=np.float64)
     arrays["x_names"] = np.array(results[0]["x_names"])
-    from train.ae import git_rev
     meta = {
         "mode": "stand" if args.stand else "walk (ALIP planner)",
         "seed": args.seed, "seed_rule": "gait g runs with --seed SEED+g",
         "duration_s": args.duration, "planner_hz": PLANNER_HZ,
         "grid_vx": list(args.vx) if not args.stand else [0.0], "grid_vy": list(args.vy) if not args.stand else [0.0],
         "commands": [" ".join(c[1:]).replace(logs[i], "LOG") for i, c in enumerate(cmds)],
-        "git": git_rev(),
+        "git": ds.git_rev(),
         "model": os.path.relpath(model, os.path.dirname(ds.TRAIN_DIR)),
         "model_sha256": ds.sha256(model),
         "features": ("logged by gaitctl (x_* columns)" if results[0]["features_src"] == "log" else

@@ -14,6 +14,7 @@ One .npz, outside git (default train/runs/dataset.npz), M samples at 50 Hz:
 import hashlib
 import json
 import os
+import subprocess
 
 import numpy as np
 
@@ -88,3 +89,14 @@ def split_indices(d, idx, holdout):
     tr = np.concatenate(tr) if tr else np.zeros(0, int)
     ho = np.concatenate(ho) if ho else np.zeros(0, int)
     return tr, ho
+
+
+def git_rev():
+    try:
+        r = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                           cwd=TRAIN_DIR, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=TRAIN_DIR, timeout=10)
+        return r.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "") if r.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"

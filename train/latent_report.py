@@ -202,12 +202,15 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append("## Training\n")
     L.append("Encoder 61 → 128 → 64 → 32 → N, mirrored decoder, ReLU, MSE on inputs standardised with the training "
              "split's mean and std (stored in the checkpoint and the exported header), Adam lr 1e-3, batch 128.\n")
-    L.append("| N | epochs | device, threads | wall time | initial MSE | final training MSE | held-out MSE |")
-    L.append("|---|---|---|---|---|---|---|")
+    L.append("| N | epochs | device, threads | wall time | CPU time | load avg (start, end) | initial MSE | "
+             "final training MSE | held-out MSE |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
     for n in Ns:
         m = models[n][3]["meta"]
         L.append(f"| {n} | {m['epochs_done']} | {m['device']}, {m['threads']} | {m['wall_s']:.0f} s "
-                 f"({m['wall_s'] / 60:.1f} min) | {m['loss_initial']:.4f} | {mse[n][1]:.5f} | {mse[n][0]:.5f} |")
+                 f"({m['wall_s'] / 60:.1f} min) | {m.get('cpu_s', float('nan')):.0f} s | "
+                 f"{m.get('loadavg_1min_start', '?')}, {m.get('loadavg_1min_end', '?')} | {m['loss_initial']:.4f} | "
+                 f"{mse[n][1]:.5f} | {mse[n][0]:.5f} |")
     L.append("\nThe paper: ≈ 10 min for 400 epochs on an RTX 2080; the goal here: under 3 min on this 2-core CPU. "
              "Commands:\n")
     L.append("```")

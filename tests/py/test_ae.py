@@ -44,15 +44,19 @@ def make_dataset(path, gaits=6, n=250, seed=0, mode="walk (test manifold)"):
     return arr
 
 
-def run_train(*args):
-    """`python -m train ae ARGS` in this process (torch is imported once for all the tests)."""
+def run_cmd(*args):
+    """`python -m train ARGS` in this process (torch is imported once for all the tests)."""
     import contextlib
     import io
     from train.__main__ import main
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(["ae", *args])
+        rc = main(list(args))
     return subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
+
+
+def run_train(*args):
+    return run_cmd("ae", *args)
 
 
 @pytest.fixture(scope="module")
@@ -155,8 +159,7 @@ def test_export_round_trip(smoke, tmp_path):
     evaluated from its own arrays, is the torch encoder on raw inputs, its test vectors are torch's,
     the decoder header undoes the standardisation, and a smoke run is marked UNTRAINED."""
     _, _, out, _ = smoke
-    r = subprocess.run([sys.executable, "-m", "train", "export", str(out / "model.pt"), "--out", str(tmp_path)],
-                       cwd=TOP, capture_output=True, text=True, timeout=120)
+    r = run_cmd("export", str(out / "model.pt"), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     model, mean, std, _ = ae.load_checkpoint(str(out / "model.pt"))
     enc, text = c_arrays(tmp_path / "encoder_n2.h")
