@@ -7,3 +7,25 @@ $(BUILD)/obj/tests/c/test_mlp.o: CFLAGS += -Iweights
 # their order, which keeps the results within 1e-5 of torch.
 MLP_CFLAGS ?= -O3 -ffp-contract=fast
 $(BUILD)/obj/libgait/src/mlp.o: CFLAGS += $(MLP_CFLAGS)
+
+# The C test against torch's vectors on every instruction-set path, not just the one this CPU's
+# loader picks: mlp.c rebuilt without multi-versioning for baseline x86-64 (SSE2), AVX2+FMA and
+# AVX-512 (each run only where the CPU has it), linked ahead of libgait.a. `make test` runs it.
+MLP_ISAS := x86-64 x86-64-v3 x86-64-v4
+ifeq ($(shell uname -m),x86_64)
+CHECK_EXTRA += test-mlp-isa
+endif
+$(BUILD)/isa/%/mlp.o: libgait/src/mlp.c | $(PRE_BUILD)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) $(MLP_CFLAGS) -march=$* -DGAIT_MLP_CLONES= -c $< -o $@
+$(BUILD)/isa/%/test_mlp: $(BUILD)/obj/tests/c/test_mlp.o $(BUILD)/isa/%/mlp.o $(TESTLIB_OBJS) $(BUILD)/libgait.a
+	$(CXX) $(LDFLAGS) -o $@ $(BUILD)/obj/tests/c/test_mlp.o $(BUILD)/isa/$*/mlp.o $(TESTLIB_OBJS) $(BUILD)/libgait.a $(CLI_LDLIBS) $(LDLIBS)
+.PRECIOUS: $(BUILD)/isa/%/mlp.o
+.PHONY: test-mlp-isa
+test-mlp-isa: $(foreach i,$(MLP_ISAS),$(BUILD)/isa/$(i)/test_mlp)
+	@fail=0; for i in $(MLP_ISAS); do \
+	  level=$${i#x86-64}; level=$${level#-v}; \
+	  if [ -n "$$level" ] && ! grep -q "$$( [ "$$level" = 3 ] && echo avx2 || echo avx512f)" /proc/cpuinfo; then \
+	    echo "== test_mlp ($$i): skipped, CPU lacks it"; continue; fi; \
+	  printf '== test_mlp (%s)\n' "$$i"; $(BUILD)/isa/$$i/test_mlp || { echo "FAILED: test_mlp ($$i)"; fail=1; }; \
+	done; exit $$fail
