@@ -33,7 +33,7 @@ ROW_DYN, N_DYN = 0, 6        # floating-base rows of the dynamics
 ROW_EQ, N_EQ = 6, 4          # passive joints (2 per leg: shin lock, tarsus coupling)
 ROW_FOOT, N_FOOT = 10, 12    # 6-D acceleration of each sole (left 10..15, right 16..21)
 ROW_FRIC, N_FRIC = 22, 32    # 4 pyramid rows per point
-ROW_FBOX, N_FBOX = 54, 24    # bounds on every force component
+ROW_FBOX, N_FBOX = 54, 24    # bounds on every force component (all 0 on a swing foot)
 ROW_TAU, N_TAU = 78, 20      # motor torques, Digit's motor order
 NC = ROW_TAU + N_TAU
 
@@ -78,7 +78,7 @@ def p_mask():
 
 
 SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=5, warm_starting=True,
-                polishing=False, scaling=5, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
+                polishing=False, scaling=2, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
                 alpha=1.6, verbose=False)
 
 

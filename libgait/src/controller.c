@@ -6,8 +6,10 @@
 #include <string.h>
 #include <mujoco/mujoco.h>
 #include "gait/controller.h"
+#include "gait/features.h"
 #include "gait/minjerk.h"
 #include "gait/planner.h"
+#include "internal.h"
 #include "robot.h"
 #include "tsc.h"
 
@@ -20,7 +22,8 @@
 /* Task gains and weights (accelerations in m/s^2 and rad/s^2; weights are relative). */
 typedef struct {
   double kp_z, kd_z, w_z;           /* base height */
-  double kp_xy, kd_xy, kv_xy, w_xy; /* base position (standing) and velocity (walking) */
+  double kp_xy, kd_xy, w_xy;        /* CoM over the feet (standing) */
+  double kv_xy, w_vxy;              /* base velocity (walking) */
   double kp_rot, kd_rot, w_rot;     /* torso upright, heading held */
   double kp_sw, kd_sw, w_sw;        /* swing-foot position */
   double kp_swr, kd_swr, w_swr;     /* swing sole kept flat */
@@ -30,6 +33,10 @@ typedef struct {
   double mu;
   double fz_max;                    /* per sole point, N */
   double t_lift;                    /* unloading time of the lifting foot, s */
+  double retarget_until;            /* phase after which the landing target is frozen */
+  double max_sw_acc;                /* swing-foot acceleration demand limit, m/s^2 */
+  double td_dz, td_vz;              /* touchdown: sole this close to the landing height, not rising */
+  double land_load0;                /* landing foot's initial share of the normal-force limit */
   double kd_damp;                   /* joint damping of the fallback / DAMP mode, N m s */
   double fallback_decay;            /* per tick */
 } gait_gains;
@@ -69,11 +76,13 @@ struct gait_data {
   double vbar[2];
   double tau_last[GAIT_NU];
   gait_planner_input pin;
+  const gait_state *s_now;          /* the state of the tick in progress (features) */
 };
 
 static void default_gains(gait_gains *g) {
   g->kp_z = 100; g->kd_z = 20; g->w_z = 10;
-  g->kp_xy = 30; g->kd_xy = 10; g->kv_xy = 4; g->w_xy = 2;
+  g->kp_xy = 30; g->kd_xy = 10; g->w_xy = 2;
+  g->kv_xy = 4; g->w_vxy = 2;
   g->kp_rot = 150; g->kd_rot = 25; g->w_rot = 10;
   g->kp_sw = 400; g->kd_sw = 40; g->w_sw = 10;
   g->kp_swr = 200; g->kd_swr = 30; g->w_swr = 3;
@@ -82,7 +91,11 @@ static void default_gains(gait_gains *g) {
   g->w_force = 1e-3;
   g->mu = 0.6;
   g->fz_max = 600;
-  g->t_lift = 0.03;
+  g->t_lift = 0.02;
+  g->retarget_until = 0.8;
+  g->max_sw_acc = 60;
+  g->td_dz = 0.005; g->td_vz = 0.05;
+  g->land_load0 = 1.0;  /* < 1 ramps the landing foot's load too; measured: no fewer QP iterations */
   g->kd_damp = 5;
   g->fallback_decay = 0.98;
 }
@@ -111,7 +124,7 @@ static void set_err(char *err, int n, const char *msg, const char *arg) {
 }
 
 /* The 50 Hz planner. The latent policy is not wired into the controller yet: both planner kinds
- * currently produce ALIP actions (see gait_model_load). */
+ * currently produce ALIP actions. */
 static int run_planner(const gait_model *m, const gait_planner_input *in, double a[4]) {
   return gait_alip_plan(&m->alip, in, a);
 }
@@ -136,6 +149,7 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   char mjerr[512] = "";
   m->mj = mj_loadXML(m->model_path, NULL, mjerr, sizeof mjerr);
   if (!m->mj) {
+    gait_flatten_message(mjerr);
     set_err(err, errlen, "cannot load model", mjerr[0] ? mjerr : m->model_path);
     free(m);
     return GAIT_E_MODEL;
@@ -203,6 +217,8 @@ void gait_data_free(gait_data *d) {
   gait_robot_free(d->robot);
   free(d);
 }
+
+gait_tsc *gait_data_tsc(struct gait_data *d) { return d ? d->tsc : NULL; }
 
 int gait_stand_pose(const gait_model *m, double qpos[GAIT_NQ]) {
   if (!m || !qpos) return GAIT_E_INVAL;
@@ -285,9 +301,12 @@ static void fill_planner_input(const gait_model *m, gait_data *d, const gait_com
   memcpy(in->swing_foot, t->foot_pos[sw], sizeof in->swing_foot);
   gait_robot_L_about(t, in->stance_foot, in->L_stance);
   memcpy(in->L_com, t->L_com, sizeof in->L_com);
-  memcpy(in->a_prev, d->a_prev, sizeof in->a_prev);
-  /* x (encoder features) stays zero until gait/features.h provides the transform */
-  memset(in->x, 0, sizeof in->x);
+  memcpy(in->a_prev, d->action, sizeof in->a_prev);  /* the action in force until this step */
+  /* x: the encoder features (gait/features.h) of this tick's state in the stance foot's frame */
+  double fyaw = 0;
+  if (!d->s_now || gait_yaw_from_xmat(t->foot_R[d->stance], &fyaw) ||
+      gait_features(d->s_now->qpos, d->s_now->qvel, t->foot_pos[d->stance], fyaw, in->x))
+    memset(in->x, 0, sizeof in->x);
 }
 
 /* Landing target (world) of the swing foot from the current action. */
@@ -364,7 +383,7 @@ static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, 
     for (int a = 0; a < 2; a++)
       k->base_acc[a] = g->kp_xy * (d->stand_xy[a] - t->com[a]) - g->kd_xy * t->com_vel[a];
   }
-  k->w_base[0] = k->w_base[1] = g->w_xy;
+  k->w_base[0] = k->w_base[1] = d->walking ? g->w_vxy : g->w_xy;
   /* torso upright with the held heading (base frame) */
   double ew[3], eb[3];
   rot_error_world(d->yaw_des, t->base_R, ew);
@@ -378,10 +397,14 @@ static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, 
     if (contact[f]) continue;
     double p[3], v[3], a[3];
     gait_swing_eval(&d->swing, d->step_t, p, v, a);
+    double n2 = 0;
     for (int c = 0; c < 3; c++) {
       k->foot_acc[f][c] = a[c] + g->kp_sw * (p[c] - t->foot_pos[f][c]) + g->kd_sw * (v[c] - t->foot_vel[f][c]);
       k->w_foot[f][c] = g->w_sw;
+      n2 += k->foot_acc[f][c] * k->foot_acc[f][c];
     }
+    if (n2 > g->max_sw_acc * g->max_sw_acc)
+      for (int c = 0; c < 3; c++) k->foot_acc[f][c] *= g->max_sw_acc / sqrt(n2);
     rot_error_world(d->yaw_des, t->foot_R[f], ew);
     for (int c = 0; c < 3; c++) {
       k->foot_acc[f][3 + c] = g->kp_swr * ew[c] - g->kd_swr * t->foot_vel[f][3 + c];
@@ -411,6 +434,7 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   double height = cmd->height > 0 ? cmd->height : m->cfg.height;
   int rc = gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
   if (rc) return rc;
+  d->s_now = s;
   d->ticks++;
 
   if (cmd->mode == GAIT_MODE_DAMP || cmd->mode == GAIT_MODE_STOP) {
@@ -444,7 +468,7 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
     int touchdown = d->step_t >= T;
     if (d->step_t > 0.6 * T) {
       if (s->contact_valid) touchdown |= s->contact[sw] != 0;
-      else touchdown |= (d->terms.foot_pos[sw][2] - target_z < 0.005 && d->terms.foot_vel[sw][2] < 0.05);
+      else touchdown |= (d->terms.foot_pos[sw][2] - target_z < m->g.td_dz && d->terms.foot_vel[sw][2] < m->g.td_vz);
     }
     if (touchdown) {
       if (!want_walk) {
@@ -462,9 +486,12 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
       d->planner_count = 0;
       if ((rc = planner_step(m, d, cmd, height))) return rc;
       out->planner_ran = 1;
-      double target[3];
-      swing_target(d, target);
-      gait_swing_retarget(&d->swing, d->step_t, target);
+      /* late retargets would ask the swing leg for accelerations it cannot give */
+      if (d->step_t < m->g.retarget_until * T) {
+        double target[3];
+        swing_target(d, target);
+        gait_swing_retarget(&d->swing, d->step_t, target);
+      }
     }
   }
 
@@ -472,8 +499,14 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   double fz_scale[2] = {1, 1};
   if (d->walking) {
     int sw = 1 - d->stance;
-    if (d->step_t < m->g.t_lift) fz_scale[sw] = 1.0 - d->step_t / m->g.t_lift;  /* unload, then lift */
-    else contact[sw] = 0;
+    /* a short double support: the lifting foot unloads while the landing foot loads, so the QP's
+     * data (and its warm start) change smoothly through the stance switch */
+    if (d->step_t < m->g.t_lift) {
+      fz_scale[sw] = 1.0 - d->step_t / m->g.t_lift;
+      fz_scale[d->stance] = m->g.land_load0 + (1 - m->g.land_load0) * d->step_t / m->g.t_lift;
+    } else {
+      contact[sw] = 0;
+    }
   }
   build_tasks(m, d, s, cmd, height, contact, fz_scale);
   rc = gait_tsc_solve(d->tsc, &d->terms, &d->tasks, &d->res);

@@ -141,11 +141,11 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
       l(row + 2 * a + 1) = 0.0;  u(row + 2 * a + 1) = INF;
     }
     int s = k / 4;
-    for (int a = 0; a < 3; a++) {
-      A(ROW_FBOX + 3 * k + a, c + a) = 1.0;
-      if (!ts->contact[s]) { l(ROW_FBOX + 3 * k + a) = 0.0; u(ROW_FBOX + 3 * k + a) = 0.0; }
-      else if (a < 2) { l(ROW_FBOX + 3 * k + a) = -INF; u(ROW_FBOX + 3 * k + a) = INF; }
-      else { l(ROW_FBOX + 3 * k + a) = 0.0; u(ROW_FBOX + 3 * k + a) = ts->fz_max[s] / sf; }
+    for (int a = 0; a < 3; a++) {   // explicit zeros on a swing foot keep ADMM's iterations low
+      int row = ROW_FBOX + 3 * k + a;
+      A(row, c + a) = 1.0;
+      l(row) = !ts->contact[s] ? 0.0 : a < 2 ? -INF : 0.0;
+      u(row) = !ts->contact[s] ? 0.0 : a < 2 ? INF : ts->fz_max[s] / sf;
     }
   }
   // motor torque = its joint's row of r, plus the reaction of a passive joint coupled to it
@@ -224,4 +224,16 @@ int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
   qp->P_p = tsc_P_p; qp->P_i = tsc_P_i; qp->A_p = tsc_A_p; qp->A_i = tsc_A_i;
   qp->Px = t->Px; qp->q = t->q.data(); qp->Ax = t->Ax; qp->l = t->l.data(); qp->u = t->u.data();
   return GAIT_OK;
+}
+
+int gait_tsc_solve_qp(gait_tsc *t, const double *Px, const double *q, const double *Ax, const double *l,
+                      const double *u, int *iter, int *status) {
+  if (!t || !Px || !q || !Ax || !l || !u) return GAIT_E_INVAL;
+  OSQPSolver *sv = t->solver;
+  OSQPInt rc = osqp_update_data_mat(sv, Px, OSQP_NULL, TSC_QP_P_NNZ, Ax, OSQP_NULL, TSC_QP_A_NNZ);
+  if (!rc) rc = osqp_update_data_vec(sv, q, l, u);
+  if (!rc) rc = osqp_solve(sv);
+  if (iter) *iter = (int)sv->info->iter;
+  if (status) *status = (int)sv->info->status_val;
+  return rc ? GAIT_E_QP : GAIT_OK;
 }

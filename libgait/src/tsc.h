@@ -60,6 +60,13 @@ typedef struct {
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
 /* How many controllers can exist at once (generated workspaces). */
 int gait_tsc_capacity(void);
+/* Update and solve a QP given in the generated pattern's order (benchmark replay); warm-started. */
+int gait_tsc_solve_qp(gait_tsc *t, const double *Px, const double *q, const double *Ax, const double *l,
+                      const double *u, int *iter, int *status);
+
+/* The controller's QP (controller.c), for the tick benchmark and tests. */
+struct gait_data;
+gait_tsc *gait_data_tsc(struct gait_data *d);
 
 #ifdef __cplusplus
 }
