@@ -13,7 +13,7 @@ AE_MODELS := $(AE_LATENTS:%=train/runs/ae_n%/model.pt)
 
 .PHONY: ae-data ae-train ae-report ae-all
 ae-data: $(AE_DATA)
-$(AE_DATA): | $(GAITCTL)
+$(AE_DATA): | $(BUILD)/gaitctl $(BUILD)/log_features
 	$(PY) -m train collect --gaitctl $(GAITCTL) --out $@ --seed $(AE_SEED) $(AE_COLLECT_FLAGS)
 
 ae-train: $(AE_MODELS)
@@ -26,10 +26,11 @@ ae-report: $(AE_MODELS)
 ae-all: ae-report
 	@$(MAKE) --no-print-directory weights
 
-# stance_fk: forward kinematics of logged states (the stance sole's pose), for the dataset's
-# stance-foot-frame features; built with everything else so `train collect` and its test find it.
-AE_FK := $(BUILD)/stance_fk
-all: $(AE_FK)
-$(AE_FK): train/csrc/stance_fk.c
+# log_features: the encoder input of every row of a gaitctl log (MuJoCo kinematics for the stance
+# sole, then libgait's gait_features), for the dataset; built with everything else so `train collect`
+# and its test find it next to gaitctl.
+AE_FEAT := $(BUILD)/log_features
+all: $(AE_FEAT)
+$(AE_FEAT): train/csrc/log_features.c $(BUILD)/libgait.a
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -o $@ $< -lmujoco -lm
+	$(CC) $(CFLAGS) -o $@ $< $(LIBA) $(LDLIBS)

@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -62,8 +63,10 @@ def add_args(p):
                         "test; the dataset's metadata says mode=stand and the command labels are zero")
     p.add_argument("--model", default=None, help="MJCF for gaitctl and the kinematics (default $GAIT_MODEL, else "
                    "models/digit.xml)")
-    p.add_argument("--fk", default=None, metavar="PATH",
-                   help="the stance_fk tool (default: next to gaitctl; `make` builds it)")
+    p.add_argument("--features", default=None, metavar="PATH",
+                   help="the log_features tool (default: next to gaitctl; `make` builds it)")
+    p.add_argument("--source-rev", default=None, metavar="REV",
+                   help="the commit gaitctl was built from, for the metadata (default: this checkout's)")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the per-gait CSV logs in DIR")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -122,27 +125,28 @@ def read_log(path):
     return out
 
 
-def add_features(d, log, fk_tool, model, tmp):
-    """x from the logged state: the stance sole's pose by MuJoCo forward kinematics (stance_fk), then
-    the stance-foot-frame transform of train/features.py."""
-    from train import features
-    fk_out = os.path.join(tmp, os.path.basename(log) + ".fk.csv")
-    r = subprocess.run([fk_tool, model, log, fk_out], capture_output=True, text=True, timeout=600)
+def add_features(d, log, tool, model, tmp):
+    """x from the logged state by log_features (MuJoCo kinematics for the stance sole, then libgait's
+    gait_features: the controller's own definition of the encoder input)."""
+    out = os.path.join(tmp, os.path.basename(log) + ".x.csv")
+    r = subprocess.run([tool, model, log, out], capture_output=True, text=True, timeout=600)
     if r.returncode != 0:
-        raise ValueError(f"stance_fk failed: {r.stderr.strip() or r.returncode}")
-    fk = np.loadtxt(fk_out, delimiter=",", skiprows=1, ndmin=2)
-    if len(fk) != len(d["t"]) or not np.array_equal(fk[:, 0], d["stance"]):
-        raise ValueError(f"stance_fk: {len(fk)} rows for a log of {len(d['t'])}")
-    d["x"] = features.stance_features(d["qpos"], d["qvel"], fk[:, 1:4], fk[:, 4:13])
-    d["x_names"] = features.names()
-    d["features_src"] = "stance_fk"
+        raise ValueError(f"log_features failed: {r.stderr.strip() or r.returncode}")
+    with open(out) as f:
+        names = f.readline().strip().split(",")
+    x = np.loadtxt(out, delimiter=",", skiprows=1, ndmin=2)
+    if x.shape != (len(d["t"]), ds.NX) or len(names) != ds.NX:
+        raise ValueError(f"log_features: {x.shape} values for a log of {len(d['t'])} rows")
+    d["x"] = x
+    d["x_names"] = [n[2:] for n in names]
+    d["features_src"] = "log_features"
 
 
 # ---- running the grid --------------------------------------------------------------------------
 
 def gait_cmd(gaitctl, vx, vy, duration, seed, log, stand, model):
     if stand:
-        return [gaitctl, "sim", "--stand", "--duration", f"{duration:g}", "--seed", str(seed), "--model", model,
+        return [gaitctl, "sim", "--stand", "--planner", "alip", "--duration", f"{duration:g}", "--seed", str(seed), "--model", model,
                 "--log", log]
     return [gaitctl, "sim", "--planner", "alip", "--speed", f"{vx:g}", "--lateral", f"{vy:g}",
             "--duration", f"{duration:g}", "--seed", str(seed), "--model", model, "--log", log]
@@ -187,7 +191,7 @@ def main(args):
     if not os.path.isfile(model):
         print(f"collect: model {model} not found", file=sys.stderr)
         return 2
-    fk_tool = args.fk or os.path.join(os.path.dirname(os.path.abspath(gaitctl)), "stance_fk")
+    fk_tool = args.features or os.path.join(os.path.dirname(os.path.abspath(gaitctl)), "log_features")
     if os.path.exists(args.out) and not args.force:
         print(f"collect: {args.out} exists; pass --force to overwrite it", file=sys.stderr)
         return 2
@@ -219,6 +223,9 @@ def main(args):
         print(f"{chr(13) if tty else ''}collect: {done}/{len(grid)} gaits  {el:5.0f} s elapsed, eta {eta:4.0f} s  "
               f"last: {last:<40s}", end="" if tty else "\n", file=sys.stderr, flush=True)
 
+    def on_term(signum, frame):
+        raise KeyboardInterrupt  # so the finally below stops the gaitctl children
+    old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         progress("")
         while (nxt < len(grid) or procs) and err is None:
@@ -245,7 +252,7 @@ def main(args):
                     if "x" not in d:
                         if not (os.path.isfile(fk_tool) and os.access(fk_tool, os.X_OK)):
                             raise ValueError(f"the log has no encoder input and {fk_tool} is missing "
-                                             "(build it: make; or pass --fk)")
+                                             "(build it: make; or pass --features)")
                         add_features(d, logs[g], fk_tool, model, tmp)
                 except ValueError as e:
                     err = f"{names[g]}: {e}"
@@ -260,6 +267,7 @@ def main(args):
     except KeyboardInterrupt:
         err = "interrupted"
     finally:
+        signal.signal(signal.SIGTERM, old_term)
         for p, ef in procs.values():
             p.kill()
             p.wait()
@@ -286,11 +294,13 @@ def main(args):
         "duration_s": args.duration, "planner_hz": PLANNER_HZ,
         "grid_vx": list(args.vx) if not args.stand else [0.0], "grid_vy": list(args.vy) if not args.stand else [0.0],
         "commands": [" ".join(c[1:]).replace(logs[i], "LOG") for i, c in enumerate(cmds)],
-        "git": ds.git_rev(),
+        "git": args.source_rev or ds.git_rev(),
+        "git_train": ds.git_rev(),
         "model": os.path.relpath(model, os.path.dirname(ds.TRAIN_DIR)),
         "model_sha256": ds.sha256(model),
         "features": ("logged by gaitctl (x_* columns)" if results[0]["features_src"] == "log" else
-                     "train/features.py on the logged state, stance sole pose from stance_fk (MuJoCo kinematics)"),
+                     "gait_features (libgait) on the logged state, stance sole from MuJoCo kinematics "
+                     "(build/log_features)"),
         "gaitctl_summary": {names[g]: results[g]["summary"] for g in order},
         "qp_fallback_ticks_logged": {names[g]: int(results[g]["fallback"].sum()) for g in order
                                      if results[g]["fallback"].sum() > 0},

@@ -1,5 +1,5 @@
-"""The dataset collection (train/collect.py, train/features.py, train/csrc/stance_fk.c): the
-stance-foot-frame transform, the log reader's refusals, and `python -m train collect` on a tiny grid
+"""The dataset collection (train/collect.py, train/csrc/log_features.c): the
+features of a real log (invariant to where and which way the robot walks), the log reader's refusals, and `python -m train collect` on a tiny grid
 with the real gaitctl (ALIP walking): labels, bounds, determinism, overwrite refusal, and a fall that
 must stop the collection naming the gait."""
 import os
@@ -11,73 +11,22 @@ import pytest
 
 TOP = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, TOP)
-from train import collect, dataset as ds, features  # noqa: E402
+from train import collect, dataset as ds  # noqa: E402
 
 GAITCTL = os.path.abspath(os.environ.get("GAITCTL", os.path.join(TOP, "build", "gaitctl")))
-FK = os.path.join(os.path.dirname(GAITCTL), "stance_fk")
+FEAT = os.path.join(os.path.dirname(GAITCTL), "log_features")
+MODEL = os.path.join(TOP, "models", "digit.xml")
 
 
-def rot_z(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+def quat_z(a):
+    return np.array([np.cos(a / 2), 0, 0, np.sin(a / 2)])
 
 
-def quat_of(R):
-    return features.mat2quat(R[None])[0]
-
-
-def random_state(rng, m):
-    qpos = rng.normal(size=(m, 31)) * 0.3
-    qpos[:, 2] += 1.0
-    qb = rng.normal(size=(m, 4)) * 0.1
-    qb[:, 0] += 1
-    qpos[:, 3:7] = qb / np.linalg.norm(qb, axis=1, keepdims=True)
-    return qpos, rng.normal(size=(m, 30))
-
-
-def test_mat2quat_matches_scipy_and_is_continuous():
-    from scipy.spatial.transform import Rotation
-    R = Rotation.random(500, random_state=3)
-    q = features.mat2quat(R.as_matrix())
-    ref = R.as_quat()[:, [3, 0, 1, 2]]
-    ref *= np.where(ref[:, :1] < 0, -1, 1)
-    np.testing.assert_allclose(q, ref, atol=1e-12)
-    # near 180 degrees too (the branch that avoids cancellation)
-    q180 = features.mat2quat(rot_z(np.pi - 1e-9)[None])[0]
-    np.testing.assert_allclose(np.abs(q180), [0, 0, 0, 1], atol=1e-8)
-
-
-def test_features_identity_foot_frame_is_the_state():
-    rng = np.random.default_rng(0)
-    qpos, qvel = random_state(rng, 20)
-    x = features.stance_features(qpos, qvel, np.zeros((20, 3)), np.tile(np.eye(3).reshape(9), (20, 1)))
-    qpos[:, 3:7] *= np.where(qpos[:, 3:4] < 0, -1, 1)
-    np.testing.assert_allclose(x, np.hstack([qpos, qvel]), atol=1e-12)
-    assert len(features.names()) == 61 and features.names()[3] == "quat_w"
-
-
-def test_features_do_not_depend_on_where_or_which_way_the_robot_walks():
-    """Moving and turning the whole robot together with its stance foot leaves x unchanged."""
-    rng = np.random.default_rng(1)
-    m = 30
-    qpos, qvel = random_state(rng, m)
-    foot_p = rng.normal(size=(m, 3)) * 0.2
-    foot_R = np.stack([rot_z(a) @ rot_z(0.0) for a in rng.normal(size=m) * 0.3])
-    x0 = features.stance_features(qpos, qvel, foot_p, foot_R.reshape(m, 9))
-    yaw, shift = 2.1, np.array([12.0, -5.0, 0.0])
-    G = rot_z(yaw)
-    qg = quat_of(G)
-    qpos2, qvel2 = qpos.copy(), qvel.copy()
-    qpos2[:, 0:3] = qpos[:, 0:3] @ G.T + shift
-    qpos2[:, 3:7] = features.quat_mul(np.tile(qg, (m, 1)), qpos[:, 3:7])
-    qvel2[:, 0:3] = qvel[:, 0:3] @ G.T          # world linear velocity turns with the robot
-    x1 = features.stance_features(qpos2, qvel2, foot_p @ G.T + shift, (G @ foot_R).reshape(m, 9))
-    np.testing.assert_allclose(x1, x0, atol=1e-10)
-    # but it does see the base move relative to the foot
-    qpos3 = qpos.copy()
-    qpos3[:, 0] += 0.1
-    x3 = features.stance_features(qpos3, qvel, foot_p, foot_R.reshape(m, 9))
-    assert np.abs(x3[:, 0:3] - x0[:, 0:3]).max() > 0.05
+def quat_mul(a, b):
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
 def write_log(path, rows=50, nan_at=None, drop=0):
@@ -115,8 +64,8 @@ def test_log_reader_and_checks_refuse_bad_runs(tmp_path):
         collect.read_log(str(tmp_path / "bad.csv"))
 
 
-needs_gaitctl = pytest.mark.skipif(not (os.access(GAITCTL, os.X_OK) and os.access(FK, os.X_OK)),
-                                   reason="needs the built gaitctl and stance_fk (make)")
+needs_gaitctl = pytest.mark.skipif(not (os.access(GAITCTL, os.X_OK) and os.access(FEAT, os.X_OK)),
+                                   reason="needs the built gaitctl and log_features (make)")
 
 
 def run_collect(*args):
@@ -171,3 +120,48 @@ def test_collect_standing_smoke(tmp_path):
     d = ds.load(str(out))
     assert d["meta"]["mode"] == "stand" and len(d["x"]) == 50
     assert not d["cmd"].any()
+
+
+@needs_gaitctl
+def test_log_features_do_not_depend_on_where_or_which_way_the_robot_walks(tmp_path):
+    """A real walking log, and the same log with the whole world turned by a yaw and shifted: the
+    features (MuJoCo kinematics of the stance sole, then gait_features) must be the same, while the
+    logged world-frame state differs."""
+    log = tmp_path / "walk.csv"
+    r = subprocess.run([GAITCTL, "sim", "--planner", "alip", "--speed", "0.5", "--lateral", "0.1", "--duration",
+                        "1.2", "--seed", "2", "--log", str(log)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    names = log.read_text().splitlines()[0].split(",")
+    a = np.loadtxt(log, delimiter=",", skiprows=1)
+    i = names.index("q_base_x")
+    yaw, shift = 2.3, np.array([7.0, -3.0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    b = a.copy()
+    b[:, i] = c * a[:, i] - s * a[:, i + 1] + shift[0]
+    b[:, i + 1] = s * a[:, i] + c * a[:, i + 1] + shift[1]
+    b[:, i + 3:i + 7] = quat_mul(np.tile(quat_z(yaw), (len(a), 1)), a[:, i + 3:i + 7])
+    j = names.index("qd_base_vx")  # world-frame linear velocity turns with the world
+    b[:, j] = c * a[:, j] - s * a[:, j + 1]
+    b[:, j + 1] = s * a[:, j] + c * a[:, j + 1]
+    turned = tmp_path / "turned.csv"
+    with open(turned, "w") as f:
+        f.write(",".join(names) + "\n")
+        for row in b:
+            f.write(",".join("%.17g" % v for v in row) + "\n")
+    x = []
+    for src in (log, turned):
+        out = tmp_path / (src.stem + ".x.csv")
+        r = subprocess.run([FEAT, MODEL, str(src), str(out)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        x.append(np.loadtxt(out, delimiter=",", skiprows=1))
+    assert x[0].shape == (60, 61)
+    np.testing.assert_allclose(x[1], x[0], atol=1e-6)  # the log's 9 significant digits
+    # the base sits above and near its stance sole; the joints pass through
+    assert 0.85 < x[0][:, 2].min() and x[0][:, 2].max() < 1.15
+    assert np.abs(x[0][:, 0:2]).max() < 0.8
+    np.testing.assert_array_equal(x[0][:, 7:31], a[:, i + 7:i + 31])
+    # a broken log is one clear line, exit 1
+    bad = tmp_path / "bad.csv"
+    bad.write_text(",".join(names) + "\n" + "1,2,3\n")
+    r = subprocess.run([FEAT, MODEL, str(bad), str(tmp_path / "o.csv")], capture_output=True, text=True)
+    assert r.returncode == 1 and "row 1" in r.stderr

@@ -1,27 +1,32 @@
-/* stance_fk: the stance sole's pose for every row of a `gaitctl sim --log` CSV, by MuJoCo forward
- * kinematics of the logged qpos. `python -m train collect` runs it when a log lacks the encoder
- * input, and builds the stance-foot-frame features from its output (train/features.py).
+/* log_features: the encoder input x (gait/features.h) for every row of a `gaitctl sim --log` CSV.
+ * `python -m train collect` runs it on each gait's log: the log holds the state (qpos, qvel) and the
+ * stance foot; MuJoCo forward kinematics of the logged qpos gives the stance sole's pose (site
+ * left-foot / right-foot, as the controller's robot terms use), and libgait's own gait_features
+ * turns state + sole position + sole yaw into x, so the dataset and the controller share one
+ * definition of the features.
  *
- *   stance_fk MODEL.xml LOG.csv OUT.csv
+ *   log_features MODEL.xml LOG.csv OUT.csv
  *
- * OUT.csv: a header, then per log row the stance sole site (left-foot / right-foot, chosen by the
- * log's stance column: 0 left, 1 right): position (3, world) and rotation matrix (9, row-major,
- * columns = site axes), and the same for the other foot. Exit 0 ok, 1 on any error (one line). */
+ * OUT.csv: a header (x_ + feature name), then the 61 values of x per log row.
+ * Exit 0 ok, 1 on any error (one line on stderr). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
+#include "gait/features.h"
+#include "gait/status.h"
 
 #define NQ 31
+#define NV 30
 #define MAXCOL 512
 
 static int die(const char *msg, const char *arg) {
-  fprintf(stderr, "stance_fk: %s%s%s\n", msg, arg ? ": " : "", arg ? arg : "");
+  fprintf(stderr, "log_features: %s%s%s\n", msg, arg ? ": " : "", arg ? arg : "");
   return 1;
 }
 
 int main(int argc, char **argv) {
-  if (argc != 4) return die("usage: stance_fk MODEL.xml LOG.csv OUT.csv", NULL);
+  if (argc != 4) return die("usage: log_features MODEL.xml LOG.csv OUT.csv", NULL);
   char err[500] = "";
   mjModel *m = mj_loadXML(argv[1], NULL, err, sizeof err);
   if (!m) return die(err, argv[1]);
@@ -32,25 +37,34 @@ int main(int argc, char **argv) {
   FILE *in = fopen(argv[2], "r"), *out = fopen(argv[3], "w");
   if (!d || !in || !out) return die("cannot open", !in ? argv[2] : argv[3]);
 
-  /* header: the qpos columns are the 31 named q_* in order, the stance column is "stance" */
+  /* header: the state columns are the 31 q_* and the 30 qd_* in order, the stance column "stance" */
   static char line[1 << 16];
   if (!fgets(line, sizeof line, in)) return die("empty log", argv[2]);
-  int qcol[NQ], nq = 0, scol = -1, ncol = 0;
+  int qcol[NQ], vcol[NV], nq = 0, nv = 0, scol = -1, ncol = 0;
   for (char *tok = strtok(line, ",\r\n"); tok; tok = strtok(NULL, ",\r\n"), ncol++) {
-    if (!strncmp(tok, "q_", 2) && nq < NQ + 1) { if (nq < NQ) qcol[nq] = ncol; nq++; }
+    if (!strncmp(tok, "q_", 2)) { if (nq < NQ) qcol[nq] = ncol; nq++; }
+    if (!strncmp(tok, "qd_", 3)) { if (nv < NV) vcol[nv] = ncol; nv++; }
     if (!strcmp(tok, "stance")) scol = ncol;
   }
-  if (nq != NQ || scol < 0 || ncol > MAXCOL) return die("log header needs 31 q_* columns and a stance column", argv[2]);
+  if (nq != NQ || nv != NV || scol < 0 || ncol > MAXCOL)
+    return die("log header needs 31 q_*, 30 qd_* columns and a stance column", argv[2]);
 
-  fprintf(out, "stance");
-  const char *who[2] = {"st", "sw"};
-  for (int f = 0; f < 2; f++) {
-    for (int i = 0; i < 3; i++) fprintf(out, ",%s_p%d", who[f], i);
-    for (int i = 0; i < 9; i++) fprintf(out, ",%s_R%d", who[f], i);
-  }
+  static const char *names[61] = {
+    "base_x", "base_y", "base_z", "quat_w", "quat_x", "quat_y", "quat_z",
+    "l_hip_roll", "l_hip_yaw", "l_hip_pitch", "l_knee", "l_shin", "l_tarsus", "l_toe_pitch", "l_toe_roll",
+    "l_shoulder_roll", "l_shoulder_pitch", "l_shoulder_yaw", "l_elbow",
+    "r_hip_roll", "r_hip_yaw", "r_hip_pitch", "r_knee", "r_shin", "r_tarsus", "r_toe_pitch", "r_toe_roll",
+    "r_shoulder_roll", "r_shoulder_pitch", "r_shoulder_yaw", "r_elbow",
+    "base_vx", "base_vy", "base_vz", "base_wx", "base_wy", "base_wz",
+    "l_hip_roll_vel", "l_hip_yaw_vel", "l_hip_pitch_vel", "l_knee_vel", "l_shin_vel", "l_tarsus_vel",
+    "l_toe_pitch_vel", "l_toe_roll_vel", "l_shoulder_roll_vel", "l_shoulder_pitch_vel", "l_shoulder_yaw_vel",
+    "l_elbow_vel", "r_hip_roll_vel", "r_hip_yaw_vel", "r_hip_pitch_vel", "r_knee_vel", "r_shin_vel",
+    "r_tarsus_vel", "r_toe_pitch_vel", "r_toe_roll_vel", "r_shoulder_roll_vel", "r_shoulder_pitch_vel",
+    "r_shoulder_yaw_vel", "r_elbow_vel"};
+  for (int i = 0; i < 61; i++) fprintf(out, "%sx_%s", i ? "," : "", names[i]);
   fprintf(out, "\n");
   long row = 0;
-  double v[MAXCOL];
+  double v[MAXCOL], qvel[NV], x[61];
   while (fgets(line, sizeof line, in)) {
     if (line[0] == '\n' || line[0] == '\r' || line[0] == 0) continue;
     row++;
@@ -62,17 +76,17 @@ int main(int argc, char **argv) {
       p = end;
       if (*p == ',') p++;
     }
-    if (c != ncol) { fprintf(stderr, "stance_fk: %s: row %ld has %d readable columns, expected %d\n", argv[2], row, c, ncol); return 1; }
+    if (c != ncol) { fprintf(stderr, "log_features: %s: row %ld has %d readable columns, expected %d\n", argv[2], row, c, ncol); return 1; }
     for (int i = 0; i < NQ; i++) d->qpos[i] = v[qcol[i]];
+    for (int i = 0; i < NV; i++) qvel[i] = v[vcol[i]];
     int st = (int)v[scol];
-    if (st != 0 && st != 1) { fprintf(stderr, "stance_fk: %s: row %ld: stance %g is not 0 or 1\n", argv[2], row, v[scol]); return 1; }
+    if (st != 0 && st != 1) { fprintf(stderr, "log_features: %s: row %ld: stance %g is not 0 or 1\n", argv[2], row, v[scol]); return 1; }
     mj_kinematics(m, d);  /* positions and frames only: no velocities, no dynamics */
-    fprintf(out, "%d", st);
-    for (int f = 0; f < 2; f++) {
-      int s = site[f == 0 ? st : 1 - st];
-      for (int i = 0; i < 3; i++) fprintf(out, ",%.17g", d->site_xpos[3 * s + i]);
-      for (int i = 0; i < 9; i++) fprintf(out, ",%.17g", d->site_xmat[9 * s + i]);
-    }
+    double yaw;
+    int rc = gait_yaw_from_xmat(d->site_xmat + 9 * site[st], &yaw);
+    if (!rc) rc = gait_features(d->qpos, qvel, d->site_xpos + 3 * site[st], yaw, x);
+    if (rc) { fprintf(stderr, "log_features: %s: row %ld: %s\n", argv[2], row, gait_strerror(rc)); return 1; }
+    for (int i = 0; i < 61; i++) fprintf(out, "%s%.17g", i ? "," : "", x[i]);
     fprintf(out, "\n");
   }
   int bad = ferror(in) || fclose(out) != 0;
