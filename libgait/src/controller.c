@@ -7,6 +7,7 @@
 #include <mujoco/mujoco.h>
 #include "gait/controller.h"
 #include "gait/features.h"
+#include "gait/latent.h"
 #include "gait/minjerk.h"
 #include "gait/planner.h"
 #include "internal.h"
@@ -50,6 +51,7 @@ struct gait_model {
   double tau_max[GAIT_NU];
   gait_gains g;
   gait_alip_params alip;
+  gait_latent latent;               /* encoder + policy (planner kind latent) */
   int planner_every;                /* ticks per planner step */
 };
 
@@ -76,7 +78,9 @@ struct gait_data {
   double vbar[2];
   double tau_last[GAIT_NU];
   gait_planner_input pin;
+  gait_planner_fn plan_fn;          /* external planner (gait_set_planner_hook), NULL: none */
   const gait_state *s_now;          /* the state of the tick in progress (features) */
+  void *plan_user;
 };
 
 static void default_gains(gait_gains *g) {
@@ -123,10 +127,18 @@ static void set_err(char *err, int n, const char *msg, const char *arg) {
   if (err && n > 0) snprintf(err, (size_t)n, "%s%s%s", msg, arg ? ": " : "", arg ? arg : "");
 }
 
-/* The 50 Hz planner. The latent policy is not wired into the controller yet: both planner kinds
- * currently produce ALIP actions. */
-static int run_planner(const gait_model *m, const gait_planner_input *in, double a[4]) {
+/* The 50 Hz planner: an external hook (the training environment) if set, else the configured kind. */
+static int run_planner(const gait_model *m, gait_data *d, const gait_planner_input *in, double a[4]) {
+  if (d->plan_fn) return d->plan_fn(d->plan_user, in, a);
+  if (m->cfg.planner == GAIT_PLANNER_LATENT) return gait_latent_plan(&m->latent, in, a);
   return gait_alip_plan(&m->alip, in, a);
+}
+
+int gait_set_planner_hook(gait_data *d, gait_planner_fn fn, void *user) {
+  if (!d) return GAIT_E_INVAL;
+  d->plan_fn = fn;
+  d->plan_user = fn ? user : NULL;
+  return GAIT_OK;
 }
 
 int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int errlen) {
@@ -182,6 +194,11 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   int rc = gait_robot_make(mj, &probe, err, errlen);
   gait_robot_free(probe);
   if (rc) { gait_model_free(m); return rc; }
+  if (m->cfg.planner == GAIT_PLANNER_LATENT &&
+      (rc = gait_latent_init(&m->latent, m->cfg.latent_n, m->cfg.allow_untrained, err, errlen))) {
+    gait_model_free(m);
+    return rc;
+  }
   default_gains(&m->g);
   gait_alip_params_default(&m->alip);
   m->alip.step_width = m->cfg.step_width;
@@ -333,7 +350,7 @@ static int planner_step(const gait_model *m, gait_data *d, const gait_command *c
   d->hist_i = (d->hist_i + 1) % VBAR_HIST;
   fill_planner_input(m, d, cmd, height);
   double a[4];
-  int rc = run_planner(m, &d->pin, a);
+  int rc = run_planner(m, d, &d->pin, a);
   if (rc) return rc;
   for (int k = 0; k < 4; k++) if (!isfinite(a[k])) return GAIT_E_NONFINITE;
   memcpy(d->a_prev, d->action, sizeof d->a_prev);

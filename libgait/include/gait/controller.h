@@ -7,6 +7,7 @@
 #define GAIT_CONTROLLER_H
 #include <stdint.h>
 #include "gait/layout.h"
+#include "gait/planner.h"
 #include "gait/status.h"
 #ifdef __cplusplus
 extern "C" {
@@ -82,6 +83,13 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
 
 /* The model's standing pose (keyframe "stand" of the MJCF). */
 int gait_stand_pose(const gait_model *m, double qpos[GAIT_NQ]);
+
+/* External planner hook (the training environment, gait/env.h): when fn is set, every planner step
+ * of gait_tick calls fn(user, in, a) instead of the configured planner (in: the planner input,
+ * a: receives the action); a non-zero return ends the tick with that status. NULL restores the
+ * configured planner. */
+typedef int (*gait_planner_fn)(void *user, const gait_planner_input *in, double a[4]);
+int gait_set_planner_hook(gait_data *d, gait_planner_fn fn, void *user);
 
 #ifdef __cplusplus
 }

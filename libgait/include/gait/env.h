@@ -1,0 +1,110 @@
+/* The training environment of the latent-state gait policy: the same controller as `gaitctl sim`
+ * (gait_tick at 1 kHz, task-space QP, MuJoCo plant) with the 50 Hz planner's action supplied by
+ * the caller through the controller's planner hook, so training and deployment share one code path.
+ *
+ *   reset(seed, command) -> observation s_0
+ *   step(a_k)            -> s_{k+1}, reward r_k, done, info
+ *
+ * An environment step is one planner step of the controller: the caller's action is what the
+ * planner returns at that step, and the step ends at the controller's next planner call (every
+ * planner_dt, and at each touchdown, exactly as the deployed latent planner is called).
+ * Observation s = (z, e_vbar, v^d, a_{k-1}) from gait_latent_state (gait/latent.h): z is the
+ * compiled encoder of weights/ on the controller's features, so training sees what deployment
+ * computes. Reward (the paper's):
+ *   r_k = w_v exp(-|vbar - v^d|^2) + w_L exp(-|L_CoM|^2) + w_a exp(-|a_k - a_{k-1}|^2)
+ * with vbar, v^d and L_CoM (centroidal angular momentum) as the planner input has them at the
+ * step's end, a_{k-1} the action before a_k (a_{-1} = 0). A step that ends in a fall earns 0.
+ * Episodes end at a fall (torso pitch or roll > 1 rad, base height < 0.8 m: `gaitctl sim`'s test),
+ * a controller error, or after max_steps steps (truncated: s is then the state to bootstrap from).
+ * Initial state: the stand keyframe with normal noise on the driven joints and the base velocity.
+ * The command is uniform over [vx_min, vx_max] x [vy_min, vy_max] (unless given at reset) and is
+ * redrawn with probability cmd_change_prob at each step.
+ *
+ * Each environment owns its gait_model, gait_data and plant, and runs in its own thread (the
+ * controller calls the planner from inside gait_tick, so the environment's simulation waits in the
+ * hook for the next action); a batch of environments steps in parallel in one call. Each
+ * environment claims one of the TSC's generated QP workspaces (gait_tsc_capacity(), 8 by default).
+ * Nothing allocates after make. Results depend only on the seed and the actions, never on thread
+ * timing. */
+#ifndef GAIT_ENV_H
+#define GAIT_ENV_H
+#include <stdint.h>
+#include "gait/latent.h"
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define GAIT_ENV_OBS_MAX GAIT_POLICY_IN(GAIT_LATENT_MAX)
+
+typedef struct {
+  const char *model_path;   /* NULL: gait_default_model_path() */
+  int latent_n;             /* 2, 4 or 8: which encoder of weights/ makes z */
+  int max_steps;            /* planner steps per episode (600) */
+  double init_q_std;        /* rad, noise on the driven joints about the stand keyframe (0.02) */
+  double init_v_std;        /* m/s, noise on the base's horizontal velocity (0.05) */
+  double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
+  double vy_min, vy_max;    /* ([-0.2, 0.2]) */
+  double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
+  double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
+  double action_bound[4];   /* actions are clipped to +-bound (0.6, 0.5, 0.5, 0.5: nets.py's scale) */
+} gait_env_config;
+
+void gait_env_config_default(gait_env_config *c);
+
+typedef struct {
+  double reward, r_v, r_L, r_a;  /* reward and its unweighted terms */
+  int done;                 /* the episode ended with this step */
+  int fell;                 /* ... by a fall (or a controller error: see error) */
+  int truncated;            /* ... at max_steps */
+  int error;                /* gait_status of a controller/plant failure that ended it, else 0 */
+  long steps;               /* planner steps taken in this episode */
+  double t;                 /* simulated time, s */
+  double cmd[2];            /* the command v^d, world frame */
+  double vbar[2];           /* the controller's average base velocity, world frame */
+  double L_com[3];          /* centroidal angular momentum, kg m^2/s */
+  double base[3];           /* base position, m */
+  double expert[4];         /* the ALIP planner's action on this same planner input */
+  long fallback_ticks;      /* QP fallback ticks in this episode */
+} gait_env_info;
+
+typedef struct gait_env gait_env;
+
+int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int errlen);
+void gait_env_free(gait_env *e);
+/* Observation length N + 8. */
+int gait_env_obs_dim(const gait_env *e);
+/* Starts an episode. cmd NULL: drawn from the range. obs receives N + 8 values; info may be NULL. */
+int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], double *obs, gait_env_info *info);
+/* One planner step with action a (heading frame, clipped to the bounds). GAIT_E_STATE when no
+ * episode runs (never reset, or done). */
+int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info);
+/* Overrides the command from the next step on (evaluation profiles). */
+int gait_env_set_command(gait_env *e, const double cmd[2]);
+
+/* A batch of environments stepped in parallel (one thread each). A finished episode restarts at
+ * once with the next seed of its environment (seed_i, seed_i + n, seed_i + 2n, ...); its step
+ * returns the new episode's first observation in obs, and the finished episode's last observation
+ * in final_obs (the bootstrap state when truncated). */
+typedef struct gait_envs gait_envs;
+int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err, int errlen);
+void gait_envs_free(gait_envs *v);
+int gait_envs_count(const gait_envs *v);
+/* obs: n x (N+8). seed: environment i starts from seed + i. expert (n x 4, may be NULL): the ALIP
+ * planner's action for each returned observation (imitation data, baselines). */
+int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert);
+/* actions n x 4; obs, final_obs n x (N+8); expert n x 4 (for obs); reward n; done n; info n (the
+ * finished step's). expert, final_obs and info may be NULL. */
+int gait_envs_step(gait_envs *v, const double *actions, double *obs, double *expert, double *final_obs,
+                   double *reward, int *done, gait_env_info *info);
+
+/* The reward of one step (the formula above), for the environment and its tests. Terms go to
+ * terms[3] = (r_v, r_L, r_a) when not NULL. */
+double gait_env_reward(const gait_env_config *c, const double vbar[2], const double vd[2], const double L_com[3],
+                       const double a[4], const double a_prev[4], double terms[3]);
+/* The paper's termination test on a base pose (qpos[0..6]): 1 when fallen. */
+int gait_env_fallen(const double qpos[7]);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,70 @@
+/* The latent-state planner: encoder -> policy state -> policy (gait/latent.h). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "gait/latent.h"
+
+static void set_err(char *err, int n, const char *msg) {
+  if (err && n > 0) snprintf(err, (size_t)n, "%s", msg);
+}
+
+int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen) {
+  if (!lp) return GAIT_E_INVAL;
+  memset(lp, 0, sizeof *lp);
+  if (n != 2 && n != 4 && n != 8) {
+    set_err(err, errlen, "latent size must be 2, 4 or 8");
+    return GAIT_E_INVAL;
+  }
+  if (gait_net_find(GAIT_NET_ENCODER, n, &lp->encoder) || gait_net_find(GAIT_NET_POLICY, n, &lp->policy)) {
+    set_err(err, errlen, "no encoder/policy of this latent size in the weights registry");
+    return GAIT_E_INVAL;
+  }
+  lp->n = n;
+  char buf[512];
+  if (gait_net_require_trained(lp->policy, allow_untrained)) {
+    snprintf(buf, sizeof buf, "%s is untrained (%s): the latent planner would walk on random weights",
+             lp->policy->name, lp->policy->training ? lp->policy->training : "no training metadata");
+    set_err(err, errlen, buf);
+    return GAIT_E_UNTRAINED;
+  }
+  /* a trained policy names the encoder it learnt on; another encoder is another latent space */
+  const char *tag = lp->policy->data ? strstr(lp->policy->data, "encoder sha256 ") : NULL;
+  if (tag && lp->policy->trained && !allow_untrained && lp->encoder->sha256 &&
+      strncmp(tag + 15, lp->encoder->sha256, 64) != 0) {
+    snprintf(buf, sizeof buf, "%s was trained against another %s (sha256 %.12s..., compiled %.12s...): retrain or re-export",
+             lp->policy->name, lp->encoder->name, tag + 15, lp->encoder->sha256);
+    set_err(err, errlen, buf);
+    return GAIT_E_UNTRAINED;
+  }
+  return GAIT_OK;
+}
+
+int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s) {
+  if (!encoder || !in || !s) return GAIT_E_INVAL;
+  if (encoder->kind != GAIT_NET_ENCODER || encoder->latent_n < 1 || encoder->latent_n > GAIT_LATENT_MAX)
+    return GAIT_E_INVAL;
+  const int n = encoder->latent_n;
+  double z[GAIT_LATENT_MAX];
+  int rc = gait_net_forward_d(encoder, in->x, z);
+  if (rc) return rc;
+  if (!isfinite(in->yaw) || !isfinite(in->vbar[0]) || !isfinite(in->vbar[1]) || !isfinite(in->cmd_v[0]) ||
+      !isfinite(in->cmd_v[1]))
+    return GAIT_E_NONFINITE;
+  for (int i = 0; i < 4; i++)
+    if (!isfinite(in->a_prev[i])) return GAIT_E_NONFINITE;
+  const double c = cos(in->yaw), sn = sin(in->yaw);
+  const double ex = in->vbar[0] - in->cmd_v[0], ey = in->vbar[1] - in->cmd_v[1];
+  const double e[2] = {c * ex + sn * ey, -sn * ex + c * ey};
+  const double vd[2] = {c * in->cmd_v[0] + sn * in->cmd_v[1], -sn * in->cmd_v[0] + c * in->cmd_v[1]};
+  return gait_policy_state(n, z, e, vd, in->a_prev, s);
+}
+
+int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double a[4]) {
+  if (!lp || !lp->encoder || !lp->policy || !in || !a) return GAIT_E_INVAL;
+  double s[GAIT_POLICY_IN(GAIT_LATENT_MAX)], out[GAIT_ACTION_DIM];
+  int rc = gait_latent_state(lp->encoder, in, s);
+  if (rc) return rc;
+  if ((rc = gait_net_forward_d(lp->policy, s, out))) return rc;
+  for (int i = 0; i < GAIT_ACTION_DIM; i++) a[i] = out[i];
+  return GAIT_OK;
+}

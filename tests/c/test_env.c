@@ -1,0 +1,213 @@
+/* The training environment (gait/env.h) and the latent planner (gait/latent.h): each reward term,
+ * the termination test, same seed -> same trajectory, different seed -> different, truncation, no
+ * allocation in step, the refusal of untrained policies, and gait_latent_plan against its parts. */
+#include <math.h>
+#include <string.h>
+#include "gait/env.h"
+#include "gait/gait.h"
+#include "testlib.h"
+
+#define STEPS 40
+
+static void test_reward_terms(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  CHECK(c.w_v == 0.6 && c.w_L == 0.3 && c.w_a == 0.1, "paper's weights");
+  const double zero2[2] = {0, 0}, zero3[3] = {0, 0, 0}, zero4[4] = {0, 0, 0, 0};
+  double t[3];
+  /* all errors zero: every term 1, reward the sum of the weights */
+  CHECK_NEAR(gait_env_reward(&c, zero2, zero2, zero3, zero4, zero4, t), 1.0, 1e-12);
+  CHECK_NEAR(t[0], 1.0, 0); CHECK_NEAR(t[1], 1.0, 0); CHECK_NEAR(t[2], 1.0, 0);
+  /* velocity term alone: |vbar - vd|^2 = 0.3^2 + 0.4^2 = 0.25 */
+  const double vb[2] = {1.0, 0.1}, vd[2] = {0.7, -0.3};
+  double r = gait_env_reward(&c, vb, vd, zero3, zero4, zero4, t);
+  CHECK_NEAR(t[0], exp(-0.25), 1e-12); CHECK_NEAR(t[1], 1.0, 0); CHECK_NEAR(t[2], 1.0, 0);
+  CHECK_NEAR(r, 0.6 * exp(-0.25) + 0.4, 1e-12);
+  /* angular momentum term alone: |L|^2 = 1 + 4 + 4 = 9 (all three components count) */
+  const double L[3] = {1, -2, 2};
+  r = gait_env_reward(&c, zero2, zero2, L, zero4, zero4, t);
+  CHECK_NEAR(t[1], exp(-9.0), 1e-15); CHECK_NEAR(t[0], 1.0, 0);
+  CHECK_NEAR(r, 0.6 + 0.3 * exp(-9.0) + 0.1, 1e-12);
+  /* action-change term alone: |a - a_prev|^2 = 0.01 + 0.04 + 0.09 + 0.16 = 0.3 */
+  const double a[4] = {0.3, -0.1, 0.5, 0.2}, ap[4] = {0.2, 0.1, 0.2, -0.2};
+  r = gait_env_reward(&c, zero2, zero2, zero3, a, ap, t);
+  CHECK_NEAR(t[2], exp(-0.3), 1e-12);
+  CHECK_NEAR(r, 0.9 + 0.1 * exp(-0.3), 1e-12);
+  /* the weights are the config's */
+  c.w_v = 1; c.w_L = 0; c.w_a = 0;
+  CHECK_NEAR(gait_env_reward(&c, vb, vd, L, a, ap, NULL), exp(-0.25), 1e-12);
+}
+
+static void quat_rpy(double roll, double pitch, double q[4]) {
+  double cr = cos(roll / 2), sr = sin(roll / 2), cp = cos(pitch / 2), sp = sin(pitch / 2);
+  q[0] = cr * cp; q[1] = sr * cp; q[2] = cr * sp; q[3] = -sr * sp;
+}
+
+static void test_fallen(void) {
+  double q[7] = {0, 0, 1.0, 1, 0, 0, 0};
+  CHECK(!gait_env_fallen(q), "upright at 1 m");
+  q[2] = 0.79;
+  CHECK(gait_env_fallen(q), "base below 0.8 m");
+  q[2] = 0.81;
+  CHECK(!gait_env_fallen(q), "base above 0.8 m");
+  quat_rpy(0, 0.95, q + 3);
+  CHECK(!gait_env_fallen(q), "pitch 0.95 rad");
+  quat_rpy(0, 1.05, q + 3);
+  CHECK(gait_env_fallen(q), "pitch 1.05 rad");
+  quat_rpy(-1.05, 0, q + 3);
+  CHECK(gait_env_fallen(q), "roll -1.05 rad");
+  quat_rpy(0.9, 0, q + 3);
+  CHECK(!gait_env_fallen(q), "roll 0.9 rad");
+}
+
+typedef struct {
+  double obs[STEPS + 1][GAIT_ENV_OBS_MAX], rew[STEPS], base[STEPS][3];
+  int done_at;
+} traj;
+
+/* ALIP's own action at each step (a walking gait), with a seeded perturbation */
+static int rollout(gait_env *e, uint64_t seed, traj *tr, long *allocs) {
+  gait_env_info info;
+  memset(tr, 0, sizeof *tr);
+  tr->done_at = -1;
+  const double cmd[2] = {0.4, 0.0};
+  int rc = gait_env_reset(e, seed, cmd, tr->obs[0], &info);
+  if (rc) return rc;
+  double a[4];
+  if (allocs) alloc_count_begin();
+  for (int k = 0; k < STEPS; k++) {
+    for (int i = 0; i < 4; i++) a[i] = info.expert[i] + 0.01 * sin(1.7 * k + i);
+    if ((rc = gait_env_step(e, a, tr->obs[k + 1], &info))) break;
+    tr->rew[k] = info.reward;
+    memcpy(tr->base[k], info.base, sizeof info.base);
+    if (info.done) { tr->done_at = k; break; }
+  }
+  if (allocs) *allocs = alloc_count_end();
+  return rc;
+}
+
+static void test_determinism(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.cmd_change_prob = 0.2;  /* command changes inside the window are part of what must repeat */
+  char err[600] = "";
+  gait_env *e1 = NULL, *e2 = NULL;
+  int rc = gait_env_make(&c, &e1, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  rc |= gait_env_make(&c, &e2, err, sizeof err);
+  CHECK(rc == GAIT_OK, "second gait_env_make: %s", err);
+  if (rc) { gait_env_free(e1); gait_env_free(e2); return; }
+  CHECK(gait_env_obs_dim(e1) == 10, "obs dim N + 8 = 10, got %d", gait_env_obs_dim(e1));
+  double obs[GAIT_ENV_OBS_MAX], a[4] = {0, 0, 0, 0};
+  CHECK(gait_env_step(e1, a, obs, NULL) == GAIT_E_STATE, "step before reset refused");
+
+  static traj t1, t2, t3;
+  long allocs = -1;
+  CHECK(rollout(e1, 7, &t1, &allocs) == GAIT_OK, "rollout 1");
+  CHECK(rollout(e2, 7, &t2, NULL) == GAIT_OK, "rollout 2 (another environment, same seed)");
+  CHECK(t1.done_at < 0, "walked %d steps without falling (fell at %d)", STEPS, t1.done_at);
+  CHECK(allocs == 0, "%ld heap allocations in %d steps", allocs, STEPS);
+  CHECK(!memcmp(&t1, &t2, sizeof t1), "same seed, same actions: identical trajectory");
+  double moved = t1.base[STEPS - 1][0] - t1.base[0][0];
+  CHECK(moved > 0.1, "the robot moved forward %.3f m in %d steps", moved, STEPS);
+  /* used environments with the same history again agree (a reset mid-episode included). A used
+   * one need not match a fresh one bit for bit: the QP solver keeps state across gait_reset */
+  static traj t4;
+  CHECK(rollout(e1, 9, &t3, NULL) == GAIT_OK && rollout(e2, 9, &t4, NULL) == GAIT_OK, "rollouts 3, 4");
+  CHECK(!memcmp(&t3, &t4, sizeof t3), "same history, same seed: identical trajectory");
+  CHECK(rollout(e2, 8, &t3, NULL) == GAIT_OK, "rollout 5");
+  CHECK(memcmp(t1.base, t3.base, sizeof t1.base) != 0, "another seed: another trajectory");
+  double s = 0;
+  for (int k = 0; k < STEPS; k++) s += t1.rew[k];
+  CHECK(s > 0 && s <= STEPS, "rewards in (0, 1] per step: sum %.3f", s);
+  gait_env_free(e1);
+  gait_env_free(e2);
+}
+
+static void test_truncation_and_batch(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.max_steps = 5;
+  char err[600] = "";
+  gait_envs *v = NULL;
+  int rc = gait_envs_make(&c, 2, &v, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_envs_make: %s", err);
+  if (rc) return;
+  double obs[2 * GAIT_ENV_OBS_MAX], fin[2 * GAIT_ENV_OBS_MAX], ex[8], rew[2];
+  int done[2];
+  gait_env_info info[2];
+  CHECK(gait_envs_reset(v, 3, obs, ex) == GAIT_OK, "batch reset");
+  int ended = -1;
+  for (int k = 0; k < 6 && ended < 0; k++) {
+    CHECK(gait_envs_step(v, ex, obs, ex, fin, rew, done, info) == GAIT_OK, "batch step %d", k);
+    if (done[0] || done[1]) ended = k;
+  }
+  CHECK(ended == 4, "episodes of max_steps = 5 end at the 5th step (ended at %d)", ended);
+  CHECK(done[0] && done[1] && info[0].truncated && info[1].truncated && !info[0].fell, "truncated, not fallen");
+  CHECK(info[0].steps == 5, "5 steps counted, got %ld", info[0].steps);
+  /* obs is the new episode's first state (a_prev = 0); fin the old one's last (a_prev = its action) */
+  CHECK(obs[6] == 0 && obs[7] == 0 && obs[8] == 0 && obs[9] == 0, "restarted: a_prev = 0");
+  CHECK(fin[6] != 0 || fin[7] != 0, "final observation carries the last action");
+  /* the restarted episode takes actions again */
+  CHECK(gait_envs_step(v, ex, obs, ex, fin, rew, done, info) == GAIT_OK && !done[0] && info[0].steps == 1,
+        "new episode after truncation (steps %ld)", info[0].steps);
+  gait_envs_free(v);
+}
+
+static void test_latent_planner(void) {
+  gait_latent lp;
+  char err[600] = "";
+  CHECK(gait_latent_init(&lp, 3, 1, err, sizeof err) == GAIT_E_INVAL, "N = 3 refused");
+  /* an untrained policy header: refused unless allowed (policy_n8 stays untrained in this project
+   * unless an N = 8 policy is trained; the check adapts to the header) */
+  const gait_net *p8 = NULL;
+  CHECK(gait_net_find(GAIT_NET_POLICY, 8, &p8) == GAIT_OK, "policy_n8 registered");
+  int rc = gait_latent_init(&lp, 8, 0, err, sizeof err);
+  if (p8 && !p8->trained) {
+    CHECK(rc == GAIT_E_UNTRAINED && strstr(err, "untrained"), "untrained policy refused: rc %d '%s'", rc, err);
+    gait_config cfg;
+    gait_config_default(&cfg);
+    cfg.planner = GAIT_PLANNER_LATENT;
+    cfg.latent_n = 8;
+    gait_model *gm = NULL;
+    rc = gait_model_load(&cfg, &gm, err, sizeof err);
+    CHECK(rc == GAIT_E_UNTRAINED && gm == NULL && strstr(err, "policy_n8"), "gait_model_load refuses: %d '%s'", rc, err);
+    cfg.allow_untrained = 1;
+    rc = gait_model_load(&cfg, &gm, err, sizeof err);
+    CHECK(rc == GAIT_OK, "allow_untrained loads: %s", err);
+    gait_model_free(gm);
+  }
+  CHECK(gait_latent_init(&lp, 2, 1, err, sizeof err) == GAIT_OK, "init N = 2 (allowed): %s", err);
+  /* gait_latent_plan = policy(encoder(x), heading-frame errors, a_prev) */
+  gait_planner_input in;
+  memset(&in, 0, sizeof in);
+  for (int i = 0; i < GAIT_NX; i++) in.x[i] = 0.1 * sin(0.3 * i);
+  in.yaw = 0.5;
+  in.vbar[0] = 0.6; in.vbar[1] = 0.1;
+  in.cmd_v[0] = 0.8; in.cmd_v[1] = -0.1;
+  for (int i = 0; i < 4; i++) in.a_prev[i] = 0.05 * (i + 1);
+  double a[4], s[10], z[2], out[4];
+  CHECK(gait_latent_plan(&lp, &in, a) == GAIT_OK, "plan");
+  CHECK(gait_net_forward_d(lp.encoder, in.x, z) == GAIT_OK, "encoder");
+  CHECK(gait_latent_state(lp.encoder, &in, s) == GAIT_OK, "state");
+  CHECK_NEAR(s[0], z[0], 0); CHECK_NEAR(s[1], z[1], 0);
+  const double c = cos(0.5), sn = sin(0.5);
+  CHECK_NEAR(s[2], c * -0.2 + sn * 0.2, 1e-12);  /* e_vbar in the heading frame */
+  CHECK_NEAR(s[3], -sn * -0.2 + c * 0.2, 1e-12);
+  CHECK_NEAR(s[4], c * 0.8 + sn * -0.1, 1e-12);   /* v^d in the heading frame */
+  CHECK_NEAR(s[5], -sn * 0.8 + c * -0.1, 1e-12);
+  for (int i = 0; i < 4; i++) CHECK_NEAR(s[6 + i], in.a_prev[i], 0);
+  CHECK(gait_net_forward_d(lp.policy, s, out) == GAIT_OK, "policy");
+  for (int i = 0; i < 4; i++) CHECK_NEAR(a[i], out[i], 0);
+  in.x[3] = NAN;
+  CHECK(gait_latent_plan(&lp, &in, a) == GAIT_E_NONFINITE, "NaN features refused");
+}
+
+int main(void) {
+  test_reward_terms();
+  test_fallen();
+  test_latent_planner();
+  test_determinism();
+  test_truncation_and_batch();
+  return test_report("env");
+}

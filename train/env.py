@@ -1,0 +1,196 @@
+"""Thin ctypes binding of libgait's training environment (libgait/include/gait/env.h).
+
+The simulation, the controller, the observation (the compiled encoder) and the reward all run in C;
+this module only moves numpy arrays in and out. `Envs` is a batch stepped in parallel in C (one
+thread per environment, at most gait_tsc_capacity() = 8 per process).
+
+    envs = Envs(n=2, latent=2, lib="build/libgait.so")
+    obs = envs.reset(seed=0)                  # (n, N + 8)
+    obs, rew, done, final_obs, info = envs.step(actions)   # actions (n, 4)
+    envs.expert                               # ALIP's action for the last returned obs (n, 4)
+"""
+import ctypes as C
+import os
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class EnvConfig(C.Structure):
+    _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
+                ("init_q_std", C.c_double), ("init_v_std", C.c_double),
+                ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
+                ("cmd_change_prob", C.c_double), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
+                ("action_bound", C.c_double * 4)]
+
+
+class EnvInfo(C.Structure):
+    _fields_ = [("reward", C.c_double), ("r_v", C.c_double), ("r_L", C.c_double), ("r_a", C.c_double),
+                ("done", C.c_int), ("fell", C.c_int), ("truncated", C.c_int), ("error", C.c_int),
+                ("steps", C.c_long), ("t", C.c_double), ("cmd", C.c_double * 2), ("vbar", C.c_double * 2),
+                ("L_com", C.c_double * 3), ("base", C.c_double * 3), ("expert", C.c_double * 4),
+                ("fallback_ticks", C.c_long)]
+
+
+INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
+
+
+def default_lib():
+    """$GAIT_BUILD/libgait.so, else build/libgait.so in the repository."""
+    b = os.environ.get("GAIT_BUILD")
+    return str(Path(b) / "libgait.so") if b else str(REPO / "build" / "libgait.so")
+
+
+_libs = {}
+
+
+def load(lib=None):
+    path = str(Path(lib or default_lib()).resolve())
+    if path in _libs:
+        return _libs[path]
+    if not Path(path).exists():
+        raise FileNotFoundError(f"{path} not found: build it with `make` (or set GAIT_BUILD)")
+    L = C.CDLL(path)
+    P, D, I = C.POINTER, C.POINTER(C.c_double), C.POINTER(C.c_int)
+    L.gait_env_config_default.argtypes = [P(EnvConfig)]
+    L.gait_envs_make.argtypes = [P(EnvConfig), C.c_int, P(C.c_void_p), C.c_char_p, C.c_int]
+    L.gait_envs_free.argtypes = [C.c_void_p]
+    L.gait_envs_reset.argtypes = [C.c_void_p, C.c_uint64, D, D]
+    L.gait_envs_step.argtypes = [C.c_void_p, D, D, D, D, D, I, P(EnvInfo)]
+    L.gait_env_make.argtypes = [P(EnvConfig), P(C.c_void_p), C.c_char_p, C.c_int]
+    L.gait_env_free.argtypes = [C.c_void_p]
+    L.gait_env_reset.argtypes = [C.c_void_p, C.c_uint64, D, D, P(EnvInfo)]
+    L.gait_env_step.argtypes = [C.c_void_p, D, D, P(EnvInfo)]
+    L.gait_env_set_command.argtypes = [C.c_void_p, D]
+    L.gait_env_reward.argtypes = [P(EnvConfig), D, D, D, D, D, D]
+    L.gait_env_reward.restype = C.c_double
+    L.gait_env_fallen.argtypes = [D]
+    L.gait_strerror.restype = C.c_char_p
+    _libs[path] = L
+    return L
+
+
+def _dp(a):
+    return a.ctypes.data_as(C.POINTER(C.c_double))
+
+
+def config(lib=None, **kw):
+    L = load(lib)
+    c = EnvConfig()
+    L.gait_env_config_default(C.byref(c))
+    for k, v in kw.items():
+        if k == "action_bound":
+            c.action_bound = (C.c_double * 4)(*v)
+        elif k == "model_path":
+            c.model_path = v.encode() if v else None
+        else:
+            setattr(c, k, v)
+    return c
+
+
+def info_dict(infos):
+    """Array of EnvInfo -> dict of numpy arrays (one row per environment)."""
+    return {f: np.array([np.array(getattr(i, f)) for i in infos]) for f in INFO_FIELDS}
+
+
+class Envs:
+    """A batch of n environments stepped in parallel in C. Episodes restart by themselves."""
+
+    def __init__(self, n=2, latent=2, lib=None, **cfg):
+        self.L = load(lib)
+        self.cfg = config(lib, latent_n=latent, **cfg)
+        self.n, self.latent = n, latent
+        self.obs_dim = latent + 8
+        self.h = C.c_void_p()
+        err = C.create_string_buffer(600)
+        rc = self.L.gait_envs_make(C.byref(self.cfg), n, C.byref(self.h), err, 600)
+        if rc:
+            raise RuntimeError(f"gait_envs_make: {self.L.gait_strerror(rc).decode()}: {err.value.decode()}")
+        self._obs = np.zeros((n, self.obs_dim))
+        self._fin = np.zeros((n, self.obs_dim))
+        self._rew = np.zeros(n)
+        self._done = np.zeros(n, dtype=np.int32)
+        self._info = (EnvInfo * n)()
+        self._act = np.zeros((n, 4))
+        self._exp = np.zeros((n, 4))
+        self.expert = self._exp.copy()
+
+    def reset(self, seed):
+        rc = self.L.gait_envs_reset(self.h, C.c_uint64(int(seed)), _dp(self._obs), _dp(self._exp))
+        if rc:
+            raise RuntimeError(f"gait_envs_reset: {self.L.gait_strerror(rc).decode()}")
+        self.expert = self._exp.copy()  # ALIP's action for each returned observation
+        return self._obs.copy()
+
+    def step(self, actions):
+        self._act[:] = np.asarray(actions, dtype=np.float64).reshape(self.n, 4)
+        rc = self.L.gait_envs_step(self.h, _dp(self._act), _dp(self._obs), _dp(self._exp), _dp(self._fin),
+                                   _dp(self._rew),
+                                   self._done.ctypes.data_as(C.POINTER(C.c_int)), self._info)
+        if rc:
+            raise RuntimeError(f"gait_envs_step: {self.L.gait_strerror(rc).decode()}")
+        self.expert = self._exp.copy()
+        return self._obs.copy(), self._rew.copy(), self._done.astype(bool), self._fin.copy(), info_dict(self._info)
+
+    def close(self):
+        if self.h:
+            self.L.gait_envs_free(self.h)
+            self.h = C.c_void_p()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class Env:
+    """One environment with an explicit reset(seed, command) and set_command (evaluation)."""
+
+    def __init__(self, latent=2, lib=None, **cfg):
+        self.L = load(lib)
+        self.cfg = config(lib, latent_n=latent, **cfg)
+        self.obs_dim = latent + 8
+        self.h = C.c_void_p()
+        err = C.create_string_buffer(600)
+        rc = self.L.gait_env_make(C.byref(self.cfg), C.byref(self.h), err, 600)
+        if rc:
+            raise RuntimeError(f"gait_env_make: {self.L.gait_strerror(rc).decode()}: {err.value.decode()}")
+        self._obs = np.zeros(self.obs_dim)
+        self._info = EnvInfo()
+        self._a = np.zeros(4)
+
+    def _out(self):
+        return self._obs.copy(), {f: np.array(getattr(self._info, f)) for f in INFO_FIELDS}
+
+    def reset(self, seed, command=None):
+        cmd = None if command is None else np.asarray(command, dtype=np.float64)
+        rc = self.L.gait_env_reset(self.h, C.c_uint64(int(seed)), None if cmd is None else _dp(cmd),
+                                   _dp(self._obs), C.byref(self._info))
+        if rc:
+            raise RuntimeError(f"gait_env_reset: {self.L.gait_strerror(rc).decode()}")
+        return self._out()
+
+    def step(self, action):
+        self._a[:] = action
+        rc = self.L.gait_env_step(self.h, _dp(self._a), _dp(self._obs), C.byref(self._info))
+        if rc:
+            raise RuntimeError(f"gait_env_step: {self.L.gait_strerror(rc).decode()}")
+        return self._out()
+
+    def set_command(self, command):
+        c = np.asarray(command, dtype=np.float64)
+        self.L.gait_env_set_command(self.h, _dp(c))
+
+    def close(self):
+        if self.h:
+            self.L.gait_env_free(self.h)
+            self.h = C.c_void_p()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

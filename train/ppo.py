@@ -1,0 +1,347 @@
+"""python -m train ppo --latent N: the latent-state gait policy, trained with PPO in libgait's environment.
+
+The environment is libgait's own (libgait/include/gait/env.h through train/env.py): the controller of
+`gaitctl sim` with the policy's action at each planner step, the observation s = (z, e_vbar, v^d, a_prev)
+with z from the compiled encoder header, the paper's reward and termination. PPO (Schulman et al. 2017)
+as Siekmann et al. 2020 use it: input normalisation (running mean/std of s, kept in the policy's
+in_mean/in_std buffers, so it is exported with the weights), a fixed (not learnt) Gaussian covariance
+around the policy's tanh-times-scale output, experience collected from parallel environments
+(C threads), GAE(lambda), clipped surrogate, a separate value network.
+
+Velocity commands: uniform over [-0.75, 1.4] x [-0.2, 0.2] m/s at each reset, redrawn within episodes
+(gait_env_config.cmd_change_prob). Everything is seeded (--seed): torch, numpy and the environments.
+
+--bc-steps K (default 0: pure PPO, the paper's method) first runs K environment steps with the ALIP
+planner's actions and fits the policy to them (behaviour cloning) before PPO: a warm start that is
+not in the paper, recorded in the checkpoint's metadata when used.
+
+Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
+(the best policy so far by mean episode return, in the checkpoint format `python -m train export`
+reads), last.pt (the latest policy), log.csv (one row per iteration). A progress line per iteration.
+"""
+import csv
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+
+LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
+              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "sps"]
+
+
+def add_args(p):
+    p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
+    p.add_argument("--envs", type=int, default=2, help="parallel environments (C threads, <= 8)")
+    p.add_argument("--steps", type=int, default=1024, help="environment steps per environment per iteration")
+    p.add_argument("--iters", type=int, default=1000000, help="iterations to run (stop with Ctrl-C / kill: "
+                                                             "state.pt is written after every iteration)")
+    p.add_argument("--max-samples", type=int, default=0, help="stop after this many samples (0: no limit)")
+    p.add_argument("--max-wall", type=float, default=0, help="stop after this many seconds of this run (0: no limit)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run folder (default train/runs/ppo_nN)")
+    p.add_argument("--resume", action="store_true", help="continue from --out/state.pt")
+    p.add_argument("--lib", default=None, help="libgait.so (default $GAIT_BUILD/libgait.so or build/libgait.so)")
+    p.add_argument("--std", type=float, nargs="+", default=[0.05],
+                   help="fixed action standard deviation (one value, or four: p_sw x, y (m), v x, y (m/s))")
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--epochs", type=int, default=4, help="optimisation epochs per iteration")
+    p.add_argument("--minibatch", type=int, default=256)
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--lam", type=float, default=0.95)
+    p.add_argument("--clip", type=float, default=0.2)
+    p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
+    p.add_argument("--bc-steps", type=int, default=0, help="ALIP-driven steps for a behaviour-cloning warm start")
+    p.add_argument("--bc-epochs", type=int, default=60)
+    p.add_argument("--quiet", action="store_true")
+
+
+# ---------------------------------------------------------------------------------------------------
+class RunningNorm:
+    """Running mean and variance (Chan et al. parallel update) of the observations."""
+
+    def __init__(self, d):
+        self.n, self.mean, self.m2 = 0, np.zeros(d), np.zeros(d)
+
+    def update(self, x):
+        x = np.asarray(x, dtype=np.float64).reshape(-1, self.mean.size)
+        nb, mb = len(x), x.mean(0)
+        m2b = ((x - mb) ** 2).sum(0)
+        n = self.n + nb
+        delta = mb - self.mean
+        self.mean = self.mean + delta * nb / n
+        self.m2 = self.m2 + m2b + delta ** 2 * self.n * nb / n
+        self.n = n
+
+    def std(self):
+        # constant inputs (z of an encoder fed zeros, say) get std 1 instead of 0
+        s = np.sqrt(self.m2 / max(self.n - 1, 1))
+        return np.where(s > 1e-3, s, 1.0)
+
+    def state(self):
+        return {"n": self.n, "mean": self.mean.copy(), "m2": self.m2.copy()}
+
+    def load(self, st):
+        self.n, self.mean, self.m2 = st["n"], np.asarray(st["mean"]), np.asarray(st["m2"])
+
+
+def encoder_meta(latent):
+    """(sha256, trained) of the compiled encoder header the environment uses."""
+    text = (REPO / "weights" / f"encoder_n{latent}.h").read_text()
+    sha = re.search(rf"GAIT_W_ENCODER_N{latent}_SHA256 \"([0-9a-f]+)\"", text).group(1)
+    trained = re.search(rf"GAIT_W_ENCODER_N{latent}_TRAINED (\d)", text).group(1) == "1"
+    return sha, trained
+
+
+def git_rev():
+    try:
+        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def make_nets(torch, nets, latent):
+    pol = nets.Policy(latent)
+    d = latent + nets.POLICY_EXTRA
+    critic = torch.nn.Sequential(torch.nn.Linear(d, 128), torch.nn.ReLU(), torch.nn.Linear(128, 128),
+                                 torch.nn.ReLU(), torch.nn.Linear(128, 1))
+    return pol, critic
+
+
+def main(args):
+    import torch
+    from train import env as genv
+    from train import nets
+
+    N = args.latent
+    out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
+    out.mkdir(parents=True, exist_ok=True)
+    state_path, log_path = out / "state.pt", out / "log.csv"
+    std = np.array(args.std * 4 if len(args.std) == 1 else args.std, dtype=np.float64)
+    if std.size != 4 or np.any(std <= 0):
+        print("ppo: --std takes one or four positive values", file=sys.stderr)
+        return 2
+    if not 1 <= args.envs <= 8:
+        print("ppo: --envs must be 1..8 (the TSC has 8 QP workspaces per process)", file=sys.stderr)
+        return 2
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(args.seed)
+    pol, critic = make_nets(torch, nets, N)
+    opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
+    opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
+    norm = RunningNorm(N + nets.POLICY_EXTRA)
+    it0, samples, wall_done, best, bc_info = 0, 0, 0.0, -math.inf, None
+    if args.resume:
+        if not state_path.exists():
+            print(f"ppo: --resume: {state_path} not found", file=sys.stderr)
+            return 2
+        st = torch.load(state_path, map_location="cpu", weights_only=False)
+        if st["latent"] != N:
+            print(f"ppo: --resume: {state_path} is for N = {st['latent']}", file=sys.stderr)
+            return 2
+        pol.load_state_dict(st["policy"])
+        critic.load_state_dict(st["critic"])
+        opt_pi.load_state_dict(st["opt_pi"])
+        opt_v.load_state_dict(st["opt_v"])
+        norm.load(st["norm"])
+        it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
+        bc_info = st.get("bc")
+        rng = np.random.default_rng(st["rng_seed_next"])
+        torch.manual_seed(st["rng_seed_next"])
+    elif log_path.exists():
+        log_path.unlink()
+
+    enc_sha, enc_trained = encoder_meta(N)
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps)
+    env_seed = args.seed * 1000003 + it0 * 7919
+    obs = envs.reset(env_seed)
+    std_t = torch.tensor(std, dtype=torch.float32)
+    log_std_sum = float(np.log(std).sum())
+
+    def set_norm():
+        pol.in_mean.copy_(torch.tensor(norm.mean, dtype=torch.float32))
+        pol.in_std.copy_(torch.tensor(norm.std(), dtype=torch.float32))
+
+    def value(o):
+        with torch.no_grad():
+            x = (torch.as_tensor(o, dtype=torch.float32) - pol.in_mean) / pol.in_std
+            return critic(x).squeeze(-1).numpy().astype(np.float64)
+
+    t_start = time.time()
+
+    # --- behaviour-cloning warm start (optional, not the paper's) --------------------------------
+    if args.bc_steps > 0 and not args.resume:
+        X, Y = [], []
+        for _ in range(max(1, args.bc_steps // args.envs)):
+            a = envs.expert.copy()
+            X.append(obs.copy())
+            Y.append(a)
+            obs, _, _, _, _ = envs.step(a)
+        X, Y = np.concatenate(X), np.concatenate(Y)
+        norm.update(X)
+        set_norm()
+        opt_bc = torch.optim.Adam(pol.net.parameters(), lr=1e-3)
+        Xt, Yt = torch.tensor(X, dtype=torch.float32), torch.tensor(Y, dtype=torch.float32)
+        for ep in range(args.bc_epochs):
+            perm = torch.randperm(len(Xt))
+            for i in range(0, len(Xt), 256):
+                j = perm[i:i + 256]
+                loss = (((pol(Xt[j]) - Yt[j]) / std_t) ** 2).mean()
+                opt_bc.zero_grad()
+                loss.backward()
+                opt_bc.step()
+        with torch.no_grad():
+            mse = float(((pol(Xt) - Yt) ** 2).mean())
+        samples += len(X)
+        bc_info = {"steps": int(len(X)), "epochs": args.bc_epochs, "mse": mse}
+        if not args.quiet:
+            print(f"ppo: behaviour cloning on {len(X)} ALIP steps: action MSE {mse:.4g}", flush=True)
+        obs = envs.reset(env_seed + 1)
+
+    # --- PPO ----------------------------------------------------------------------------------
+    T, n = args.steps, args.envs
+    ep_ret, ep_len = np.zeros(n), np.zeros(n, dtype=np.int64)
+    log_new = not log_path.exists()
+    logf = open(log_path, "a", newline="")
+    logw = csv.DictWriter(logf, fieldnames=LOG_FIELDS)
+    if log_new:
+        logw.writeheader()
+    status = 0
+    try:
+        for it in range(it0, it0 + args.iters):
+            t_it = time.time()
+            norm.update(obs)
+            set_norm()
+            O = np.zeros((T, n, obs.shape[1]))
+            A = np.zeros((T, n, 4))
+            LP = np.zeros((T, n))
+            R = np.zeros((T, n))
+            V = np.zeros((T, n))
+            NV = np.zeros((T, n))
+            TERM = np.zeros((T, n))
+            DONE = np.zeros((T, n))
+            rets, lens, fells, verr, terms = [], [], [], [], []
+            for t in range(T):
+                with torch.no_grad():
+                    mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+                a = mu + std * rng.standard_normal(mu.shape)
+                O[t], A[t] = obs, a
+                LP[t] = -0.5 * (((a - mu) / std) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
+                V[t] = value(obs)
+                obs, rew, done, fin, info = envs.step(a)
+                R[t] = rew
+                nv = value(obs)
+                if done.any():
+                    nv = np.where(done, value(fin), nv)  # bootstrap from the episode's own last state
+                NV[t] = nv
+                TERM[t] = done & (info["fell"] != 0)      # a fall ends without bootstrap; truncation bootstraps
+                verr.append(np.hypot(info["vbar"][:, 0] - info["cmd"][:, 0], info["vbar"][:, 1] - info["cmd"][:, 1])
+                            [info["fell"] == 0])
+                terms.append(np.stack([info["r_v"], info["r_L"], info["r_a"]], 1)[info["fell"] == 0])
+                ep_ret += rew
+                ep_len += 1
+                for i in np.nonzero(done)[0]:
+                    rets.append(ep_ret[i]); lens.append(ep_len[i]); fells.append(int(info["fell"][i]))
+                    ep_ret[i], ep_len[i] = 0, 0
+                DONE[t] = done
+            # GAE with cuts at every episode end (falls: no bootstrap; truncations: bootstrap from NV)
+            adv = np.zeros((T, n))
+            last = np.zeros(n)
+            for t in reversed(range(T)):
+                delta = R[t] + args.gamma * NV[t] * (1 - TERM[t]) - V[t]
+                last = delta + args.gamma * args.lam * (1 - DONE[t]) * last
+                adv[t] = last
+            ret = adv + V
+            samples += T * n
+            # update
+            ob = torch.tensor(O.reshape(T * n, -1), dtype=torch.float32)
+            ac = torch.tensor(A.reshape(T * n, 4), dtype=torch.float32)
+            lp_old = torch.tensor(LP.reshape(-1), dtype=torch.float32)
+            advt = torch.tensor(adv.reshape(-1), dtype=torch.float32)
+            advt = (advt - advt.mean()) / (advt.std() + 1e-8)
+            rett = torch.tensor(ret.reshape(-1), dtype=torch.float32)
+            pis, vls, kls, cfs = [], [], [], []
+            for _ in range(args.epochs):
+                perm = torch.randperm(T * n)
+                for i in range(0, T * n, args.minibatch):
+                    j = perm[i:i + args.minibatch]
+                    mu = pol(ob[j])
+                    lp = -0.5 * (((ac[j] - mu) / std_t) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
+                    ratio = torch.exp(lp - lp_old[j])
+                    s1 = ratio * advt[j]
+                    s2 = torch.clamp(ratio, 1 - args.clip, 1 + args.clip) * advt[j]
+                    pi_loss = -torch.min(s1, s2).mean()
+                    opt_pi.zero_grad()
+                    pi_loss.backward()
+                    torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
+                    opt_pi.step()
+                    x = (ob[j] - pol.in_mean) / pol.in_std
+                    v_loss = ((critic(x).squeeze(-1) - rett[j]) ** 2).mean()
+                    opt_v.zero_grad()
+                    v_loss.backward()
+                    torch.nn.utils.clip_grad_norm_(critic.parameters(), 0.5)
+                    opt_v.step()
+                    with torch.no_grad():
+                        kls.append(float((lp_old[j] - lp).mean()))
+                        cfs.append(float(((ratio - 1).abs() > args.clip).float().mean()))
+                    pis.append(float(pi_loss.detach()))
+                    vls.append(float(v_loss.detach()))
+            wall = wall_done + time.time() - t_start
+            ve = np.concatenate(verr) if verr else np.zeros(0)
+            tm = np.concatenate(terms) if terms else np.zeros((0, 3))
+            row = {"iter": it + 1, "samples": samples, "wall_s": round(wall, 1), "episodes": len(rets),
+                   "ep_return": round(float(np.mean(rets)), 3) if rets else "",
+                   "ep_len": round(float(np.mean(lens)), 1) if lens else "",
+                   "vel_err": round(float(ve.mean()), 4) if ve.size else "",
+                   "step_reward": round(float(R.mean()), 4),
+                   "r_v": round(float(tm[:, 0].mean()), 4) if len(tm) else "",
+                   "r_L": round(float(tm[:, 1].mean()), 4) if len(tm) else "",
+                   "r_a": round(float(tm[:, 2].mean()), 4) if len(tm) else "",
+                   "fell_frac": round(float(np.mean(fells)), 3) if fells else "",
+                   "pi_loss": round(float(np.mean(pis)), 5), "v_loss": round(float(np.mean(vls)), 5),
+                   "kl": round(float(np.mean(kls)), 5), "clip_frac": round(float(np.mean(cfs)), 4),
+                   "sps": round(T * n / (time.time() - t_it), 1)}
+            logw.writerow(row)
+            logf.flush()
+            # the score that picks model.pt: mean return per episode when episodes ended, else the
+            # return rate of the (all surviving) rollout scaled to a full episode
+            score = float(np.mean(rets)) if rets else float(R.mean()) * args.max_steps
+            meta = {"what": f"train/ppo.py PPO, N={N}", "command": "python -m train ppo " + " ".join(sys.argv[2:]),
+                    "git": git_rev(),
+                    "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
+                            f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
+                            + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else ""),
+                    "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
+                    "device": "cpu", "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
+                    "trained": True}
+            nets.save_policy_checkpoint(out / "last.pt", pol, meta)
+            if score > best:
+                best = score
+                nets.save_policy_checkpoint(out / "model.pt", pol, meta)
+            st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
+                  "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
+                  "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "bc": bc_info,
+                  "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}
+            torch.save(st, str(state_path) + ".tmp")
+            os.replace(str(state_path) + ".tmp", state_path)
+            if not args.quiet:
+                print(f"ppo it {it + 1:4d}  samples {samples:8d}  wall {wall:7.0f} s  ret {row['ep_return']!s:>8}  "
+                      f"len {row['ep_len']!s:>6}  verr {row['vel_err']!s:>7}  fell {row['fell_frac']!s:>5}  "
+                      f"kl {row['kl']:.4f}  {row['sps']} steps/s", flush=True)
+            if (args.max_samples and samples >= args.max_samples) or (args.max_wall and time.time() - t_start >= args.max_wall):
+                break
+    except KeyboardInterrupt:
+        status = 130
+    finally:
+        logf.close()
+        envs.close()
+    return status
