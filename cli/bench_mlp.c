@@ -74,21 +74,23 @@ int bench_mlp(int argc, char **argv) {
   const int warm = 5000, nin_pol = pol->dims[0];
   float z[GAIT_LATENT_MAX], s[GAIT_NET_MAX_WIDTH] = {0}, a[GAIT_ACTION_DIM];
   int bad = 0;
-  long long tt0 = 0;
-  for (int k = -warm; k < iters; k++) {
-    const float *x = xs[k & (NIN - 1)];
-    long long t0 = now_ns();
-    bad |= gait_net_forward(enc, x, z);
-    long long t1 = now_ns();
-    for (int i = 0; i < latent; i++) s[i] = z[i];
-    bad |= gait_net_forward(pol, s, a);
-    long long t2 = now_ns();
-    for (int i = 0; i < GAIT_ACTION_DIM; i++) s[nin_pol - 4 + i] = a[i]; /* a_prev, as the planner feeds it */
-    if (k == 0) tt0 = t0;
-    if (k >= 0) {
-      t_enc[k] = (t1 - t0) * 1e-3;
-      t_pol[k] = (t2 - t1) * 1e-3;
-      t_all[k] = (t2 - t0) * 1e-3;
+  long long tt0 = now_ns();
+  /* three passes, each call between two clock reads: encoder alone, policy alone, then both as the
+   * planner runs them (encoder, pack s, policy) */
+  for (int pass = 0; pass < 3; pass++) {
+    double *t = pass == 0 ? t_enc : pass == 1 ? t_pol : t_all;
+    for (int k = -warm; k < iters; k++) {
+      const float *x = xs[k & (NIN - 1)];
+      long long t0 = now_ns();
+      if (pass != 1) bad |= gait_net_forward(enc, x, z);
+      if (pass != 0) {
+        for (int i = 0; i < latent; i++) s[i] = z[i];
+        bad |= gait_net_forward(pol, s, a);
+      }
+      long long t1 = now_ns();
+      if (pass == 1) z[k & 1] = x[k & 7]; /* policy alone: vary its input */
+      for (int i = 0; i < GAIT_ACTION_DIM; i++) s[nin_pol - 4 + i] = a[i]; /* a_prev, as the planner feeds it */
+      if (k >= 0) t[k] = (t1 - t0) * 1e-3;
     }
   }
   const double wall = (now_ns() - tt0) * 1e-9;
@@ -108,7 +110,7 @@ int bench_mlp(int argc, char **argv) {
   quantiles(t_enc, iters, &c_med[0], &c_p99[0]);
   quantiles(t_pol, iters, &c_med[1], &c_p99[1]);
   quantiles(t_all, iters, &c_med[2], &c_p99[2]);
-  printf("gaitctl bench mlp: N=%d, %d calls each (%.2f s), one thread; networks %s (%s) + %s (%s)\n", latent, iters,
+  printf("gaitctl bench mlp: N=%d, %d timed calls per row (%.2f s in all), one thread; networks %s (%s) + %s (%s)\n", latent, iters,
          wall, enc->name, enc->trained ? "trained" : "untrained", pol->name, pol->trained ? "trained" : "untrained");
   printf("clock read: median %.3f us (included in each figure below)\n", clk);
   const char *names[3] = {"encoder", "policy", "encoder+policy"};
