@@ -237,3 +237,22 @@ int gait_tsc_solve_qp(gait_tsc *t, const double *Px, const double *q, const doub
   if (status) *status = (int)sv->info->status_val;
   return rc ? GAIT_E_QP : GAIT_OK;
 }
+
+double gait_tsc_outside_pattern(const gait_tsc *t) {
+  if (!t || !t->have_qp) return 0.0;
+  static thread_local bool inA[NC][NX], inP[NX][NX];
+  std::memset(inA, 0, sizeof inA);
+  std::memset(inP, 0, sizeof inP);
+  for (int c = 0; c < NX; c++) {
+    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) inA[tsc_A_i[p]][c] = true;
+    for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) inP[tsc_P_i[p]][c] = true;
+  }
+  double worst = 0.0;
+  for (int c = 0; c < NX; c++) {
+    for (int r = 0; r < NC; r++)
+      if (!inA[r][c]) worst = std::fmax(worst, std::fabs(t->A(r, c)));
+    for (int r = 0; r <= c; r++)
+      if (!inP[r][c]) worst = std::fmax(worst, std::fabs(t->P(r, c)));
+  }
+  return worst;
+}

@@ -58,6 +58,9 @@ typedef struct {
   const double *Px, *q, *Ax, *l, *u;
 } gait_tsc_qp;
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
+/* Largest |entry| of the last QP's dense P (upper triangle) and A outside the generated pattern:
+ * those entries are dropped when the QP is handed to OSQP, so this must be 0 (tests). */
+double gait_tsc_outside_pattern(const gait_tsc *t);
 /* How many controllers can exist at once (generated workspaces). */
 int gait_tsc_capacity(void);
 /* Update and solve a QP given in the generated pattern's order (benchmark replay); warm-started. */
