@@ -12,6 +12,7 @@ COMMANDS = {
     "ae": ("train.ae", "train the autoencoder on the dataset"),
     "ppo": ("train.ppo", "train the latent-state gait policy with PPO"),
     "bench": ("train.bench", "torch eager baselines for gaitctl bench"),
+    "evaluate": ("train.evaluate", "the paper's experiments: figures and docs/RESULTS.md"),
 }
 
 

@@ -1,0 +1,9 @@
+# The paper's experiments (issue 8): `make evaluate` runs train/evaluate.py -- tracking, actions,
+# base height, pushes, latent PCA -- and writes docs/RESULTS.md and docs/eval_*.png (about 15-30 min
+# on this 2-core machine, 2 simulations at a time). Not part of `make check` (its --quick mode is:
+# tests/py/test_evaluate.py).
+#   make evaluate [EVAL_ARGS="--seed 1"]
+EVAL_ARGS ?=
+.PHONY: evaluate
+evaluate: all
+	GAITCTL=$(abspath $(GAITCTL)) $(PY) -m train evaluate --gaitctl $(abspath $(GAITCTL)) --out docs $(EVAL_ARGS)

@@ -1,0 +1,93 @@
+"""train/evaluate.py: the velocity and RMS arithmetic on known signals, the staircase read-out, the
+push-onset alignment, and `python -m train evaluate --quick` end to end with the real gaitctl (ALIP
+walking) producing its figures, RESULTS.md and JSON, with untrained latent policies reported as such."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+TOP = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, TOP)
+from train import evaluate as ev  # noqa: E402
+
+GAITCTL = os.path.abspath(os.environ.get("GAITCTL", os.path.join(TOP, "build", "gaitctl")))
+DT = ev.PLANNER_DT
+
+
+def test_rms_of_a_sine_and_of_nan_padding():
+    t = np.arange(0, 10, DT)
+    a = 0.3
+    e = a * np.sin(2 * np.pi * 1.0 * t)  # whole periods: RMS = a / sqrt(2)
+    assert ev.rms(e) == pytest.approx(a / np.sqrt(2), rel=1e-9)
+    assert ev.rms(np.concatenate([[np.nan] * 7, e])) == pytest.approx(a / np.sqrt(2), rel=1e-9)
+    assert ev.rms(np.full(5, -0.2)) == pytest.approx(0.2)
+    assert np.isnan(ev.rms([np.nan, np.nan]))
+
+
+def test_window_velocity_recovers_a_known_speed_and_lags_a_step():
+    t = np.arange(0, 6, DT)
+    x = 0.7 * t + 0.02 * np.sin(2 * np.pi * t / 0.8)  # sway with the window's period cancels
+    v = ev.window_velocity(t, x)
+    w = int(round(ev.WIN_S / DT))
+    assert np.all(np.isnan(v[:w])) and np.all(np.isfinite(v[w:]))
+    np.testing.assert_allclose(v[w:], 0.7, atol=1e-9)
+    # a velocity step at t = 3 s: the window average is a ramp over WIN_S; against the raw command the
+    # error is the lag, against the window-averaged command it vanishes
+    vd = np.where(t < 3.0, 0.2, 1.0)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (vd[:-1] + vd[1:]) * DT)])  # the trapezoid's integral
+    v = ev.window_velocity(t, x)
+    cw = ev.window_command(vd)
+    assert ev.rms(v - cw) < 1e-9
+    lag = ev.rms(v - vd)
+    assert 0.1 < lag < 0.8  # 0.8 m/s step seen through a 0.8 s window
+
+
+def test_staircase_levels_and_probe_result():
+    pts, n = ev.staircase(0.6, 0.1, 4.0, 1.0)
+    assert n == 5 and pts[-1] == (2.0 + 5 * 4.0, 1.0)
+    t = np.arange(0, 2.0 + 3 * 4.0 + 1.0, DT)  # ends 1 s into level 4 (v^d 0.9): a fall there
+    vd = np.interp(t, [p[0] for p in pts], [p[1] for p in pts])
+    meas = vd * np.where(t > 10.0, 0.8, 1.0)  # level 3 (0.8 m/s) is tracked 20 % slow
+    x = np.concatenate([[0.0], np.cumsum(meas[:-1] * DT)])
+    lev = ev.staircase_levels({"t": t, "q_base_x": x}, 0.6, 0.1, 4.0, n)
+    assert [l[0] for l in lev] == [0.6, 0.7, 0.8, 0.9]
+    assert lev[-1][1] is None
+    assert lev[0][1] == pytest.approx(0.6, abs=1e-6) and lev[2][1] == pytest.approx(0.64, abs=1e-6)
+    held, tracked = ev.probe_result(lev)
+    assert held == 0.8 and tracked == 0.7
+
+
+def test_push_times_follow_the_logged_phase():
+    t = np.arange(0, 8, DT)
+    ph = (t % 0.4) / 0.4
+    st = (t // 0.4).astype(int) % 2
+    times = ev.push_times({"t": t, "phase": ph, "stance": st}, 3.0, (0.0, 0.5))
+    assert times[0.0] == pytest.approx(3.2, abs=1e-9)  # the first touchdown after 3 s
+    assert times[0.5] == pytest.approx(3.4, abs=1e-9)
+
+
+@pytest.mark.skipif(not os.access(GAITCTL, os.X_OK), reason="gaitctl not built")
+def test_quick_runs_end_to_end(tmp_path):
+    out = tmp_path / "docs"
+    r = subprocess.run([sys.executable, "-m", "train", "evaluate", "--quick", "--quiet", "--gaitctl", GAITCTL,
+                        "--out", str(out), "--seed", "3"], cwd=TOP, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for f in ("RESULTS.md", "eval_results.json", "eval_tracking.png", "eval_actions.png", "eval_height.png",
+              "eval_push.png", "eval_latent_pca.png", "profiles/tracking.txt", "profiles/height.txt"):
+        assert (out / f).stat().st_size > 0, f
+    R = json.loads((out / "eval_results.json").read_text())
+    md = (out / "RESULTS.md").read_text()
+    assert "--seed 3" in md and "--quick" in md
+    alip = R["tracking"]["ALIP"]
+    assert np.isfinite(alip["rms"]) and 0 < alip["rms"] < 1.0
+    assert len(R["push"]["ALIP"]) == 2 and all("survived" in p for p in R["push"]["ALIP"])
+    for c in R["controllers"]:
+        if c["n"] is not None and c["status"] != "ok":
+            # an untrained policy is named as such and has no numbers
+            assert c["name"] not in R["tracking"] and c["name"] not in R["push"]
+            assert f"| {c['name']} | {c['status']} |" in md
+    # the profile files really drive the runs: the one in the command is the one written
+    assert "profiles/tracking.txt --duration 4 --seed 3" in md

@@ -1,0 +1,1065 @@
+"""python -m train evaluate: the paper's simulation results as one command (figures + docs/RESULTS.md).
+
+Runs `gaitctl sim` (headless MuJoCo, the real controller) for the ALIP planner and every latent policy
+N = 2, 4, 8 whose weights are trained, --jobs runs at a time, reads the per-planner-step CSV logs and
+writes into --out (default docs/):
+
+  eval_tracking.png   velocity-profile tracking over -0.75..1.4 m/s with abrupt changes, and the
+                      forward / backward speed staircases (the highest speed each controller holds)
+  eval_actions.png    swing-foot landing action p_sw^x at 0.7 and 1.0 m/s
+  eval_height.png     constant speed while the commanded base height moves 1.0 -> 0.85 -> 1.1 m
+  eval_push.png       survival map of forward/backward pushes (force x duration, at two gait phases)
+  eval_latent_pca.png 2-D PCA of the encoder's z (exported C-header weights, on the logged features)
+                      beside the 2-D PCA of the 61-D state, while walking across speeds
+  RESULTS.md          the tables, each with its command and seed, the machine and the wall time
+  eval_results.json   every number in RESULTS.md, machine-readable
+  profiles/*.txt      the velocity / height profiles the runs used (generated, deterministic)
+
+A latent policy whose weights are marked untrained (gaitctl refuses it without --allow-untrained) is
+reported as "not trained" and never run. Measured velocity: the base's x displacement over the last
+two steps (0.8 s) divided by 0.8 s, from the logged base position -- what `gaitctl sim` calls vwin.
+--quick shrinks every experiment (seconds, a 2 x 1 push grid) for the tests.
+"""
+import argparse
+import datetime
+import importlib.util
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from train import collect
+from train import dataset as ds
+
+TOP = os.path.dirname(ds.TRAIN_DIR)
+PLANNER_DT = 0.02
+WIN_S = 0.8          # two steps of 0.4 s: the lateral sway cancels over a gait cycle
+STEP_S = 0.4
+TRACK_ERR = 0.1      # a staircase level is "tracked" when |mean v - v^d| <= this (scripts/alip_grid.py's bar)
+
+# The push grid (paper: -100 N to 60 N, 0.1 s to 1.5 s, forward and backward).
+PUSH_FORCES = (-100, -80, -60, -40, -20, 20, 40, 60)
+PUSH_DURS = (0.1, 0.5, 1.0, 1.5)
+PUSH_PHASES = (0.0, 0.5)    # fraction of the step at push onset (0: just after touchdown)
+PUSH_SPEED = 0.5
+PUSH_AFTER = 2.5            # seconds simulated after the push ends
+SWEEP = (-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.7, 1.0, 1.2, 1.4)
+HEIGHT_SPEED = 0.5
+
+
+def _alip_grid():
+    """scripts/alip_grid.py (the ALIP helper's grid script): its summary parser is reused here."""
+    path = os.path.join(TOP, "scripts", "alip_grid.py")
+    spec = importlib.util.spec_from_file_location("alip_grid", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# ---- numbers ------------------------------------------------------------------------------------
+
+def window_velocity(t, x, win_s=WIN_S):
+    """v_k = (x_k - x_{k-w}) / (t_k - t_{k-w}) with w samples spanning win_s; NaN for the first w."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    w = int(round(win_s / PLANNER_DT))
+    v = np.full(len(x), np.nan)
+    if len(x) > w:
+        v[w:] = (x[w:] - x[:-w]) / (t[w:] - t[:-w])
+    return v
+
+
+def window_command(cmd, win_s=WIN_S):
+    """The command averaged over the same window as window_velocity (trapezoid over samples k-w..k),
+    so the error does not count the measurement's own lag of win_s/2."""
+    c = np.asarray(cmd, float)
+    w = int(round(win_s / PLANNER_DT))
+    out = np.full(len(c), np.nan)
+    if len(c) > w:
+        cs = np.concatenate([[0.0], np.cumsum(c)])
+        s = cs[w + 1:] - cs[:-w - 1]                 # sum of c[k-w..k]
+        out[w:] = (s - 0.5 * (c[w:] + c[:-w])) / w   # trapezoid
+    return out
+
+
+def rms(err):
+    """Root mean square of the finite entries (NaN when there are none)."""
+    e = np.asarray(err, float)
+    e = e[np.isfinite(e)]
+    return float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
+
+
+def read_csv(path):
+    """A gaitctl --log CSV as {column: array}; {} when the file is missing or has no rows."""
+    if not os.path.exists(path):
+        return {}
+    with open(path) as f:
+        names = f.readline().strip().split(",")
+    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if a.size == 0 or len(names) < 2:
+        return {}
+    return {n: a[:, i] for i, n in enumerate(names)}
+
+
+def staircase_levels(log, start, step, hold, nlev, t_first=2.0, tail=2.0):
+    """Per level of a staircase profile: (v^d, measured mean v over the level's last `tail` s, or None
+    when the run ended before the level was complete)."""
+    out = []
+    if not log:
+        return out
+    t, x = log["t"], log["q_base_x"]
+    tend = t[-1]
+    for i in range(nlev):
+        t0 = t_first + i * hold
+        t1 = t0 + hold
+        vd = round(start + i * step, 3)
+        if t1 > tend + PLANNER_DT + 1e-9:
+            if tend >= t0:
+                out.append((vd, None))
+            break
+        sel = (t >= t1 - tail - 1e-9) & (t < t1 - 1e-9)
+        if sel.sum() < 2:
+            break
+        ts, xs = t[sel], x[sel]
+        out.append((vd, float((xs[-1] - xs[0]) / (ts[-1] - ts[0]))))
+    return out
+
+
+def probe_result(levels):
+    """Highest |v^d| level completed without a fall, and highest tracked within TRACK_ERR (prefix)."""
+    held = [vd for vd, v in levels if v is not None]
+    tracked = None
+    for vd, v in levels:
+        if v is None or abs(v - vd) > TRACK_ERR:
+            break
+        tracked = vd
+    return (held[-1] if held else None), tracked
+
+
+# ---- profiles -----------------------------------------------------------------------------------
+
+def tracking_profile():
+    """-0.75 .. 1.4 m/s with ramps and step changes (the paper's tracking figure spans this range)."""
+    return [(0, 0), (1, 0), (3, 0.5), (7, 0.5), (7, 1.0), (11, 1.0), (13, 1.4), (17, 1.4), (17, 0.8),
+            (21, 0.8), (21, 0.2), (24, 0.2), (26, -0.5), (29, -0.5), (29, -0.75), (33, -0.75), (33, 0.0),
+            (36, 0.0)]
+
+
+def staircase(start, step, hold, vend, t_first=2.0):
+    pts = [(0.0, 0.0), (t_first, start)]
+    nlev = int(round((vend - start) / step)) + 1
+    for i in range(1, nlev):
+        t = t_first + i * hold
+        pts += [(t, round(start + (i - 1) * step, 3)), (t, round(start + i * step, 3))]
+    pts.append((t_first + nlev * hold, vend))
+    return pts, nlev
+
+
+def hold_profile(v, total, accel=0.35):
+    """Ramp from standing to v at `accel` m/s^2, then hold until `total` s."""
+    tr = max(1.0, abs(v) / accel)
+    return [(0, 0), (round(tr, 3), v), (total, v)]
+
+
+def height_profile(v, total):
+    h = [(0, 1.0), (4, 1.0), (6, 0.85), (10, 0.85), (13, 1.1), (18, 1.1), (20, 1.0), (total, 1.0)]
+    # the speed ramps up from standing over the first second, like the other profiles
+    return [(0, 0.0, 1.0), (1.5, v, 1.0)] + [(t, v, hh) for t, hh in h[1:]]
+
+
+def write_profile(path, pts, comment):
+    with open(path, "w") as f:
+        f.write(f"# {comment}\n# time_s vx_mps vy_mps{' height_m' if len(pts[0]) == 3 else ''}\n")
+        for p in pts:
+            if len(p) == 2:
+                f.write(f"{p[0]:g} {p[1]:g} 0\n")
+            else:
+                f.write(f"{p[0]:g} {p[1]:g} 0 {p[2]:g}\n")
+
+
+# ---- controllers --------------------------------------------------------------------------------
+
+def header_meta(path):
+    if not os.path.exists(path):
+        return {}
+    defs = dict(re.findall(r"^#define GAIT_W_\w+?_(TRAINED|SHA256|TRAINING|DATA|SOURCE|FINAL_LOSS) (.+)$",
+                           open(path).read(), flags=re.M))
+    return {k.lower(): v.strip('"') for k, v in defs.items()}
+
+
+def controllers(gaitctl, latents, tmp):
+    """[(name, sim args, status)] -- status "ok" or why it is not run. A latent policy is run only if
+    gaitctl itself accepts it (a 0.02 s probe run); its refusal message is kept."""
+    out = [{"name": "ALIP", "args": ["--planner", "alip"], "status": "ok", "n": None}]
+    for n in latents:
+        args = ["--planner", "latent", "--latent", str(n)]
+        r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
+                           text=True, timeout=120, cwd=tmp)
+        msg = (r.stderr.strip().splitlines() or [""])[-1]
+        pol = header_meta(os.path.join(TOP, "weights", f"policy_n{n}.h"))
+        enc = header_meta(os.path.join(TOP, "weights", f"encoder_n{n}.h"))
+        if r.returncode == 0:
+            status = "ok"
+        elif "untrained" in msg:
+            status = "not trained"
+        else:
+            status = "not available: " + msg
+        out.append({"name": f"latent N={n}", "args": args, "status": status, "n": n, "message": msg,
+                    "policy": pol, "encoder": enc})
+    return out
+
+
+# ---- running ------------------------------------------------------------------------------------
+
+class Runner:
+    """Runs gaitctl sim jobs, `jobs` at a time, with one progress line on stderr."""
+
+    def __init__(self, gaitctl, jobs, total, quiet):
+        self.gaitctl, self.jobs, self.total, self.quiet = gaitctl, jobs, total, quiet
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self.sim_s = 0.0
+
+    def progress(self, last):
+        if self.quiet:
+            return
+        el = time.perf_counter() - self.t0
+        eta = el / self.done * (self.total - self.done) if self.done else float("nan")
+        tty = sys.stderr.isatty()
+        print(f"{chr(13) if tty else ''}evaluate: {self.done}/{self.total} runs  {el:5.0f} s elapsed, "
+              f"eta {eta:4.0f} s  last: {last:<48s}", end="" if tty else "\n", file=sys.stderr, flush=True)
+
+    def run(self, batch):
+        """batch: list of dicts with 'args' (after `gaitctl sim`), 'log', 'name'. Fills 'rc', 'summary'."""
+        parse = _alip_grid().parse_summary
+        pending = list(batch)
+        procs = []
+        try:
+            while pending or procs:
+                while pending and len(procs) < self.jobs:
+                    j = pending.pop(0)
+                    j["cmd"] = [self.gaitctl, "sim", *j["args"], "--log", j["log"]]
+                    of = open(j["log"] + ".out", "w+")
+                    procs.append((subprocess.Popen(j["cmd"], stdout=of, stderr=subprocess.STDOUT), of, j))
+                time.sleep(0.05)
+                for item in list(procs):
+                    p, of, j = item
+                    if p.poll() is None:
+                        continue
+                    procs.remove(item)
+                    of.seek(0)
+                    text = of.read()
+                    of.close()
+                    j["rc"] = p.returncode
+                    j["summary"] = parse(text)
+                    j["tail"] = [l for l in text.replace("\r", "\n").splitlines() if l.strip()][-2:]
+                    self.sim_s += j["summary"].get("tsim", 0.0)
+                    self.done += 1
+                    fell = j["summary"].get("fell")
+                    self.progress(f"{j['name']} {'FELL' if fell else ('ok' if p.returncode == 0 else 'rc %d' % p.returncode)}")
+        finally:
+            for p, of, _ in procs:
+                p.kill()
+                p.wait()
+                of.close()
+        return batch
+
+
+# ---- the experiments ----------------------------------------------------------------------------
+
+def plan(cfg, ctrls, pdir, tmp, seed):
+    """Stage-1 jobs (everything but the pushes) and the profile files."""
+    jobs = []
+    seedargs = ["--seed", str(seed)]
+
+    def job(kind, c, args, **kw):
+        name = f"{kind} {c['name']}" + (f" {kw.get('tag', '')}" if kw.get("tag") else "")
+        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+        jobs.append(dict(kind=kind, ctrl=c["name"], args=[*c["args"], *args, *seedargs],
+                         log=os.path.join(tmp, safe + ".csv"), name=name, **kw))
+
+    prof = {}
+    track = tracking_profile()
+    write_profile(os.path.join(pdir, "tracking.txt"), track, "velocity-profile tracking, -0.75..1.4 m/s")
+    prof["tracking"] = os.path.join(pdir, "tracking.txt")
+    fwd, nf = staircase(cfg["stair_fwd"][0], 0.1, cfg["stair_hold"], cfg["stair_fwd"][1])
+    bwd, nb = staircase(cfg["stair_bwd"][0], -0.1, cfg["stair_hold"], cfg["stair_bwd"][1])
+    write_profile(os.path.join(pdir, "probe_fwd.txt"), fwd, f"forward staircase: +0.1 m/s every {cfg['stair_hold']:g} s")
+    write_profile(os.path.join(pdir, "probe_bwd.txt"), bwd, f"backward staircase: -0.1 m/s every {cfg['stair_hold']:g} s")
+    prof["probe_fwd"], prof["probe_bwd"] = os.path.join(pdir, "probe_fwd.txt"), os.path.join(pdir, "probe_bwd.txt")
+    cfg["stair_n"] = (nf, nb)
+    for v in cfg["sweep"]:
+        p = os.path.join(pdir, f"hold_{v:+.2f}.txt")
+        write_profile(p, hold_profile(v, cfg["hold_total"]), f"ramp to {v:g} m/s at 0.35 m/s^2, then hold")
+        prof[f"hold {v:+.2f}"] = p
+    hp = os.path.join(pdir, "height.txt")
+    write_profile(hp, height_profile(HEIGHT_SPEED, cfg["height_total"]),
+                  f"constant {HEIGHT_SPEED} m/s, base height 1.0 -> 0.85 -> 1.1 -> 1.0 m")
+    prof["height"] = hp
+
+    dur = lambda d: ["--duration", f"{d:g}"] if d else []
+    for c in ctrls:
+        if c["status"] != "ok":
+            continue
+        job("track", c, ["--profile", prof["tracking"], *dur(cfg["track_dur"])])
+        job("probe", c, ["--profile", prof["probe_fwd"], *dur(cfg["stair_dur"])], tag="fwd")
+        job("probe", c, ["--profile", prof["probe_bwd"], *dur(cfg["stair_dur"])], tag="bwd")
+        for v in cfg["sweep"]:
+            job("hold", c, ["--profile", prof[f"hold {v:+.2f}"]], tag=f"{v:+.2f}", v=v)
+        if c is ctrls[0] or c["n"] == cfg["ood_latent"]:
+            job("height", c, ["--profile", prof["height"], *dur(cfg["height_dur"])])
+    return jobs, prof
+
+
+def push_times(ref_log, t_after, phases):
+    """Onset times at which the push-free reference run (same seed and profile: identical until the push)
+    is at each step phase: the first planner row after t_after following a touchdown with phase >= p."""
+    t, ph, st = ref_log["t"], ref_log["phase"], ref_log["stance"]
+    sw = np.where((np.diff(st) != 0) & (t[1:] >= t_after))[0] + 1
+    if not len(sw):
+        return {}
+    k0 = sw[0]
+    out = {}
+    for p in phases:
+        k = k0
+        while k + 1 < len(t) and ph[k] < p - 1e-9 and st[k] == st[k0]:
+            k += 1
+        out[p] = round(float(t[k]), 3)
+    return out
+
+
+def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp):
+    R = {"controllers": [{k: v for k, v in c.items() if k != "args"} for c in ctrls]}
+    ok = [c["name"] for c in ctrls if c["status"] == "ok"]
+    by = lambda kind, cname, **kw: next((j for j in jobs if j["kind"] == kind and j["ctrl"] == cname and
+                                         all(j.get(k) == v for k, v in kw.items())), None)
+    cmd_of = lambda j: " ".join(["gaitctl", "sim", *[os.path.relpath(a, TOP) if os.path.isabs(a) else a
+                                                     for a in j["args"]], "--log", "LOG.csv"])
+    # tracking
+    R["tracking"] = {}
+    for c in ok:
+        j = by("track", c)
+        L = read_csv(j["log"])
+        s = j["summary"]
+        if not L:
+            R["tracking"][c] = {"command": cmd_of(j), "error": "no log"}
+            continue
+        v = window_velocity(L["t"], L["q_base_x"])
+        cw = window_command(L["cmd_vx"])
+        R["tracking"][c] = {
+            "command": cmd_of(j), "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"),
+            "t_end": float(L["t"][-1]), "rms": rms(v - L["cmd_vx"]), "rms_win": rms(v - cw),
+            "max_cmd_reached": float(np.max(L["cmd_vx"])), "min_cmd_reached": float(np.min(L["cmd_vx"])),
+            "fallbacks": s.get("fallbacks"), "wall": s.get("wall"), "rtf": s.get("rtf"),
+            "_t": L["t"], "_v": v, "_cmd": L["cmd_vx"]}
+    # probes
+    R["probe"] = {}
+    nf, nb = cfg["stair_n"]
+    for c in ok:
+        row = {}
+        for tag, (start, step, n) in (("fwd", (cfg["stair_fwd"][0], 0.1, nf)), ("bwd", (cfg["stair_bwd"][0], -0.1, nb))):
+            j = by("probe", c, tag=tag)
+            L = read_csv(j["log"])
+            lev = staircase_levels(L, start, step, cfg["stair_hold"], n)
+            held, tracked = probe_result(lev)
+            row[tag] = {"command": cmd_of(j), "levels": lev, "held": held, "tracked": tracked,
+                        "fell": bool(j["summary"].get("fell")), "fall_t": j["summary"].get("fall_t"),
+                        "_t": L.get("t"), "_v": window_velocity(L["t"], L["q_base_x"]) if L else None,
+                        "_cmd": L.get("cmd_vx")}
+        R["probe"][c] = row
+    # constant speeds: speed table, actions, PCA inputs
+    R["hold"] = {}
+    tail = cfg["hold_tail"]
+    for c in ok:
+        R["hold"][c] = {}
+        for v in cfg["sweep"]:
+            j = by("hold", c, v=v)
+            L = read_csv(j["log"])
+            e = {"command": cmd_of(j), "fell": bool(j["summary"].get("fell")), "fall_t": j["summary"].get("fall_t")}
+            if L and not e["fell"]:
+                sel = L["t"] >= L["t"][-1] - tail
+                ts, xs = L["t"][sel], L["q_base_x"][sel]
+                e["v_mean"] = float((xs[-1] - xs[0]) / (ts[-1] - ts[0]))
+                e["psw_x_mean"] = float(L["a_psw_x"][sel].mean())
+                e["psw_x_std"] = float(L["a_psw_x"][sel].std())
+                e["_t"], e["_psw"] = ts - ts[0], L["a_psw_x"][sel]
+                e["_log"] = j["log"]
+                e["_sel"] = sel
+            R["hold"][c][f"{v:+.2f}"] = e
+    # base height
+    R["height"] = {}
+    for c in ok:
+        j = by("height", c)
+        if j is None:
+            continue
+        L = read_csv(j["log"])
+        if not L:
+            continue
+        v = window_velocity(L["t"], L["q_base_x"])
+        segs = []
+        for a, b, h in ((2.5, 4, 1.0), (7, 10, 0.85), (14, 18, 1.1)):
+            sel = (L["t"] >= a) & (L["t"] < b)
+            if sel.sum() > 2 and L["t"][-1] >= b - PLANNER_DT:
+                segs.append({"height_cmd": h, "t": [a, b], "v_mean": float(np.nanmean(v[sel])),
+                             "rms": rms(v[sel] - L["cmd_vx"][sel]),
+                             "z_mean": float(L["q_base_z"][sel].mean())})
+        R["height"][c] = {"command": cmd_of(j), "fell": bool(j["summary"].get("fell")),
+                          "fall_t": j["summary"].get("fall_t"), "segments": segs,
+                          "rms": rms(v - L["cmd_vx"]),
+                          "_t": L["t"], "_v": v, "_cmd": L["cmd_vx"], "_z": L["q_base_z"], "_h": L["cmd_height"]}
+    # pushes
+    R["push"] = {}
+    for c in ok:
+        rows = []
+        for j in [p for p in pushes if p["ctrl"] == c]:
+            L = read_csv(j["log"])
+            ph_on = None
+            if L:
+                k = np.where(np.abs(L["push_fx"]) > 0)[0]
+                ph_on = float(L["phase"][k[0]]) if len(k) else None
+            rows.append({"force": j["force"], "dur": j["dur"], "phase": j["phase"], "t_on": j["t_on"],
+                         "phase_logged": ph_on, "survived": j["rc"] == 0 and not j["summary"].get("fell"),
+                         "fall_t": j["summary"].get("fall_t"), "rc": j["rc"], "command": cmd_of(j)})
+        R["push"][c] = rows
+    # latent PCA at run time
+    R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp)
+    return R
+
+
+def encoder_for(n):
+    """The exported encoder (weights/encoder_nN.h rebuilt in torch, exactly as the C code computes it),
+    or None when its header is marked untrained."""
+    from train import export
+    path = os.path.join(TOP, "weights", f"encoder_n{n}.h")
+    if not export.trained_header(path):
+        return None
+    return export.module_from_header(path)
+
+
+def pca_inputs(cfg, ctrls, hold, tool, model, tmp):
+    """Per walking controller: the 61-D encoder input x of its constant-speed runs (log_features, the
+    dataset's own definition) and z = encoder(x) for every trained encoder."""
+    import torch
+    out = {}
+    for c in ctrls:
+        if c["status"] != "ok":
+            continue
+        xs, vs = [], []
+        for key, e in hold[c["name"]].items():
+            if "_log" not in e:
+                continue
+            d = {"t": read_csv(e["_log"])["t"]}
+            collect.add_features(d, e["_log"], tool, model, tmp)
+            xs.append(d["x"][e["_sel"]])
+            vs.append(np.full(int(e["_sel"].sum()), float(key)))
+        if not xs:
+            continue
+        x, v = np.concatenate(xs), np.concatenate(vs)
+        ns = [c["n"]] if c["n"] else list(cfg["latents"])
+        z = {}
+        for n in ns:
+            enc = encoder_for(n)
+            if enc is None:
+                z[n] = None
+                continue
+            with torch.no_grad():
+                z[n] = enc(torch.from_numpy(x.astype(np.float32))).numpy().astype(np.float64)
+        out[c["name"]] = {"x": x, "v": v, "z": z}
+    return out
+
+
+# ---- figures ------------------------------------------------------------------------------------
+
+COLORS = {"ALIP": "tab:red", "latent N=2": "tab:blue", "latent N=4": "tab:green", "latent N=8": "tab:purple"}
+
+
+def figures(R, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    files = []
+
+    # tracking + staircases
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), dpi=110)
+    drawn = False
+    for c, e in R["tracking"].items():
+        if "_t" in e:
+            if not drawn:
+                axs[0].plot(e["_t"], e["_cmd"], "k-", lw=2, label="$v_x^d$")
+                drawn = True
+            axs[0].plot(e["_t"], e["_v"], color=COLORS.get(c), lw=1.2,
+                        label=f"{c}: RMS {e['rms']:.3f} m/s" + (f", fell at {e['fall_t']:.1f} s" if e["fell"] else ""))
+    axs[0].set_title("Velocity-profile tracking (measured: base displacement over the last 0.8 s)", fontsize=9)
+    for ax, tag, title in ((axs[1], "fwd", "forward staircase"), (axs[2], "bwd", "backward staircase")):
+        drawn = False
+        for c, row in R["probe"].items():
+            e = row[tag]
+            if e["_t"] is None:
+                continue
+            if not drawn:
+                ax.plot(e["_t"], e["_cmd"], "k-", lw=2, label="$v_x^d$")
+                drawn = True
+            ax.plot(e["_t"], e["_v"], color=COLORS.get(c), lw=1.2,
+                    label=f"{c}: holds {_f(e['held'])}, tracks {_f(e['tracked'])} m/s" +
+                    (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else ""))
+        ax.set_title(title, fontsize=9)
+    for ax in axs:
+        ax.set_ylabel("$v_x$, m/s")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axs[-1].set_xlabel("t, s")
+    fig.tight_layout()
+    files.append(_save(fig, out, "eval_tracking.png"))
+
+    # actions
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110, sharey=True)
+    for ax, v in zip(axs, ("+0.70", "+1.00")):
+        for c, hv in R["hold"].items():
+            e = hv.get(v, {})
+            if "_t" in e:
+                sel = e["_t"] <= 2.0 + 1e-9
+                ax.plot(e["_t"][sel], e["_psw"][sel], color=COLORS.get(c), lw=1.3,
+                        label=f"{c} (mean {e['psw_x_mean']:.3f} m)")
+            elif e:
+                ax.plot([], [], color=COLORS.get(c), label=f"{c}: fell")
+        ax.set_title(f"$v_x^d$ = {float(v):.1f} m/s", fontsize=9)
+        ax.set_xlabel("t, s (2 s of the steady hold)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axs[0].set_ylabel("action $p^{sw}_{x,T}$, m (relative to the base)")
+    fig.tight_layout()
+    files.append(_save(fig, out, "eval_actions.png"))
+
+    # base height
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), dpi=110, sharex=True)
+    drawn = False
+    for c, e in R["height"].items():
+        if not drawn:
+            axs[0].plot(e["_t"], e["_cmd"], "k-", lw=2, label="$v_x^d$")
+            axs[1].plot(e["_t"], e["_h"], "k-", lw=2, label="commanded height")
+            drawn = True
+        axs[0].plot(e["_t"], e["_v"], color=COLORS.get(c), lw=1.2,
+                    label=f"{c}" + (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else ""))
+        axs[1].plot(e["_t"], e["_z"], color=COLORS.get(c), lw=1.2, label=f"{c}: base height")
+    axs[0].set_ylabel("$v_x$, m/s")
+    axs[1].set_ylabel("base height, m")
+    axs[1].set_xlabel("t, s")
+    axs[0].set_title("Out-of-distribution base height at constant speed", fontsize=9)
+    for ax in axs:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(_save(fig, out, "eval_height.png"))
+
+    # push survival map
+    ctrl = [c for c in R["push"] if R["push"][c]]
+    phases = sorted({r["phase"] for c in ctrl for r in R["push"][c]})
+    if ctrl:
+        fig, axs = plt.subplots(len(ctrl), len(phases), figsize=(4.3 * len(phases), 2.8 * len(ctrl)), dpi=110,
+                                squeeze=False)
+        for i, c in enumerate(ctrl):
+            rows = R["push"][c]
+            F = sorted({r["force"] for r in rows})
+            D = sorted({r["dur"] for r in rows})
+            for k, p in enumerate(phases):
+                ax = axs[i][k]
+                M = np.full((len(D), len(F)), np.nan)
+                for r in rows:
+                    if r["phase"] == p:
+                        M[D.index(r["dur"]), F.index(r["force"])] = 1.0 if r["survived"] else 0.0
+                ax.imshow(M, cmap="RdYlGn", vmin=0, vmax=1, origin="lower", aspect="auto")
+                for a in range(len(D)):
+                    for b in range(len(F)):
+                        if np.isfinite(M[a, b]):
+                            ax.text(b, a, "ok" if M[a, b] else "fell", ha="center", va="center", fontsize=7)
+                ax.set_xticks(range(len(F)), [f"{f:g}" for f in F], fontsize=7)
+                ax.set_yticks(range(len(D)), [f"{d:g}" for d in D], fontsize=7)
+                ax.set_xlabel("push force $F_x$, N", fontsize=8)
+                ax.set_ylabel("duration, s", fontsize=8)
+                ax.set_title(f"{c}, onset at step phase {p:g}", fontsize=9)
+        fig.suptitle(f"Push survival while walking at {PUSH_SPEED} m/s (green: walked on {PUSH_AFTER:g} s after)",
+                     fontsize=9)
+        fig.tight_layout()
+        files.append(_save(fig, out, "eval_push.png"))
+
+    # latent PCA
+    from train.latent_report import pca_fit, r2_linear
+    panels = []
+    for c, e in R["pca"].items():
+        for n, z in e["z"].items():
+            if z is not None:
+                panels.append((f"{c}: z of encoder N={n}", z, e["v"]))
+        mu, sd = e["x"].mean(0), e["x"].std(0)
+        panels.append((f"{c}: full state x (61-D)", (e["x"] - mu) / np.where(sd > 1e-9, sd, 1), e["v"]))
+    R["pca_r2"] = []
+    if panels:
+        fig, axs = plt.subplots(1, len(panels), figsize=(3.5 * len(panels), 3.4), dpi=110, squeeze=False,
+                                layout="constrained")
+        sc = None
+        allv = np.concatenate([p[2] for p in panels])
+        for ax, (label, f, v) in zip(axs[0], panels):
+            mu, comp, evr = pca_fit(f)
+            p2 = (f - mu) @ comp.T
+            sc = ax.scatter(p2[:, 0], p2[:, 1], c=v, s=2, cmap="viridis", vmin=allv.min(), vmax=allv.max(),
+                            rasterized=True)
+            ax.set_title(label, fontsize=8)
+            ax.set_xlabel(f"PC1 ({100 * evr[0]:.0f} %)", fontsize=8)
+            ax.set_ylabel(f"PC2 ({100 * evr[1]:.0f} %)", fontsize=8)
+            ax.tick_params(labelsize=7)
+            tr, te = _split_per_speed(v)
+            r2 = r2_linear(p2[tr], v[tr, None], p2[te], v[te, None])[0]
+            R["pca_r2"].append({"panel": label, "dims": int(f.shape[1]), "r2_pca2": float(r2),
+                                "evr": [float(evr[0]), float(evr[1])]})
+        cb = fig.colorbar(sc, ax=list(axs[0]), shrink=0.85)
+        cb.set_label("commanded $v_x$, m/s", fontsize=8)
+        files.append(_save(fig, out, "eval_latent_pca.png"))
+    return files
+
+
+def _split_per_speed(v):
+    """First 60 % of each speed's samples to fit, the rest to score (consecutive samples are alike)."""
+    tr = np.zeros(len(v), bool)
+    for s in np.unique(v):
+        idx = np.where(v == s)[0]
+        tr[idx[:int(0.6 * len(idx))]] = True
+    return np.where(tr)[0], np.where(~tr)[0]
+
+
+def _save(fig, out, name):
+    import matplotlib.pyplot as plt
+    path = os.path.join(out, name)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return name
+
+
+def _f(x, f="%.2f"):
+    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f % x
+
+
+# ---- report -------------------------------------------------------------------------------------
+
+def machine():
+    cpu = "?"
+    try:
+        for l in open("/proc/cpuinfo"):
+            if l.startswith("model name"):
+                cpu = l.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(), "python": platform.python_version(),
+            "loadavg": os.getloadavg()}
+
+
+def report(R, args, cfg, files, prof, info):
+    L = []
+    A = L.append
+    A("# Results: the paper's simulation experiments, measured\n")
+    A(f"Generated by `{info['command']}` (train/evaluate.py) on {info['date']}; every number and figure below "
+      "comes from the runs of that command. `make evaluate` runs exactly it. "
+      + ("**This is a --quick run (shortened experiments, tiny push grid): a test of the pipeline, not results.**"
+         if args.quick else ""))
+    A("")
+    A(f"- Machine: {info['machine']['cpu']}, {info['machine']['cores']} cores, {info['machine']['os']}; "
+      f"load average {info['load_start'][0]:.1f} at the start and {info['load_end'][0]:.1f} at the end "
+      "(the machine is shared, so wall times are not benchmarks).")
+    A(f"- Wall time: {info['wall_s']:.0f} s ({info['wall_s'] / 60:.1f} min) for {info['runs']} simulations "
+      f"({info['sim_s']:.0f} s simulated), {args.jobs} at a time.")
+    A(f"- Code: git {info['git']}; gaitctl `{os.path.relpath(info['gaitctl'], TOP)}`; every run uses "
+      f"`--seed {args.seed}` (stand keyframe plus seeded noise) and the default model models/digit.xml.")
+    A(f"- Profiles: `{os.path.relpath(os.path.join(args.out, 'profiles'), TOP)}/*.txt` (written by the command; "
+      "lines `time vx vy [height]`, piecewise linear, equal times = step change).")
+    A("- Measured velocity: base x displacement over the last 0.8 s (two 0.4 s steps) / 0.8 s, from the logged "
+      "base position (gaitctl's `vwin`).\n")
+
+    A("## Controllers\n")
+    A("| controller | status | weights |")
+    A("|---|---|---|")
+    for c in R["controllers"]:
+        if c["n"] is None:
+            A("| ALIP (Gong & Grizzle 2022 style foot placement, libgait/src/planner_alip.c) | run | — |")
+        else:
+            pol, enc = c.get("policy", {}), c.get("encoder", {})
+            A(f"| {c['name']} | **{c['status']}** | policy_n{c['n']}.h: {pol.get('training', '?')} "
+              f"(sha256 {pol.get('sha256', '?')[:12]}); encoder_n{c['n']}.h: {enc.get('training', '?')} |")
+    nt = [c["name"] for c in R["controllers"] if c["status"] != "ok"]
+    if nt:
+        A(f"\n{', '.join(nt)}: not run. gaitctl refuses them "
+          f"(`{R['controllers'][[c['name'] for c in R['controllers']].index(nt[0])].get('message', '')}`); "
+          "their rows below say \"not trained\" rather than showing numbers from random weights. "
+          "Every paper claim about the latent policy is therefore **not tested yet** in this report.")
+    A("")
+
+    ctrls = [c["name"] for c in R["controllers"]]
+    okc = [c["name"] for c in R["controllers"] if c["status"] == "ok"]
+    status = {c["name"]: c["status"] for c in R["controllers"]}
+
+    A("## 1. Velocity-profile tracking (paper: tracking figure)\n")
+    A("![tracking](eval_tracking.png)\n")
+    A("Profile `tracking.txt`: 0 → 0.5 (ramp) → 1.0 (step) → 1.4 (ramp) → 0.8 (step) → 0.2 (step) → −0.5 (ramp) "
+      "→ −0.75 (step) → 0 (step) m/s over 36 s.\n")
+    A("| controller | RMS error vs v^d, m/s | RMS vs v^d averaged over the same 0.8 s window, m/s | result | "
+      "QP fallback ticks |")
+    A("|---|---|---|---|---|")
+    for c in ctrls:
+        if c not in okc:
+            A(f"| {c} | {status[c]} | | | |")
+            continue
+        e = R["tracking"][c]
+        res = (f"fell at t = {e['fall_t']:.2f} s (commanded {np.interp(e['fall_t'], e['_t'], e['_cmd']):.2f} m/s)"
+               if e["fell"] else f"walked {e['t_end']:.1f} s")
+        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} |")
+    A("\nRMS over the run until its end (or fall), from t = 0.8 s (the first full window). The windowed column "
+      "removes the measurement's own lag (0.4 s) at step changes.\n")
+    A("Commands:\n")
+    A("```")
+    for c in okc:
+        A(R["tracking"][c]["command"])
+    A("```\n")
+
+    A("### Highest speed held (staircase probes)\n")
+    A(f"From standing, 2 s ramp to the first level, then ±0.1 m/s every {cfg['stair_hold']:g} s. *Holds*: the "
+      f"highest level completed without a fall; *tracks*: the highest level up to which every level's measured "
+      f"mean velocity (last 2 s of the level) is within {TRACK_ERR} m/s of the command.\n")
+    A("| controller | forward: holds | forward: tracks | forward: measured at the highest held level | "
+      "backward: holds | backward: tracks | backward: measured at the highest held level |")
+    A("|---|---|---|---|---|---|---|")
+    for c in ctrls:
+        if c not in okc:
+            A(f"| {c} | {status[c]} | | | | | |")
+            continue
+        cells = []
+        for tag in ("fwd", "bwd"):
+            e = R["probe"][c][tag]
+            meas = next((v for vd, v in e["levels"] if vd == e["held"]), None)
+            cells += [_f(e["held"]) + (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else " (did not fall)"),
+                      _f(e["tracked"]), _f(meas, "%.3f")]
+        A(f"| {c} | " + " | ".join(cells) + " |")
+    A("\n```")
+    for c in okc:
+        A(R["probe"][c]["fwd"]["command"])
+        A(R["probe"][c]["bwd"]["command"])
+    A("```\n")
+    A("Per level (v^d → measured mean v, m/s; `fell` = the run ended within the level):\n")
+    for c in okc:
+        for tag in ("fwd", "bwd"):
+            lv = R["probe"][c][tag]["levels"]
+            A(f"- {c} {tag}: " + ", ".join(f"{vd:+.1f} → {'fell' if v is None else '%+.3f' % v}" for vd, v in lv))
+    A("")
+
+    A("### Constant speeds (the runs behind the actions and PCA figures)\n")
+    A(f"Ramp from standing at 0.35 m/s², hold until {cfg['hold_total']:g} s; mean over the last "
+      f"{cfg['hold_tail']:g} s.\n")
+    A("| v^d, m/s | " + " | ".join(f"{c}: measured v, m/s" for c in okc) + " |")
+    A("|---|" + "---|" * len(okc))
+    for v in cfg["sweep"]:
+        k = f"{v:+.2f}"
+        cells = []
+        for c in okc:
+            e = R["hold"][c][k]
+            cells.append(f"fell at {e['fall_t']:.1f} s" if e["fell"] else _f(e.get("v_mean"), "%.3f"))
+        A(f"| {v:+.2f} | " + " | ".join(cells) + " |")
+    A("")
+
+    A("## 2. Swing-foot landing action p_sw^x (paper: actions figure)\n")
+    A("![actions](eval_actions.png)\n")
+    A("| controller | p_sw^x at 0.7 m/s: mean ± std, m | p_sw^x at 1.0 m/s: mean ± std, m |")
+    A("|---|---|---|")
+    for c in ctrls:
+        if c not in okc:
+            A(f"| {c} | {status[c]} | |")
+            continue
+        cells = []
+        for k in ("+0.70", "+1.00"):
+            e = R["hold"][c].get(k, {})
+            cells.append("fell" if e.get("fell") else
+                         (f"{e['psw_x_mean']:.3f} ± {e['psw_x_std']:.3f}" if "psw_x_mean" in e else "—"))
+        A(f"| {c} | " + " | ".join(cells) + " |")
+    A(f"\nThe logged action a_psw_x (every 50 Hz planner step) over the last {cfg['hold_tail']:g} s of the "
+      "constant-speed runs above. Commands:\n")
+    A("```")
+    for c in okc:
+        for k in ("+0.70", "+1.00"):
+            if k in R["hold"][c]:
+                A(R["hold"][c][k]["command"])
+    A("```\n")
+
+    A("## 3. Out-of-distribution base height (paper: generalisation figure)\n")
+    A("![height](eval_height.png)\n")
+    A(f"Profile `height.txt`: {HEIGHT_SPEED} m/s throughout; commanded base height 1.0 m, ramp to 0.85 m "
+      "(4–6 s), hold, ramp to 1.1 m (10–13 s), hold, back to 1.0 m (18–20 s). Training data (the paper's and "
+      "ours) is at 1.0 m only.\n")
+    A("| controller | result | RMS vel. error, whole run | at 1.0 m (2.5–4 s): v, z | at 0.85 m (7–10 s): v, z | "
+      "at 1.1 m (14–18 s): v, z |")
+    A("|---|---|---|---|---|---|")
+    for c in ctrls:
+        if c not in okc:
+            A(f"| {c} | {status[c]} | | | | |")
+            continue
+        if c not in R["height"]:
+            continue
+        e = R["height"][c]
+        segs = {s["height_cmd"]: s for s in e["segments"]}
+        cells = [f"{segs[h]['v_mean']:.3f} m/s, {segs[h]['z_mean']:.3f} m" if h in segs else "—"
+                 for h in (1.0, 0.85, 1.1)]
+        A(f"| {c} | {'fell at %.2f s' % e['fall_t'] if e['fell'] else 'walked'} | {e['rms']:.3f} m/s | "
+          + " | ".join(cells) + " |")
+    A("\n```")
+    for c in R["height"]:
+        A(R["height"][c]["command"])
+    A("```\n")
+
+    A("## 4. Pushes (paper: robustness figure)\n")
+    if "eval_push.png" in files:
+        A("![push](eval_push.png)\n")
+    F = sorted({r["force"] for c in R["push"] for r in R["push"][c]})
+    D = sorted({r["dur"] for c in R["push"] for r in R["push"][c]})
+    P = sorted({r["phase"] for c in R["push"] for r in R["push"][c]})
+    A(f"Walking at {PUSH_SPEED} m/s (ramp as in the constant-speed runs), a force F_x on the base (world x: "
+      f"forward is +) for each duration, starting when the push-free run of the same seed is at step phase "
+      f"{', '.join('%g' % p for p in P)} (0 = touchdown); survived = no fall in the {PUSH_AFTER:g} s after the push "
+      f"ends. Grid: forces {', '.join('%g' % f for f in F)} N × durations {', '.join('%g' % d for d in D)} s.\n")
+    A("| controller | survived | falls (force N, duration s, phase) |")
+    A("|---|---|---|")
+    for c in ctrls:
+        if c not in okc:
+            A(f"| {c} | {status[c]} | |")
+            continue
+        rows = R["push"].get(c, [])
+        falls = [r for r in rows if not r["survived"]]
+        A(f"| {c} | {len(rows) - len(falls)}/{len(rows)} | "
+          + (", ".join(f"({r['force']:g}, {r['dur']:g}, {r['phase']:g})" for r in falls) or "none") + " |")
+    for c in okc:
+        rows = R["push"].get(c, [])
+        if rows:
+            A(f"\n{c}, largest survived impulse forward / backward: "
+              f"{_f(max([r['force'] * r['dur'] for r in rows if r['survived'] and r['force'] > 0], default=None), '%.0f')} / "
+              f"{_f(min([r['force'] * r['dur'] for r in rows if r['survived'] and r['force'] < 0], default=None), '%.0f')} N·s; "
+              f"logged phase at onset: {', '.join(sorted({_f(r['phase_logged'], '%.2f') for r in rows}))}.")
+            A(f"Example command: `{rows[0]['command']}`")
+    A("")
+
+    A("## 5. Latent space while walking (paper: latent PCA figure)\n")
+    if "eval_latent_pca.png" in files:
+        A("![latent PCA](eval_latent_pca.png)\n")
+    A(f"Samples: the last {cfg['hold_tail']:g} s of each constant-speed run ({', '.join('%g' % v for v in cfg['sweep'])} "
+      "m/s; fallen runs left out). x: the 61-D encoder input (base pose in the stance-foot frame, "
+      "build/log_features on the logged state), standardised for its PCA; z: the exported encoder "
+      "(weights/encoder_nN.h rebuilt in torch by train/export.py's module_from_header, the function the C "
+      "code computes) applied to x. Separation: R² of an affine map from the 2-D PCA to v^d, fitted on the "
+      "first 60 % of each speed's samples, scored on the rest.\n")
+    A("| panel | dims | PC1, PC2 variance | R² v_x from the 2-D PCA |")
+    A("|---|---|---|---|")
+    for r in R.get("pca_r2", []):
+        A(f"| {r['panel']} | {r['dims']} | {100 * r['evr'][0]:.0f} %, {100 * r['evr'][1]:.0f} % | {r['r2_pca2']:.3f} |")
+    untr = [n for c in R["pca"].values() for n, z in c["z"].items() if z is None]
+    if untr:
+        A(f"\nEncoders N = {', '.join(str(n) for n in sorted(set(untr)))}: weights marked untrained, no z panel "
+          "(a random encoder's PCA would mean nothing).")
+    A("")
+
+    A("## Where the paper's claims stand\n")
+    for line in claims(R, okc, status):
+        A(f"- {line}")
+    A("")
+    A("## Reproduce\n")
+    A("```")
+    A("make evaluate            # = python -m train evaluate --out docs (needs the build: make)")
+    A(info["command"])
+    A("```")
+    with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def claims(R, okc, status):
+    out = []
+    a = "ALIP"
+    pf = R["probe"].get(a, {}).get("fwd")
+    if pf:
+        out.append(f"*The ALIP planner fails above 1.2 m/s* (paper). Ours: forward staircase held up to "
+                   f"{_f(pf['held'])} m/s" + (f", fell at {pf['fall_t']:.1f} s" if pf["fell"] else " without falling")
+                   + f"; tracked within {TRACK_ERR} m/s up to {_f(pf['tracked'])} m/s.")
+    tr = R["tracking"].get(a)
+    if tr:
+        out.append(f"ALIP on the −0.75..1.4 m/s tracking profile: " +
+                   (f"fell at {tr['fall_t']:.1f} s" if tr["fell"] else "completed") +
+                   f", RMS {tr['rms']:.3f} m/s.")
+    lat = [c for c in okc if c != a]
+    if not lat:
+        out.append("*The latent policy tracks −0.75..1.4 m/s, outperforms ALIP, tolerates unseen base heights, "
+                   "survives −100..60 N pushes, and its latent PCA separates speeds* (paper): **not tested** -- no "
+                   "trained latent policy (" + ", ".join(f"{c}: {s}" for c, s in status.items() if c != a) + ").")
+    else:
+        for c in lat:
+            e = R["tracking"][c]
+            out.append(f"{c} on the tracking profile: " + (f"fell at {e['fall_t']:.1f} s" if e["fell"] else "completed")
+                       + f", RMS {e['rms']:.3f} m/s (ALIP {tr['rms']:.3f})." if tr else ".")
+        for c in lat:
+            rows = R["push"].get(c, [])
+            if rows:
+                n_ok = sum(r["survived"] for r in rows)
+                out.append(f"Pushes, {c}: survived {n_ok}/{len(rows)} (paper: all of −100..60 N, 0.1..1.5 s)."
+                           + (" Claim met on this grid." if n_ok == len(rows) else " Claim **not met**."))
+            h = R["height"].get(c)
+            if h:
+                out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m") + ".")
+    rows = R["push"].get(a, [])
+    if rows:
+        out.append(f"Pushes, ALIP: survived {sum(r['survived'] for r in rows)}/{len(rows)}.")
+    h = R["height"].get(a)
+    if h:
+        out.append(f"Base height, ALIP: " + (f"fell at {h['fall_t']:.1f} s" if h["fell"] else "walked through 0.85..1.1 m")
+                   + f", RMS velocity error {h['rms']:.3f} m/s.")
+    return out
+
+
+# ---- command ------------------------------------------------------------------------------------
+
+def config(args):
+    if args.quick:
+        return dict(stair_fwd=(0.6, 0.8), stair_bwd=(-0.4, -0.5), stair_hold=1.5, stair_dur=None,
+                    track_dur=4.0, sweep=(0.7, 1.0), hold_total=4.0, hold_tail=1.5, height_total=22.0,
+                    height_dur=3.0, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
+                    push_after_t=2.0, push_tail=1.0, latents=args.latent, ood_latent=args.ood_latent)
+    return dict(stair_fwd=(0.6, 2.0), stair_bwd=(-0.4, -1.5), stair_hold=4.0, stair_dur=None,
+                track_dur=None, sweep=SWEEP, hold_total=10.0, hold_tail=5.0, height_total=22.0, height_dur=None,
+                push_forces=PUSH_FORCES, push_durs=PUSH_DURS, push_phases=PUSH_PHASES, push_after_t=3.0,
+                push_tail=PUSH_AFTER, latents=args.latent, ood_latent=args.ood_latent)
+
+
+def add_args(p):
+    p.add_argument("--out", default=os.path.join(TOP, "docs"), help="where the figures and RESULTS.md go (default docs/)")
+    p.add_argument("--gaitctl", default=None, help="gaitctl binary (default $GAITCTL, else build/gaitctl)")
+    p.add_argument("--jobs", type=int, default=2, help="simulations at a time (default 2: this machine's cores)")
+    p.add_argument("--seed", type=int, default=0, help="--seed of every gaitctl sim run (default 0)")
+    p.add_argument("--latent", type=lambda s: [int(v) for v in s.split(",") if v], default=[2, 4, 8],
+                   help="latent policies to evaluate when trained (default 2,4,8)")
+    p.add_argument("--ood-latent", type=int, default=2,
+                   help="the latent policy of the base-height and push experiments (default 2)")
+    p.add_argument("--quick", action="store_true", help="seconds-long experiments and a 2-point push grid (tests)")
+    p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep every CSV log in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def main(args):
+    gaitctl = os.path.abspath(args.gaitctl or collect.default_gaitctl())
+    if not (os.path.isfile(gaitctl) and os.access(gaitctl, os.X_OK)):
+        print(f"evaluate: gaitctl not found at {gaitctl} (build it: make, or pass --gaitctl)", file=sys.stderr)
+        return 2
+    tool = os.path.join(os.path.dirname(gaitctl), "log_features")
+    if not os.access(tool, os.X_OK):
+        print(f"evaluate: {tool} missing (make builds it next to gaitctl)", file=sys.stderr)
+        return 2
+    if args.jobs < 1 or any(n not in (2, 4, 8) for n in args.latent):
+        print("evaluate: --jobs must be >= 1 and --latent values 2, 4 or 8", file=sys.stderr)
+        return 2
+    model = os.path.join(TOP, "models", "digit.xml")
+    args.out = os.path.abspath(args.out)
+    pdir = os.path.join(args.out, "profiles")
+    os.makedirs(pdir, exist_ok=True)
+    cfg = config(args)
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()
+    tmp = tempfile.mkdtemp(prefix="gait-eval-")
+    try:
+        ctrls = controllers(gaitctl, args.latent, tmp)
+        jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
+        okc = [c for c in ctrls if c["status"] == "ok"]
+        push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
+        npush = len(push_ctrl) * len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"])
+        runner = Runner(gaitctl, args.jobs, len(jobs) + npush, args.quiet)
+        runner.progress("")
+        runner.run(jobs)
+        # pushes: onset times from each controller's push-free run at PUSH_SPEED (same seed and profile)
+        pushes = []
+        ref_key = f"{PUSH_SPEED:+.2f}" if PUSH_SPEED in cfg["sweep"] else None
+        for c in push_ctrl:
+            if ref_key is None:
+                hp = os.path.join(pdir, f"hold_{PUSH_SPEED:+.2f}.txt")
+                write_profile(hp, hold_profile(PUSH_SPEED, cfg["hold_total"]), f"ramp to {PUSH_SPEED} m/s, hold")
+            else:
+                hp = prof[f"hold {ref_key}"]
+            ref = next((j for j in jobs if j["kind"] == "hold" and j["ctrl"] == c["name"] and j.get("v") == PUSH_SPEED),
+                       None)
+            L = read_csv(ref["log"]) if ref else {}
+            times = push_times(L, cfg["push_after_t"], cfg["push_phases"]) if L else {}
+            if not times:  # no reference run (quick mode): nominal times
+                times = {p: round(cfg["push_after_t"] + p * STEP_S, 3) for p in cfg["push_phases"]}
+            for p, ton in times.items():
+                for f in cfg["push_forces"]:
+                    for d in cfg["push_durs"]:
+                        name = f"push {c['name']} {f:+g}N {d:g}s ph{p:g}"
+                        pushes.append(dict(kind="push", ctrl=c["name"], force=f, dur=d, phase=p, t_on=ton, name=name,
+                                           args=[*c["args"], "--profile", hp, "--duration", f"{ton + d + cfg['push_tail']:g}",
+                                                 "--push", f"{ton:g},{f:g},0,{d:g}", "--seed", str(args.seed)],
+                                           log=os.path.join(tmp, re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv")))
+        runner.total = len(jobs) + len(pushes)
+        runner.run(pushes)
+        if not args.quiet and sys.stderr.isatty():
+            print(file=sys.stderr)
+        bad = [j for j in jobs + pushes if j["rc"] not in (0, 1)]
+        if bad:
+            j = bad[0]
+            print(f"evaluate: {j['name']} failed (gaitctl exit {j['rc']}): {' '.join(j['tail'])}\n"
+                  f"  command: {' '.join(j['cmd'])}", file=sys.stderr)
+            return 1
+        R = analyse(cfg, ctrls, jobs, pushes, tool, model, tmp)
+        files = figures(R, args.out)
+        wall = time.perf_counter() - t0
+        info = {"command": "python -m train evaluate " + " ".join(_argv(args)),
+                "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                "machine": machine(), "load_start": load0, "load_end": os.getloadavg(), "wall_s": wall,
+                "runs": len(jobs) + len(pushes), "sim_s": runner.sim_s, "git": ds.git_rev(), "gaitctl": gaitctl}
+        report(R, args, cfg, files, prof, info)
+        with open(os.path.join(args.out, "eval_results.json"), "w") as f:
+            json.dump(_public({"info": info, "config": cfg, **R}), f, indent=1, sort_keys=True, default=_jsonable)
+        if args.keep_logs:
+            os.makedirs(args.keep_logs, exist_ok=True)
+            for fn in os.listdir(tmp):
+                shutil.copy(os.path.join(tmp, fn), args.keep_logs)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"evaluate: {info['runs']} runs ({info['sim_s']:.0f} s simulated) in {wall:.0f} s -> "
+          f"{os.path.join(args.out, 'RESULTS.md')}, {', '.join(files)}")
+    return 0
+
+
+def _argv(args):
+    a = ["--out", os.path.relpath(args.out, TOP), "--seed", str(args.seed), "--jobs", str(args.jobs)]
+    if args.latent != [2, 4, 8]:
+        a += ["--latent", ",".join(map(str, args.latent))]
+    if args.ood_latent != 2:
+        a += ["--ood-latent", str(args.ood_latent)]
+    if args.quick:
+        a.append("--quick")
+    return a
+
+
+def _public(o):
+    """Drops the arrays kept for plotting (keys starting with '_') and the PCA sample arrays."""
+    if isinstance(o, dict):
+        return {str(k): _public(v) for k, v in o.items() if not str(k).startswith("_") and k != "pca"}
+    if isinstance(o, (list, tuple)):
+        return [_public(v) for v in o]
+    return o
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.splitlines()[0])
+    add_args(ap)
+    sys.exit(main(ap.parse_args()))
