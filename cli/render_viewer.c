@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <GL/gl.h>
 #include <GLFW/glfw3.h>
 #include "gait/plant.h"
 #include "render_priv.h"
@@ -20,7 +21,9 @@ struct render_viewer {
   render_scene *r;
   int paused, step, speed_log2; /* speed = 2^speed_log2, -6..2 */
   int rebase;
-  double wall0, sim0, last_draw, last_click;
+  double wall0, sim0, last_draw, last_click, draw_cost, last_poll;
+  double t_draw, t_sleep, t_poll_sum; /* GAIT_VIEWER_DEBUG totals */
+  long n_draw;
   int left, right, middle;
   double mx, my;
   int pert_applied;
@@ -175,6 +178,17 @@ int render_viewer_open(render_viewer **out, int width, int height) {
   glfwWindowHint(GLFW_SAMPLES, 4);
   glfwWindowHint(GLFW_VISIBLE, GLFW_TRUE);
   GLFWwindow *win = glfwCreateWindow(width, height, "gaitctl sim", NULL, NULL);
+  if (win) {
+    /* a software rasteriser (llvmpipe, e.g. under Xvfb) pays 4x for multisampling: go without */
+    glfwMakeContextCurrent(win);
+    const char *renderer = (const char *)glGetString(GL_RENDERER);
+    if (renderer && (strstr(renderer, "llvmpipe") || strstr(renderer, "softpipe") || strstr(renderer, "swrast"))) {
+      glfwMakeContextCurrent(NULL);
+      glfwDestroyWindow(win);
+      glfwWindowHint(GLFW_SAMPLES, 0);
+      win = glfwCreateWindow(width, height, "gaitctl sim", NULL, NULL);
+    }
+  }
   if (!win) {
     const char *desc = NULL;
     glfwGetError(&desc);
@@ -213,14 +227,22 @@ static void draw(render_viewer *w, const sim_view_overlay *ov) {
   snprintf(status, sizeof status, "%s  speed %s   space pause  right step  up/down speed  ctrl+drag push",
            w->paused ? "PAUSED" : "running", sp);
   mjr_setBuffer(mjFB_WINDOW, &w->r->con);
+  double t0 = cli_now();
   render_draw(w->r, vp, ov, status);
+  double t1 = cli_now();
   glfwSwapBuffers(w->win);
   w->last_draw = cli_now();
+  w->draw_cost = w->last_draw - t0;
+  w->n_draw++;
+  w->t_draw += w->draw_cost;
+  if (getenv("GAIT_VIEWER_DEBUG")) fprintf(stderr, "draw %.1f ms swap %.1f ms\n", 1e3 * (t1 - t0), 1e3 * (w->last_draw - t1));
 }
 
 int render_viewer_tick(render_viewer *w, struct gait_plant *plant, const sim_view_overlay *ov) {
   render_scene *r = w->r;
-  glfwPollEvents();
+  /* events at ~100 Hz: polling costs a round trip to the X server, too much for every tick */
+  double t_poll = cli_now();
+  if (t_poll - w->last_poll >= 0.01) { glfwPollEvents(); w->last_poll = cli_now(); w->t_poll_sum += w->last_poll - t_poll; }
   while (w->paused && !w->step && !glfwWindowShouldClose(w->win)) {
     if (cli_now() - w->last_draw > 1.0 / 60) draw(w, ov);
     sleep_s(0.01);
@@ -241,9 +263,13 @@ int render_viewer_tick(render_viewer *w, struct gait_plant *plant, const sim_vie
   double now = cli_now(), sim = gait_plant_time(plant);
   if (w->rebase) { w->wall0 = now; w->sim0 = sim; w->rebase = 0; }
   double due = w->wall0 + (sim - w->sim0) / speed_of(w);
-  if (due > now) sleep_s(fmin(due - now, 0.1));
-  else if (now - due > 0.25) w->rebase = 1; /* slower than asked: do not race to catch up */
-  if (cli_now() - w->last_draw >= 1.0 / 60) draw(w, ov);
+  if (due > now) { sleep_s(fmin(due - now, 0.1)); w->t_sleep += cli_now() - now; now = cli_now(); }
+  double behind = now - due;
+  if (behind > 0.5) w->rebase = 1; /* slower than asked: do not race to catch up */
+  /* Drawing can cost more than a frame (software GL): draw at 60 Hz while the simulation keeps
+   * pace, else at most a quarter of the time, so that the simulation stays near the asked speed. */
+  double since = now - w->last_draw;
+  if ((since >= 1.0 / 60 && behind < 1.0 / 60) || since >= fmax(0.2, 3 * w->draw_cost)) draw(w, ov);
   return 0;
 }
 
@@ -253,6 +279,8 @@ void render_viewer_make_current(render_viewer *w) {
 
 void render_viewer_close(render_viewer *w) {
   if (!w) return;
+  if (getenv("GAIT_VIEWER_DEBUG"))
+    fprintf(stderr, "viewer: %ld draws %.2f s, sleeping %.2f s, polling %.2f s\n", w->n_draw, w->t_draw, w->t_sleep, w->t_poll_sum);
   glfwDestroyWindow(w->win);
   glfwTerminate();
   free(w);

@@ -89,7 +89,7 @@ void render_draw(render_scene *r, mjrRect vp, const sim_view_overlay *ov, const 
   if (ov) {
     char val[200];
     double pn = sqrt(ov->push[0] * ov->push[0] + ov->push[1] * ov->push[1] + ov->push[2] * ov->push[2]);
-    int k = snprintf(val, sizeof val, "%.2f s\n%+.2f  %+.2f m/s\n%+.2f  %+.2f m/s\n", ov->t, ov->cmd_v[0],
+    int k = snprintf(val, sizeof val, "%.3f s\n%+.2f  %+.2f m/s\n%+.2f  %+.2f m/s\n", ov->t, ov->cmd_v[0],
                      ov->cmd_v[1], ov->vbar[0], ov->vbar[1]);
     if (pn > 1e-6)
       snprintf(val + k, sizeof val - (size_t)k, "%.0f N (%+.0f %+.0f %+.0f)", pn, ov->push[0], ov->push[1], ov->push[2]);
