@@ -162,6 +162,7 @@ int cmd_sim_lcm(int argc, char **argv) {
   libgait_motor_command_t cur;
   memset(&cur, 0, sizeof cur);
   int have_cmd = 0, damping = 0, fell = 0, started = 0;
+  int64_t first_step_utime = -1;  /* the first state published once physics runs */
   long k = 0, hold_timeouts = 0, damp_ticks = 0, overruns = 0, published = 0, cur_k = 0, lock_missed = 0;
   double cur_arrival = 0, z_min = 1e9, z_max = -1e9, fall_time = -1, t_first = -1;
   const double x0 = md->qpos[0], y0 = md->qpos[1];
@@ -190,6 +191,7 @@ int cmd_sim_lcm(int argc, char **argv) {
     bus.ring_utime[idx] = ls.utime;
     bus.ring_t[idx] = cli_now();
     if (n > 0 && lcm_publish(bus.lc, state_ch, tx, (unsigned)n) == 0) published++;
+    if (started && first_step_utime < 0) first_step_utime = ls.utime;
 
     /* wait for the next tick (or in lockstep for the answer), handling what arrives */
     double deadline = t0 + (double)(k + 1) * dt;
@@ -286,11 +288,11 @@ int cmd_sim_lcm(int argc, char **argv) {
               "\"motor_received\": %ld, \"motor_answers\": %ld, \"motor_damping\": %ld, \"motor_bad\": %ld, "
               "\"motor_dropped\": %ld, \"hold_timeouts\": %ld, \"damp_ticks\": %ld, \"overruns\": %ld, "
               "\"rtt_n\": %ld, \"rtt_median_us\": %.3f, \"rtt_p99_us\": %.3f, \"delay_ms\": %.3f, "
-              "\"lockstep\": %s, \"lockstep_missed\": %ld}\n",
+              "\"lockstep\": %s, \"lockstep_missed\": %ld, \"first_step_utime\": %lld}\n",
               started ? "true" : "false", t_first, sim_t, wall, dx, dy, started ? z_min : md->qpos[2],
               started ? z_max : md->qpos[2], fell ? "true" : "false", fall_time, published, bus.received, bus.answers,
               bus.damp_cmds, bus.bad, bus.dropped, hold_timeouts, damp_ticks, overruns, bus.rtt_n,
-              bus.rtt_n ? med : -1.0, bus.rtt_n ? p99 : -1.0, delay_ms, lockstep ? "true" : "false", lock_missed);
+              bus.rtt_n ? med : -1.0, bus.rtt_n ? p99 : -1.0, delay_ms, lockstep ? "true" : "false", lock_missed, (long long)first_step_utime);
       fclose(f);
     }
   }

@@ -20,7 +20,10 @@ from libgait import command_t, motor_command_t, state_t, status_t  # noqa: E402,
 
 
 def start_controller(*extra):
-    return subprocess.Popen([GAITCTL, "lcm", "--url", URL, *extra], stdout=subprocess.PIPE,
+    """gaitctl lcm on the test bus; the ALIP planner unless extra names one (the latent one refuses
+    untrained weights)."""
+    planner = [] if "--planner" in extra else ["--planner", "alip"]
+    return subprocess.Popen([GAITCTL, "lcm", "--url", URL, *planner, *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -243,54 +246,53 @@ def read_log(path):
 
 
 def scenario_replay(out, duration, logdir):
-    """Records a closed-loop run with lcm-logger, then replays the states that controller A ticked
-    into a fresh controller B with lcm-logplayer; B must answer each of them as A did."""
+    """Records a closed-loop run with lcm-logger, then replays the robot's messages into a fresh
+    controller B with lcm-logplayer; B must answer each state as A did. The robot runs in lockstep,
+    so A ticked every state it published (its summary says so) and the set A ticked is known."""
     log = os.path.join(logdir, "run.lcmlog")
     logger = subprocess.Popen(["lcm-logger", "-f", "-q", "--lcm-url", URL, log], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
     time.sleep(0.3)
-    ctl = start_controller("--timeout-ms", "100")
+    ctl = start_controller("--timeout-ms", "2000")
     up = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)  # every logged state reaches it
+    sim_json = os.path.join(logdir, "sim.json")
     sim = subprocess.run([GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet",
-                          "--hold-ms", "100"], capture_output=True, text=True, timeout=duration * 10 + 60)
+                          "--lockstep", "--hold-ms", "100", "--speed", "0.3", "--json", sim_json],
+                         capture_output=True, text=True, timeout=duration * 20 + 60)
     rc_a, out_a, _ = stop(ctl)
     time.sleep(0.3)
     stop(logger)
     lis.close()
-    # A answered the newest state whenever it fell behind: B gets exactly the states A ticked
-    answered = {motor_command_t.decode(e.data).state_utime for e in lcm.EventLog(log, "r")
-                if e.channel == "GAIT_MOTOR"}
-    replay = os.path.join(logdir, "ticked.lcmlog")
+    rec = read_log(log)
+    # B gets the states A answered, with the commands, at the logged times
+    answered = {m.state_utime for m in rec["GAIT_MOTOR"] if m.state_utime > 0}
+    replay = os.path.join(logdir, "answered.lcmlog")
     w = lcm.EventLog(replay, "w", overwrite=True)
-    n_states = 0
-    logged = set()
     for e in lcm.EventLog(log, "r"):
-        if e.channel == "GAIT_STATE":
-            n_states += 1
-            u = state_t.decode(e.data).utime
-            logged.add(u)
-            if u in answered:
-                w.write_event(e.timestamp, e.channel, e.data)
-        elif e.channel == "GAIT_COMMAND":
+        if e.channel == "GAIT_COMMAND" or (e.channel == "GAIT_STATE" and state_t.decode(e.data).utime in answered):
             w.write_event(e.timestamp, e.channel, e.data)
     w.close()
-    rec = read_log(log)
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
-    ctl = start_controller("--timeout-ms", "1000", "--no-skip")
+    ctl = start_controller("--timeout-ms", "2000", "--no-skip")
     up_b = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)
-    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-s", "0.5", replay],
+    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-s", "0.25", replay],
                           capture_output=True, text=True, timeout=duration * 20 + 60)
     time.sleep(0.5)
-    rc_b, out_b, _ = stop(ctl)
+    rc_b, out_b, err_b = stop(ctl)
     lis.close()
     a = {m.state_utime: m for m in rec["GAIT_MOTOR"] if m.state_utime > 0}
     b = {m.state_utime: m for m in lis.get("GAIT_MOTOR") if m.state_utime > 0}
+    # From the robot's first step on, A ticked every state (lockstep: the robot waited for each answer).
+    # One of those the logger missed (state or answer), or a replayed one B did not get, changes
+    # B's history from there on (warm starts, filters): identical before it, not compared after.
+    logged = set(rec["GAIT_STATE"])
+    simres = json.load(open(sim_json)) if os.path.exists(sim_json) else {}
+    u0, u1 = (simres.get("first_step_utime", 0), max(answered)) if answered else (0, -1)
+    missing = [u for u in range(u0, u1 + 1, 1000) if u not in logged or u not in answered]
+    lost = sorted(u for u in answered if u in logged and u not in b)
+    cut = min(missing[:1] + lost[:1] + [float("inf")])
     common = sorted(set(a) & set(b))
-    # a state A ticked that the logger missed (a loaded machine) changes B's history from there on
-    # (warm starts, filters): answers before it must be identical, after it only close
-    missing = sorted(u for u in a if u not in logged)
-    cut = missing[0] if missing else float("inf")
     diff = {"exact": 0.0, "after": 0.0}
     mode_diff = 0
     for u in common:
@@ -298,12 +300,16 @@ def scenario_replay(out, duration, logdir):
                 for f in ("tau", "kp", "kd", "q_target", "qd_target"))
         k = "exact" if u < cut else "after"
         diff[k] = max(diff[k], d)
+        if d > 1e-9 and "first_diff" not in diff:
+            diff["first_diff"] = (common.index(u), u, d)
         mode_diff += a[u].mode != b[u].mode
     res = {"up": up is not None and up_b is not None, "sim_rc": sim.returncode, "sim_stdout": sim.stdout,
-           "rc_a": rc_a, "rc_b": rc_b, "out_a": out_a, "out_b": out_b, "play_rc": play.returncode,
-           "play_stderr": play.stderr[-1000:], "log_states": n_states, "answers_a": len(a), "answers_b": len(b),
-           "common": len(common), "missing_in_log": len(missing),
-           "common_before_gap": sum(1 for u in common if u < cut),
+           "sim": json.load(open(sim_json)) if os.path.exists(sim_json) else None,
+           "rc_a": rc_a, "rc_b": rc_b, "out_a": out_a, "out_b": out_b, "err_b": err_b[-1000:], "play_rc": play.returncode,
+           "play_stderr": play.stderr[-1000:], "log_states": len(rec["GAIT_STATE"]), "answers_a": len(a),
+           "replayed": len(answered & logged),
+           "answers_b": len(b), "common": len(common), "missing_in_log": len(missing), "lost_in_replay": len(lost),
+           "common_before_gap": sum(1 for u in common if u < cut), "first_diff": diff.get("first_diff"),
            "max_abs_diff": diff["exact"], "max_abs_diff_after_gap": diff["after"], "mode_diff": mode_diff,
            "a_damping": sum(1 for m in rec["GAIT_MOTOR"] if m.mode == command_t.MODE_DAMP and m.state_utime > 0),
            "nonzero_tau": sum(1 for u in common if any(abs(x) > 1e-6 for x in a[u].tau))}

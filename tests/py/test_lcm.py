@@ -106,17 +106,18 @@ def test_fault_injection(tmp_path):
 
 
 def test_logger_replay_answers_the_same(tmp_path):
-    res = driver(tmp_path, "replay", 2.0, tmp_path)
+    res = driver(tmp_path, "replay", 2.0, tmp_path, timeout=300)
     assert res["up"] and res["rc_a"] == 0 and res["rc_b"] == 0 and res["play_rc"] == 0, res
-    assert res["log_states"] > 1500, res
-    assert res["answers_a"] > 0.1 * res["log_states"], res
-    # B answers every state A ticked that the log holds
-    assert res["answers_b"] >= res["answers_a"] - res["missing_in_log"] - 1, res
-    assert res["common"] >= 0.99 * (res["answers_a"] - res["missing_in_log"]), res
-    assert res["nonzero_tau"] > 0.5 * res["common"], "the compared commands carry torque"
+    sim = res["sim"]
+    assert res["sim_rc"] == 0 and sim["lockstep_missed"] == 0, res["sim_stdout"]
+    assert sim["motor_answers"] >= sim["states_published"] - 2, sim  # A ticked every state
+    assert res["log_states"] >= 0.99 * sim["states_published"], res
     assert res["a_damping"] == 0, res
-    # the same states in the same order give the same commands, bit for bit
-    assert res["common_before_gap"] >= 50, res
+    # B answers every state it was played, and the answers are A's, bit for bit, as long as B saw
+    # the same history (up to a state the logger missed or the bus lost, if any)
+    assert res["answers_b"] >= res["replayed"] - res["lost_in_replay"], res
+    assert res["common"] >= 0.99 * res["answers_a"], res
+    assert res["nonzero_tau"] > 0.5 * res["common"], "the compared commands carry torque"
+    assert res["common_before_gap"] >= 200, res
     assert res["mode_diff"] == 0 and res["max_abs_diff"] <= 1e-9, res
-    # past a state the logger lost, the histories differ by one tick: close, not identical
-    assert res["max_abs_diff_after_gap"] <= 0.05, res
+    # (past such a gap a walking robot's commands drift apart: not compared)
