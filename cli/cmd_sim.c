@@ -10,21 +10,16 @@
 #include "cli.h"
 #include "gait/gait.h"
 
-/* Set to 1 once gait_tick implements GAIT_PLANNER_LATENT (encoder + policy from weights/). */
-#ifndef SIM_LATENT_READY
-#define SIM_LATENT_READY 0
-#endif
-
 static const char *USAGE =
   "[--planner alip|latent] [--speed VX] [--lateral VY] [--duration S] [--profile FILE]\n"
   "       [--push T,FX,FY,DUR]... [--height H] [--log FILE.csv] [--seed N] [--stand] ...\n"
   "\nRuns the controller (gait_tick, 1 kHz, planner at 50 Hz) against MuJoCo, headless. A live status\n"
   "line goes to stderr when it is a terminal; a summary goes to stdout at the end (distance, velocity\n"
   "error, falls, QP fallbacks, tick time median/p99, real-time factor).\n"
-  "\nWhat works today: --planner alip and --stand. The latent planner (the default, N = 2) is not\n"
-  "built yet: without --planner alip a walking run stops with a one-line message (exit 2). Whether\n"
-  "the robot really walks depends on the controller in this build (the task-space QP); a run whose\n"
-  "controller never stepped a planner says so at the end.\n"
+  "\nPlanners: --planner alip (ALIP foot placement, walks) or latent (the default: encoder + PPO\n"
+  "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
+  "marked untrained (one-line message, exit 2) unless --allow-untrained; until trained weights are\n"
+  "committed, only --planner alip walks. --stand uses no planner.\n"
   "\n--profile FILE: lines 'time vx vy [height]' (s, m/s, m/s, m; spaces or commas; '#' starts a\n"
   "comment; times non-decreasing). The command is PIECEWISE LINEAR between points, held constant\n"
   "before the first and after the last; two points with the same time give a step change. Either\n"
@@ -268,7 +263,7 @@ int cmd_sim(int argc, char **argv) {
   sim_view_opts vo = {NULL, 0, 30, 640, 480};
   const char *size = NULL;
   const cli_opt opts[] = {
-    {"--planner", OPT_STRING, &planner, "alip|latent", "foot placement: ALIP or the latent policy (default latent; not built yet)", NULL},
+    {"--planner", OPT_STRING, &planner, "alip|latent", "foot placement: ALIP or the latent policy (default latent)", NULL},
     {"--speed", OPT_DOUBLE, &speed, "VX", "desired forward velocity v_x^d, m/s (default 0)", &seen_speed},
     {"--lateral", OPT_DOUBLE, &lateral, "VY", "desired lateral velocity v_y^d, m/s (default 0)", &seen_lateral},
     {"--duration", OPT_DOUBLE, &duration, "S", "simulated seconds (default 10, or the profile's last time)", &seen_duration},
@@ -317,7 +312,7 @@ int cmd_sim(int argc, char **argv) {
   gait_config cfg;
   gait_config_default(&cfg);
   cfg.model_path = path;
-  cfg.planner = kind;
+  cfg.planner = stand ? GAIT_PLANNER_ALIP : kind; /* standing runs no planner: no weights needed */
   cfg.latent_n = latent_n;
   cfg.allow_untrained = allow_untrained;
   if (height > 0) cfg.height = height;
@@ -330,14 +325,9 @@ int cmd_sim(int argc, char **argv) {
   int exit_rc = CLI_OK;
   if ((rc = gait_model_load(&cfg, &gm, err, sizeof err)) || (rc = gait_plant_make(path, &plant, err, sizeof err))) {
     if (rc == GAIT_E_UNTRAINED)
-      fprintf(stderr, "gaitctl sim: %s (pass --allow-untrained to walk on them anyway)\n", err);
+      fprintf(stderr, "gaitctl sim: %s (pass --allow-untrained to walk on them anyway; --planner alip walks)\n", err);
     else
       fprintf(stderr, "gaitctl sim: %s\n", err);
-    exit_rc = CLI_USAGE;
-    goto done;
-  }
-  if (!stand && kind == GAIT_PLANNER_LATENT && !SIM_LATENT_READY) {
-    fprintf(stderr, "gaitctl sim: the latent planner is not built yet; only --planner alip walks (or use --stand)\n");
     exit_rc = CLI_USAGE;
     goto done;
   }

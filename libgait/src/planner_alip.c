@@ -18,7 +18,11 @@ void gait_alip_params_default(gait_alip_params *p) {
   p->gravity = 9.81;
   p->min_height = 0.3;
   p->target_mean_velocity = 1;
-  p->velocity_offsets = 0;
+  p->velocity_offsets = 2;
+  p->vbar_gain = 0.0;
+  p->integral_rate = 1.0;
+  p->integral_max = 0.4;
+  p->planner_dt = 0.02;
 }
 
 int gait_alip_flow(double m, double H, double g, double dt, double x, double L, double *x_out,
@@ -44,13 +48,20 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, double a[4]) {
   if (!p || !in || !a) return GAIT_E_INVAL;
   const double pd[] = {p->step_width, p->max_step_x, p->max_step_y, p->min_step_y, p->gravity,
-                       p->min_height};
+                       p->min_height, p->vbar_gain, p->integral_rate, p->integral_max,
+                       p->planner_dt};
   const double sc[] = {in->t, in->T, in->mass, in->step_width, in->yaw};
-  if (!finite_n(pd, 6) || !finite_n(sc, 5) || !finite_n(in->cmd_v, 2) || !finite_n(in->base_pos, 3) ||
+  const int integral = p->velocity_offsets == 2;
+  const int need_vbar = p->vbar_gain > 0 || integral;
+  if (!finite_n(pd, 10) || (need_vbar && !finite_n(in->vbar, 2)) || (integral && !finite_n(in->a_prev + 2, 2)) ||
+      !finite_n(sc, 5) ||
+      !finite_n(in->cmd_v, 2) || !finite_n(in->base_pos, 3) ||
       !finite_n(in->com, 3) || !finite_n(in->stance_foot, 3) || !finite_n(in->L_stance, 3))
     return GAIT_E_NONFINITE;
   if (!(p->gravity > 0) || !(p->min_height > 0) || !(p->max_step_x > 0) || !(p->max_step_y > 0) ||
-      p->min_step_y < 0 || p->min_step_y >= p->max_step_y)
+      p->min_step_y < 0 || p->min_step_y >= p->max_step_y || p->vbar_gain < 0 ||
+      p->velocity_offsets < 0 || p->velocity_offsets > 2 ||
+      (integral && (p->integral_rate < 0 || p->integral_max < 0 || !(p->planner_dt > 0))))
     return GAIT_E_INVAL;
   if (!(in->T > 0) || !(in->mass > 0) || (in->stance != GAIT_LEFT && in->stance != GAIT_RIGHT))
     return GAIT_E_INVAL;
@@ -71,6 +82,17 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
   const double Lhy = TO_H_Y(in->L_stance[0], in->L_stance[1]);
   const double L[2] = {Lhy, -Lhx}; /* per plane, signed like m H v */
   const double vd[2] = {TO_H_X(in->cmd_v[0], in->cmd_v[1]), TO_H_Y(in->cmd_v[0], in->cmd_v[1])};
+  double vt[2] = {vd[0], vd[1]}; /* the velocity the momentum target is built from */
+  double integ[2] = {0.0, 0.0};
+  if (need_vbar) {
+    const double vb[2] = {TO_H_X(in->vbar[0], in->vbar[1]), TO_H_Y(in->vbar[0], in->vbar[1])};
+    for (int k = 0; k < 2; k++) {
+      if (integral) /* the previous offsets are the integrator's state */
+        integ[k] = clampd(in->a_prev[2 + k] + p->integral_rate * p->planner_dt * (vd[k] - vb[k]),
+                          -p->integral_max, p->integral_max);
+      vt[k] += integ[k] + p->vbar_gain * (vd[k] - vb[k]);
+    }
+  }
   const double sb_x = in->stance_foot[0] - in->base_pos[0], sb_y = in->stance_foot[1] - in->base_pos[1];
   const double stance_rel_base[2] = {TO_H_X(sb_x, sb_y), TO_H_Y(sb_x, sb_y)};
 #undef TO_H_X
@@ -84,7 +106,7 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
    * foot: left (+y) when the next stance is the right foot */
   const double sigma = in->stance == GAIT_LEFT ? 1.0 : -1.0;
   const double lat = 0.5 * W * l * th; /* end-of-step lateral speed of the zero-velocity gait */
-  const double L_des[2] = {mH * kappa * vd[0], mH * (kappa * vd[1] + sigma * lat)};
+  const double L_des[2] = {mH * kappa * vt[0], mH * (kappa * vt[1] + sigma * lat)};
 
   const double tau = in->t < T ? T - in->t : 0.0;
   const double cT = cosh(l * T), sT = sinh(l * T);
@@ -102,8 +124,8 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
   if (in->stance == GAIT_RIGHT && land[1] < p->min_step_y) land[1] = p->min_step_y;
   if (in->stance == GAIT_LEFT && land[1] > -p->min_step_y) land[1] = -p->min_step_y;
 
-  double off[2] = {0.0, 0.0};
-  if (p->velocity_offsets) {
+  double off[2] = {integ[0], integ[1]};
+  if (p->velocity_offsets == 1) {
     double t = in->t < 0 ? 0 : (in->t > T ? T : in->t);
     double shape = cosh(l * (t - 0.5 * T)) / cosh(half);
     /* zero-velocity lateral sway of this step: towards the stance foot first, away at the end */

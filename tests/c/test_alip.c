@@ -9,15 +9,18 @@
 
 static const double M = 47.9, G = 9.81;
 
-/* x' = L/(m H), L' = m g x, RK4 */
-static void rk4(double H, double dt, double *x, double *L) {
-  double k1x = *L / (M * H), k1L = M * G * *x;
-  double k2x = (*L + 0.5 * dt * k1L) / (M * H), k2L = M * G * (*x + 0.5 * dt * k1x);
-  double k3x = (*L + 0.5 * dt * k2L) / (M * H), k3L = M * G * (*x + 0.5 * dt * k2x);
-  double k4x = (*L + dt * k3L) / (M * H), k4L = M * G * (*x + dt * k3x);
+/* x' = L/(m H), L' = m g x + tau, RK4; tau: a contact torque the point-foot ALIP does not model */
+static void rk4t(double H, double dt, double tau, double *x, double *L) {
+  double k1x = *L / (M * H), k1L = M * G * *x + tau;
+  double k2x = (*L + 0.5 * dt * k1L) / (M * H), k2L = M * G * (*x + 0.5 * dt * k1x) + tau;
+  double k3x = (*L + 0.5 * dt * k2L) / (M * H), k3L = M * G * (*x + 0.5 * dt * k2x) + tau;
+  double k4x = (*L + dt * k3L) / (M * H), k4L = M * G * (*x + dt * k3x) + tau;
   *x += dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x);
   *L += dt / 6 * (k1L + 2 * k2L + 2 * k3L + k4L);
 }
+static void rk4(double H, double dt, double *x, double *L) { rk4t(H, dt, 0.0, x, L); }
+
+static void sample_input(gait_planner_input *in, int stance);
 
 static void test_flow_matches_integration(void) {
   const double Hs[] = {0.7, 0.95, 1.1};
@@ -48,6 +51,10 @@ typedef struct {
   double com[2], L[2];    /* world; L per plane signed like m H v (L_y, -L_x) */
   double stance_foot[2];
   int stance;
+  double tau[2];          /* constant disturbance torque per plane */
+  double hist[32][2];     /* CoM at the last planner calls, for vbar over one step */
+  int nhist;
+  double a_prev[4];
 } alip_sim;
 static const double BASE_OFF[3] = {0.03, -0.01, 0.15};
 
@@ -70,6 +77,12 @@ static void fill_input(const alip_sim *s, double t, const double vd[2], gait_pla
   in->stance_foot[2] = 0.0;
   in->L_stance[0] = -s->L[1];
   in->L_stance[1] = s->L[0];
+  /* vbar: mean CoM velocity over the last step, as the controller measures it (0 until a step) */
+  int back = (int)lround(s->T / 0.02);
+  if (s->nhist > back)
+    for (int d = 0; d < 2; d++)
+      in->vbar[d] = (s->hist[(s->nhist - 1) % 32][d] - s->hist[(s->nhist - 1 - back) % 32][d]) / s->T;
+  memcpy(in->a_prev, s->a_prev, sizeof in->a_prev);
 }
 
 /* Walk nsteps with the planner re-planning at 50 Hz and RK4 between; returns the mean CoM velocity
@@ -86,10 +99,14 @@ static void walk(alip_sim *s, const gait_alip_params *p, const double vd[2], int
     double land[2] = {0, 0}, first[2] = {0, 0};
     for (int j = 0; j < nplan; j++) {
       gait_planner_input in;
+      s->hist[s->nhist % 32][0] = s->com[0];
+      s->hist[s->nhist % 32][1] = s->com[1];
+      s->nhist++;
       fill_input(s, j * 0.02, vd, &in);
       double a[4];
       int rc = gait_alip_plan(p, &in, a);
       CHECK(rc == GAIT_OK, "plan: %s", gait_strerror(rc));
+      memcpy(s->a_prev, a, sizeof s->a_prev);
       land[0] = in.base_pos[0] + a[0];
       land[1] = in.base_pos[1] + a[1];
       if (j == 0) { first[0] = land[0]; first[1] = land[1]; }
@@ -97,7 +114,7 @@ static void walk(alip_sim *s, const gait_alip_params *p, const double vd[2], int
       for (int i = 0; i < sub; i++)
         for (int d = 0; d < 2; d++) {
           double x = s->com[d] - s->stance_foot[d];
-          rk4(s->H, 0.02 / sub, &x, &s->L[d]);
+          rk4t(s->H, 0.02 / sub, s->tau[d], &x, &s->L[d]);
           s->com[d] = s->stance_foot[d] + x;
         }
     }
@@ -125,6 +142,7 @@ static void start(alip_sim *s, double H, double T, double W) {
 static void test_periodic_gait(void) {
   gait_alip_params p;
   gait_alip_params_default(&p);
+  p.velocity_offsets = 0; /* the pure ALIP placement; the integral correction is tested below */
   const double vxs[] = {-0.5, 0.0, 0.3, 0.7, 1.0, 1.4}, vys[] = {-0.2, 0.0, 0.1, 0.2};
   const double Ts[] = {0.36, 0.4}, Hs[] = {0.9, 1.0};
   for (int a = 0; a < 2; a++)
@@ -148,6 +166,7 @@ static void test_periodic_gait(void) {
 static void test_plain_ldes(void) {
   gait_alip_params p;
   gait_alip_params_default(&p);
+  p.velocity_offsets = 0;
   p.target_mean_velocity = 0;
   alip_sim s;
   start(&s, 1.0, 0.4, 0.27);
@@ -182,17 +201,65 @@ static void test_velocity_offsets(void) {
     }
   }
   CHECK(worst < 2e-3, "offsets miss the orbit's velocity by %.3g m/s", worst);
-  gait_alip_params_default(&p);
+  p.velocity_offsets = 0;
   gait_planner_input in;
   fill_input(&s, 0.1, vd, &in);
   double a[4];
-  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK && a[2] == 0 && a[3] == 0, "default: zero offsets");
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK && a[2] == 0 && a[3] == 0, "mode 0: zero offsets");
+}
+
+/* A constant contact torque (the flat foot's centre of pressure off the sole centre, which the
+ * point-foot ALIP ignores) biases the pure placement; the integral correction (velocity_offsets 2,
+ * the default) removes the bias, and its state lives in the action (a_prev). */
+static void test_integral_correction(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  CHECK(p.velocity_offsets == 2, "default mode");
+  const double taus[][2] = {{-25.0, 0.0}, {15.0, -8.0}, {0.0, 0.0}};
+  const double vds[][2] = {{-0.5, 0.0}, {0.8, 0.2}, {0.3, -0.1}};
+  for (int c = 0; c < 3; c++) {
+    double v0[2], v2[2], spread, width;
+    alip_sim s;
+    p.velocity_offsets = 0;
+    start(&s, 0.95, 0.4, 0.27);
+    s.tau[0] = taus[c][0]; s.tau[1] = taus[c][1];
+    walk(&s, &p, vds[c], 60, 20, v0, &spread, &width);
+    p.velocity_offsets = 2;
+    start(&s, 0.95, 0.4, 0.27);
+    s.tau[0] = taus[c][0]; s.tau[1] = taus[c][1];
+    walk(&s, &p, vds[c], 60, 20, v2, &spread, &width);
+    double e0 = hypot(v0[0] - vds[c][0], v0[1] - vds[c][1]), e2 = hypot(v2[0] - vds[c][0], v2[1] - vds[c][1]);
+    if (taus[c][0] != 0) CHECK(e0 > 0.05, "case %d: the torque should bias the pure ALIP (%.3f)", c, e0);
+    CHECK(e2 < 5e-3, "case %d: integral leaves %.4f m/s (pure ALIP %.4f)", c, e2, e0);
+    /* the correction sits in the action and within its clamp */
+    CHECK(fabs(s.a_prev[2]) <= p.integral_max && fabs(s.a_prev[3]) <= p.integral_max, "clamp");
+    if (taus[c][0] == 0 && taus[c][1] == 0)
+      CHECK(fabs(s.a_prev[2]) < 0.02 && fabs(s.a_prev[3]) < 0.02, "no bias, no correction: %.3f %.3f",
+            s.a_prev[2], s.a_prev[3]);
+  }
+  /* non-finite a_prev or vbar is an error only when the mode reads them */
+  gait_planner_input in;
+  sample_input(&in, GAIT_LEFT);
+  double a[4];
+  in.a_prev[2] = NAN;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_NONFINITE, "NaN a_prev in mode 2");
+  p.velocity_offsets = 0;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "a_prev unused in mode 0");
+  in.a_prev[2] = 0;
+  in.vbar[1] = INFINITY;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_OK, "vbar unused in mode 0");
+  p.velocity_offsets = 2;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_NONFINITE, "inf vbar in mode 2");
+  p.velocity_offsets = 3;
+  in.vbar[1] = 0;
+  CHECK(gait_alip_plan(&p, &in, a) == GAIT_E_INVAL, "mode 3");
 }
 
 /* Recovery: a push (a jump in L) mid-walk is absorbed within a few steps. */
 static void test_push_recovery(void) {
   gait_alip_params p;
   gait_alip_params_default(&p);
+  p.velocity_offsets = 0;
   alip_sim s;
   start(&s, 1.0, 0.4, 0.27);
   double vd[2] = {0.5, 0.0}, v[2], spread, width;
@@ -373,6 +440,7 @@ int main(void) {
   test_plain_ldes();
   test_velocity_offsets();
   test_push_recovery();
+  test_integral_correction();
   test_symmetry();
   test_heading_invariance();
   test_bad_input();

@@ -90,9 +90,19 @@ def test_bad_options(args, needle):
     one_line_error(run(*args), needle)
 
 
-def test_latent_default_refuses_until_built():
-    # the default planner is the latent policy, which does not exist yet: a clear one-line refusal
-    one_line_error(run("--speed", "0.5", "--duration", "0.1"), "only --planner alip walks")
+def test_latent_default_refuses_untrained_weights():
+    # the default planner is the latent policy: on weights marked untrained it refuses in one line,
+    # and --allow-untrained lets it run; with trained weights compiled in it simply runs
+    r = run("--speed", "0.3", "--duration", "0.1")
+    if r.returncode == 2:
+        one_line_error(r, "untrained")
+        assert "--allow-untrained" in r.stderr
+        r2 = run("--speed", "0.3", "--duration", "0.1", "--allow-untrained")
+        assert r2.returncode in (0, 1), r2.stderr
+        assert "latent planner" in r2.stdout
+    else:
+        assert r.returncode in (0, 1), r.stderr
+        assert "latent planner" in r.stdout
 
 
 # --- the log -------------------------------------------------------------------------------------

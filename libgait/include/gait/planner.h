@@ -50,14 +50,27 @@ typedef struct {
                                 whose MEAN velocity is v^d (v^d scaled by (lT/2)/tanh(lT/2) ~ 1.13);
                                 0: the paper's plain L_des = m H v^d (end-of-step velocity = v^d, the
                                 mean over a step is then ~ 12 % lower) */
-  int velocity_offsets;      /* 0 (default): a[2] = a[3] = 0, the controller tracks v^d alone;
+  int velocity_offsets;      /* 0: a[2] = a[3] = 0, the controller tracks v^d alone (pure ALIP);
                                 1: a[2..3] = the instantaneous CoM velocity of the nominal periodic ALIP
                                 gait at this phase minus v^d, so the velocity task follows the pendulum
-                                instead of fighting it */
+                                instead of fighting it;
+                                2 (default): a[2..3] = an integral correction i of the velocity: the momentum
+                                target is built from v^d + i and the controller tracks v^d + i; i is
+                                kept in the action itself: i = clamp(in->a_prev[2..3] + integral_rate
+                                planner_dt (v^d - in->vbar), +-integral_max). Not in Gong & Grizzle:
+                                it removes the steady offset a flat-footed robot gets from contact
+                                torques the point-foot ALIP ignores */
+  double vbar_gain;          /* >= 0; not in Gong & Grizzle: the momentum target is also built from
+                                + vbar_gain (v^d - vbar), vbar the measured average velocity over
+                                the last step (in->vbar): a proportional correction (default 0) */
+  double integral_rate;      /* 1/s, for velocity_offsets 2 (default 1) */
+  double integral_max;       /* m/s, for velocity_offsets 2 (default 0.4) */
+  double planner_dt;         /* s between planner calls, for velocity_offsets 2 (default 0.02) */
 } gait_alip_params;
 
 /* Defaults: step_width 0 (from the input), max_step_x 0.5, max_step_y 0.6, min_step_y 0.12, g 9.81,
- * min_height 0.3, target_mean_velocity 1, velocity_offsets 0. */
+ * min_height 0.3, target_mean_velocity 1, velocity_offsets 2, vbar_gain 0, integral_rate 1,
+ * integral_max 0.4, planner_dt 0.02. */
 void gait_alip_params_default(gait_alip_params *p);
 
 /* ALIP (Gong & Grizzle 2022): predicts the angular momentum about the stance contact at the end of
@@ -67,7 +80,8 @@ void gait_alip_params_default(gait_alip_params *p);
  *   lateral   L_des = m H v_y^d +/- m H (W/2) l tanh(l T/2), + when the next stance foot is the right
  *             one (the CoM then moves left at its end), W the step width.
  * Reads in->t, T, stance, mass, step_width (if p->step_width <= 0), cmd_v (world), yaw, base_pos,
- * com, stance_foot, L_stance (its x and y).
+ * com, stance_foot, L_stance (its x and y); vbar (world) when vbar_gain > 0 or velocity_offsets
+ * is 2, and then a_prev[2..3] too.
  * Writes a[0..1] = landing point minus the CURRENT base position, heading frame; a[2..3] offsets
  * (see velocity_offsets). Late in the step (t >= T) the prediction horizon is zero.
  * Returns GAIT_OK, GAIT_E_INVAL (NULL, T <= 0, mass <= 0, bad stance, CoM below min_height, bad
