@@ -4,7 +4,17 @@
  * (one per network kind and latent size), so the compiler unrolls and vectorises every layer, and
  * from the input-major weight layout: a layer is y += x[i] * W[i][:] over i, a vector multiply-add
  * over contiguous outputs with each output summed in plain order (no reassociation needed, so no
- * -ffast-math). Outputs go in blocks whose accumulators stay in registers across the i loop. */
+ * -ffast-math). Outputs go in blocks whose accumulators stay in registers across the i loop.
+ *
+ * Measured with `gaitctl bench mlp --no-torch` (N=2, encoder+policy median, 2-core Sapphire Rapids
+ * VM under load from other jobs; runs of each variant alternated, see the report of issue 3):
+ *   -O2, SSE2 only, 64-wide blocks (plain C99 build)                 ~10 us
+ *   + -O3 -ffp-contract=fast (mk/mlp.mk)                              5.1 us
+ *   + AVX2/FMA clone 3.0 us, AVX-512 clone                            2.5 us
+ *   + split partial sums in the narrow layers (policy 1.39 -> 1.07)   2.15 us
+ *   + 128-wide blocks                                                 ~2% faster
+ *   software prefetch of later rows: ~5% slower, not kept.
+ * What is left is mostly streaming 145 KB of weights from L2 per encoder+policy call. */
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
