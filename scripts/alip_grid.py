@@ -12,6 +12,7 @@ import argparse
 import concurrent.futures as cf
 import csv
 import datetime
+import json
 import os
 import platform
 import re
@@ -130,6 +131,8 @@ def main():
     ap.add_argument("--probe-hold", type=float, default=4.0, help="seconds per speed level")
     ap.add_argument("--probe-max", type=float, default=2.5)
     ap.add_argument("--sim-args", default="", help="extra gaitctl sim arguments for every run")
+    ap.add_argument("--json", default=None, help="also write the raw results as JSON")
+    ap.add_argument("--rev", default=None, help="source revision to report (default: git rev-parse HEAD here)")
     a = ap.parse_args()
     if not os.access(a.gaitctl, os.X_OK):
         sys.exit("alip_grid: no gaitctl at %s (build it first: make)" % a.gaitctl)
@@ -151,6 +154,9 @@ def main():
         with tempfile.TemporaryDirectory() as td:
             pr = probe(a.gaitctl, a.probe_start, a.probe_step, a.probe_hold, a.probe_max, td, extra)
     write_report(a, vxs, vys, results, pr, grid_wall)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"points": [results[k] for k in sorted(results)], "probe": pr, "grid_wall": grid_wall}, f, indent=1)
     npass = sum(1 for r in results.values() if r["ok"])
     print("alip_grid: %d/%d points pass; report in %s" % (npass, len(results), a.out), file=sys.stderr)
     return 0 if npass == len(results) else 1
@@ -163,8 +169,8 @@ def write_report(a, vxs, vys, results, pr, grid_wall):
     win = min(10.0, a.duration / 2)  # gaitctl sim's error window
     L = []
     L.append("# ALIP walking grid and max-speed probe\n")
-    L.append("Made by `make alip-grid` (`%s`) on %s, commit %s, %s (%d parallel runs), grid wall time %.0f s.\n" % (
-        argv, datetime.datetime.now().strftime("%Y-%m-%d %H:%M"), git_rev(), platform.machine(), a.jobs, grid_wall))
+    L.append("Made by `%s` (what `make alip-grid` runs) on %s, source commit %s, %s (%d parallel runs), grid wall "
+             "time %.0f s.\n" % (argv, datetime.datetime.now().strftime("%Y-%m-%d %H:%M"), a.rev or git_rev(), platform.machine(), a.jobs, grid_wall))
     L.append("Each point: `gaitctl sim --planner alip --speed VX --lateral VY --duration %g%s`. Pass: no fall "
              "(torso pitch/roll > 1 rad or base below 0.8 m) and mean velocity error over the last 10 s "
              "(mean of |v_win - v^d|, v_win the base velocity averaged over two steps) <= %.1f m/s.\n" % (
