@@ -24,7 +24,9 @@ long alloc_count_end(void) {
 }
 
 #ifdef GAIT_SAN
-#include <sanitizer/allocator_interface.h>
+/* declared here: GCC 12 ships the runtime (libasan) but not this header */
+int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void *, size_t),
+                                              void (*free_hook)(const volatile void *));
 static void on_malloc(const volatile void *p, size_t n) { (void)p; (void)n; note(); }
 static void on_free(const volatile void *p) { (void)p; }
 __attribute__((constructor)) static void install_hooks(void) {
