@@ -306,6 +306,7 @@ def main(args):
                                      if results[g]["fallback"].sum() > 0},
         "samples": int(len(arrays["t"])),
         "created_by": "python -m train collect",
+        "command": "python -m train collect " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["collect"] else sys.argv[1:]),
     }
     meta.update(tool_info(gaitctl))
     ds.save(args.out, arrays, meta)

@@ -195,7 +195,18 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              f"seed {dm.get('seed', '?')}, git {dm.get('git', '?')}.")
     L.append(f"- v_x in {sorted(set(np.round(d['grid'][:, 0], 2)))} m/s, v_y in "
              f"{sorted(set(np.round(d['grid'][:, 1], 2)))} m/s.")
-    L.append(f"- Dataset file: `{rel}` (outside git), sha256 `{d['sha256'][:16]}…`.")
+    L.append(f"- Dataset file: `{rel}` (outside git), sha256 `{d['sha256'][:16]}…`; encoder input: "
+             f"{dm.get('features', '?')}.")
+    # how well the controller realised the grid: the gaits are only as distinct as their speeds
+    late = d["t"] >= 0.5 * d["t"].max()
+    err = []
+    for gi in range(len(d["grid"])):
+        sel = late & (d["gait"] == gi)
+        err.append(np.abs(d["vbar"][sel].mean(axis=0) - d["grid"][gi]))
+    err = np.array(err)
+    L.append(f"- Realised speeds (the controller's average velocity over the second half of each run against "
+             f"the command): mean |error| v_x {err[:, 0].mean():.3f} m/s (max {err[:, 0].max():.3f}), "
+             f"v_y {err[:, 1].mean():.3f} m/s (max {err[:, 1].max():.3f}).")
     L.append(f"- Split: the last {models[Ns[0]][3]['meta'].get('holdout', '?')} is held out: "
              f"{len(tr)} training and {len(ho)} held-out samples. Consecutive 50 Hz samples are nearly identical, "
              "so a random split would score the model on neighbours of its training samples.\n")
@@ -240,10 +251,15 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              "PCA does not. The all-dims column is the fairer test of what a linear read-out can get.\n")
     L.append("## Commands\n")
     L.append("```")
-    L.append(f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}")
+    L.append(dm.get("command") or f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}")
     for n in Ns:
         L.append(models[n][3]["meta"]["command"])
-    L.append("python -m train.latent_report " + " ".join(sys.argv[1:]))
+    cmd = f"python -m train.latent_report --data {rel} --latent {args.latent}"
+    if os.path.abspath(args.runs) != os.path.abspath(ds.RUNS_DIR):
+        cmd += f" --runs {args.runs}"
+    if os.path.abspath(args.docs) != os.path.abspath(os.path.join(TOP, "docs")):
+        cmd += f" --docs {args.docs}"
+    L.append(cmd + f" --gait {args.gait} --seconds {args.seconds:g}")
     L.append("```\n")
     if args.extra and os.path.exists(args.extra):
         L.append(open(args.extra).read())

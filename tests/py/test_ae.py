@@ -194,3 +194,32 @@ def test_export_round_trip(smoke, tmp_path):
 def test_c_encoder_test_exists():
     """The C-vs-torch encoder test belongs to the inference helper: it must be in the tree."""
     assert os.path.exists(os.path.join(TOP, "tests", "c", "test_mlp.c")), "tests/c/test_mlp.c is missing"
+
+
+def test_latent_report_on_the_smoke_runs(smoke, tmp_path):
+    """The report script end to end on two small models: figures, tables, the separation numbers."""
+    tmp, data, out, _ = smoke
+    r = run_train("--latent", "4", "--data", str(data), "--out", str(tmp / "ae_n4"), "--epochs", "3",
+                  "--subset", "1000", "--quiet", "--force")
+    assert r.returncode == 0, r.stderr
+    from train import latent_report
+    import argparse
+    ap = argparse.ArgumentParser()
+    latent_report.add_args(ap)
+    docs = tmp_path / "docs"
+    args = ap.parse_args(["--data", str(data), "--runs", str(tmp), "--latent", "2,4", "--docs", str(docs),
+                          "--gait", "0.4,0.0", "--seconds", "1"])
+    import contextlib
+    import io
+    with contextlib.redirect_stdout(io.StringIO()) as so:
+        assert latent_report.main(args) == 0
+    md = (docs / "AUTOENCODER.md").read_text()
+    for f in ("ae_reconstruction.png", "ae_latent_pca.png", "ae_loss.png"):
+        assert (docs / f).stat().st_size > 5000 and f in md
+    assert "| latent N=2 | 2 |" in md and "| full state x (61-D) | 61 |" in md
+    assert "Not the paper's data" in md  # the test manifold is flagged as such
+    # R^2 of the all-dims map from the full state is a number in (-inf, 1]
+    row = [l for l in md.splitlines() if l.startswith("| full state x")][0]
+    r2 = [float(v) for v in row.strip("|").split("|")[2:6]]
+    assert not any(v > 1.0 for v in r2) and r2[0] > 0.5  # v_x is linear here (v_y is constant: nan)
+    assert "R^2" in so.getvalue()
