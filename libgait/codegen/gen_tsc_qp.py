@@ -13,7 +13,6 @@ usage: gen_tsc_qp.py OUTDIR [--workspaces K]
 """
 import argparse
 import os
-import shutil
 import sys
 
 import numpy as np
@@ -77,8 +76,8 @@ def p_mask():
     return np.triu(P)
 
 
-SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=5, warm_starting=True,
-                polishing=False, scaling=2, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
+SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=2, warm_starting=True,
+                polishing=False, scaling=0, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
                 alpha=1.6, verbose=False)
 
 
@@ -105,9 +104,7 @@ def main():
     ap.add_argument("--workspaces", type=int, default=8)
     args = ap.parse_args()
     out = os.path.abspath(args.outdir)
-    gen = os.path.join(out, "osqp")
-    if os.path.isdir(gen):
-        shutil.rmtree(gen)
+    gen = os.path.join(out, "osqp")  # rewritten in place: make keeps its objects there
     rng = np.random.default_rng(1)
     P = pattern_data(p_mask(), rng, psd=True)
     A = pattern_data(a_mask(), rng)

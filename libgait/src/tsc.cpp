@@ -38,7 +38,7 @@ struct gait_tsc {
   MatA A;
   MatP P;
   Eigen::Matrix<double, NX, 1> q;
-  Eigen::Matrix<double, NC, 1> l, u;
+  Eigen::Matrix<double, NC, 1> l, u, ls, us;  // bounds as built, and row-scaled for OSQP
   double Px[TSC_QP_P_NNZ], Ax[TSC_QP_A_NNZ];
   double t0[GAIT_NU];
   int have_qp;
@@ -191,20 +191,32 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   for (int j = 0; j < NV; j++) P(j, j) += 1e-6;
   for (int k = 0; k < NF; k++) P(NV + k, NV + k) += ts->w_force;
 
+  // rows to unit infinity norm (OSQP's own equilibration is left light: it is redone on every
+  // matrix update, and this is the cheap half of it)
+  double rs[NC];
+  for (int r = 0; r < NC; r++) {
+    double nrm = A.row(r).cwiseAbs().maxCoeff();
+    rs[r] = nrm > 1e-9 ? 1.0 / nrm : 1.0;
+    t->ls(r) = l(r) <= -INF ? -INF : l(r) * rs[r];
+    t->us(r) = u(r) >= INF ? INF : u(r) * rs[r];
+  }
   // gather into the generated pattern
   for (int c = 0; c < NX; c++) {
     for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) t->Px[p] = P(tsc_P_i[p], c);
-    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->Ax[p] = A(tsc_A_i[p], c);
+    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->Ax[p] = A(tsc_A_i[p], c) * rs[tsc_A_i[p]];
   }
   t->have_qp = 1;
   OSQPSolver *sv = t->solver;
   OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, TSC_QP_P_NNZ, t->Ax, OSQP_NULL, TSC_QP_A_NNZ);
-  if (!rc) rc = osqp_update_data_vec(sv, q.data(), l.data(), u.data());
+  if (!rc) rc = osqp_update_data_vec(sv, q.data(), t->ls.data(), t->us.data());
   if (!rc) rc = osqp_solve(sv);
   res->iter = (int)sv->info->iter;
   res->status = (int)sv->info->status_val;
   res->ok = !rc && (res->status == OSQP_SOLVED || res->status == OSQP_SOLVED_INACCURATE);
-  if (!res->ok) return GAIT_E_QP;
+  if (!res->ok) {
+    osqp_cold_start(sv);  // the iterates of a failed solve are no warm start for the next tick
+    return GAIT_E_QP;
+  }
   Map<const Eigen::Matrix<double, NX, 1>> x(sv->solution->x);
   for (int j = 0; j < NV; j++) res->qdd[j] = x(j);
   for (int k = 0; k < GAIT_NPT; k++)
@@ -222,7 +234,7 @@ int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
   if (!t->have_qp) return GAIT_E_STATE;
   qp->n = NX; qp->m = NC; qp->p_nnz = TSC_QP_P_NNZ; qp->a_nnz = TSC_QP_A_NNZ;
   qp->P_p = tsc_P_p; qp->P_i = tsc_P_i; qp->A_p = tsc_A_p; qp->A_i = tsc_A_i;
-  qp->Px = t->Px; qp->q = t->q.data(); qp->Ax = t->Ax; qp->l = t->l.data(); qp->u = t->u.data();
+  qp->Px = t->Px; qp->q = t->q.data(); qp->Ax = t->Ax; qp->l = t->ls.data(); qp->u = t->us.data();
   return GAIT_OK;
 }
 
