@@ -17,6 +17,12 @@ static void print_weights(void) {
            n->source);
     printf("    producer: %s\n    data: %s\n    training: %s; final loss: %s\n", n->producer, n->data, n->training,
            n->final_loss);
+    if (n->kind != GAIT_NET_ENCODER) {
+      const gait_net *e;
+      int pair = gait_net_find(GAIT_NET_ENCODER, n->latent_n, &e) ? GAIT_E_INVAL : gait_net_check_pair(e, n);
+      printf("    goes with encoder: %.16s%s\n", n->encoder_sha256[0] ? n->encoder_sha256 : "(not recorded)",
+             pair == GAIT_E_MODEL ? "  -- NOT the compiled encoder_nN" : "");
+    }
   }
 }
 

@@ -12,10 +12,12 @@ this, so "retrain, then `make weights`" regenerates the headers.
 
 Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, output scale, the
 tensors, a sha256 of the tensors and metadata strings) and weights/vectors/<kind>_n<N>.h (inputs and
-torch's float32 outputs, which tests/c/test_mlp.c checks the C inference against). The output depends
+torch's outputs for them, computed in float64 and rounded to float32, which tests/c/test_mlp.c checks
+the C inference against). The output depends
 only on the checkpoint: the same checkpoint gives byte-identical files (no dates, no absolute paths of
 the checkpoint, fixed number formatting, test inputs seeded from the weights' hash).
 """
+import copy
 import hashlib
 import os
 import sys
@@ -30,7 +32,7 @@ N_VECTORS = 16
 # ---------------------------------------------------------------------------------------------
 # a network to write: tensors in the C layout plus metadata strings
 class Spec:
-    def __init__(self, kind, n, mlp, in_mean, in_std, out_scale, out_bias, meta, trained, source):
+    def __init__(self, kind, n, mlp, in_mean, in_std, out_scale, out_bias, meta, trained, source, encoder_sha256=""):
         import torch
         from train import nets
         self.kind, self.n = kind, int(n)
@@ -59,6 +61,8 @@ class Spec:
         self.meta = meta
         self.trained = bool(trained)
         self.source = source
+        # the encoder this network goes with (policy: trained on its z; decoder: same autoencoder)
+        self.encoder_sha256 = encoder_sha256 or ""
         self.sha256 = hashlib.sha256(b"".join(a.tobytes() for _, a in self.tensors())).hexdigest()
 
     @property
@@ -126,6 +130,16 @@ def _meta_strings(meta, default_what):
                 final_loss=loss), trained
 
 
+def _encoder_sha(meta):
+    """sha256 of the encoder a policy was trained with: meta["encoder_sha256"], else the first
+    "encoder sha256 <64 hex>" in meta["data"] (train/ppo.py's wording), else unknown ("")."""
+    import re
+    if meta.get("encoder_sha256"):
+        return str(meta["encoder_sha256"])
+    m = re.search(r"encoder sha256 ([0-9a-f]{64})", str(meta.get("data", "")))
+    return m.group(1) if m else ""
+
+
 def from_checkpoint(path):
     import torch
     from train import nets
@@ -147,14 +161,14 @@ def from_checkpoint(path):
         std = np.asarray(ck["std"], dtype=np.float32)
         meta, trained = _meta_strings(ck.get("meta"), "autoencoder checkpoint")
         one, zero = np.ones(n, np.float32), np.zeros(n, np.float32)
-        return [Spec("encoder", n, ae.encoder, mean, std, one, zero, meta, trained, src),
-                Spec("decoder", n, ae.decoder, zero, one, std, mean, meta, trained, src)]
+        enc = Spec("encoder", n, ae.encoder, mean, std, one, zero, meta, trained, src)
+        return [enc, Spec("decoder", n, ae.decoder, zero, one, std, mean, meta, trained, src, enc.sha256)]
     if ck["kind"] == "policy":
         pol = nets.Policy(n)
         pol.load_state_dict(ck["state_dict"])
         meta, trained = _meta_strings(ck.get("meta"), "policy checkpoint")
         return [Spec("policy", n, pol.net, pol.in_mean, pol.in_std, pol.scale, np.zeros(4, np.float32),
-                     meta, trained, src)]
+                     meta, trained, src, _encoder_sha(ck.get("meta") or {}))]
     raise ValueError(f"{path}: unknown checkpoint kind {ck['kind']!r}")
 
 
@@ -227,6 +241,7 @@ def header_text(sp):
          f" * training:   {comment_safe(sp.meta['training'])}",
          f" * final loss: {comment_safe(sp.meta['final_loss'])}",
          f" * source:     {comment_safe(sp.source)}",
+         f" * goes with:  encoder sha256 {sp.encoder_sha256 or '(not recorded)'}",
          " * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).",
          " * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */",
          f"#ifndef {P}_H", f"#define {P}_H", '#include "gait/mlp.h"', "",
@@ -239,6 +254,7 @@ def header_text(sp):
           f"#define {P}_OUT_ACT GAIT_ACT_{sp.out_act.upper()}",
           f"#define {P}_TRAINED {1 if sp.trained else 0}",
           f"#define {P}_SHA256 {c_string(sp.sha256)}",
+          f"#define {P}_ENCODER_SHA256 {c_string(sp.encoder_sha256)}",
           f"#define {P}_PRODUCER {c_string(sp.meta['producer'])}",
           f"#define {P}_DATA {c_string(sp.meta['data'])}",
           f"#define {P}_TRAINING {c_string(sp.meta['training'])}",
@@ -258,8 +274,12 @@ def vectors(sp):
     z = rng.standard_normal((k, sp.dims[0])) * 1.5
     z[0] = 0.0  # exactly the mean: the normalised input is zero
     u = (sp.in_mean.astype(np.float64) + sp.in_std.astype(np.float64) * z).astype(np.float32)
+    # torch in float64 on the float32 weights and inputs, rounded to float32 at the end: the exact
+    # result of the float32 network, and the same bytes on every CPU (a float32 reference would
+    # depend on which kernels torch picks). The C test allows 1e-5; float32 C lands within ~2e-7.
+    ref = copy.deepcopy(sp.reference()).double()
     with torch.no_grad():
-        y = sp.reference()(torch.from_numpy(u)).numpy().astype(np.float32)
+        y = ref(torch.from_numpy(u.astype(np.float64))).numpy().astype(np.float32)
     return u, y
 
 
@@ -268,8 +288,9 @@ def vectors_text(sp):
     P = f"GAIT_TV_{sp.name.upper()}"
     p = f"gait_tv_{sp.name}"
     return "\n".join([
-        f"/* Test vectors for weights/{sp.name}.h: inputs and torch's float32 outputs (batch of {len(u)},",
-        " * one thread). Generated by `python -m train export` with the header; do not edit. */",
+        f"/* Test vectors for weights/{sp.name}.h: {len(u)} inputs and torch's outputs (float64 forward pass of",
+        " * the float32 weights, rounded to float32). Generated by `python -m train export` with the header;",
+        " * do not edit. */",
         f"#ifndef {P}_H", f"#define {P}_H", '#include "gait/mlp.h"', "",
         f"#define {P}_COUNT {len(u)}",
         f"#define {P}_SHA256 {c_string(sp.sha256)}", "",

@@ -18,7 +18,9 @@ Checkpoints that `python -m train export` reads:
   policy:      {"kind": "policy", "latent": N, "state_dict": Policy.state_dict(), "meta": {...}}
                (save_policy_checkpoint writes it)
 meta keys export reads when present: what, command, git, data, data_sha256, epochs_done, epochs,
-iterations_done, wall_s, device, loss_train, loss_heldout, final_loss, trained (bool).
+iterations_done, wall_s, device, loss_train, loss_heldout, final_loss, trained (bool), and for a policy
+encoder_sha256: the sha256 (weights/encoder_nN.h's GAIT_W_..._SHA256) of the encoder whose z it was
+trained on, so the controller can refuse a policy paired with another encoder.
 """
 import torch
 from torch import nn

@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 14
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_DECODER_N4_H
@@ -25,6 +26,7 @@
 #define GAIT_W_DECODER_N4_OUT_ACT GAIT_ACT_LINEAR
 #define GAIT_W_DECODER_N4_TRAINED 0
 #define GAIT_W_DECODER_N4_SHA256 "f4a8330b097e8c27697be4779a3de64bf502f9639eabe414d84bc14b6d9c3255"
+#define GAIT_W_DECODER_N4_ENCODER_SHA256 ""
 #define GAIT_W_DECODER_N4_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 14)"
 #define GAIT_W_DECODER_N4_DATA "none"
 #define GAIT_W_DECODER_N4_TRAINING "none (untrained)"

@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 18
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_DECODER_N8_H
@@ -25,6 +26,7 @@
 #define GAIT_W_DECODER_N8_OUT_ACT GAIT_ACT_LINEAR
 #define GAIT_W_DECODER_N8_TRAINED 0
 #define GAIT_W_DECODER_N8_SHA256 "f1463358d434356b2130c11fb881d75ee07d2f12708db1e2ad1ee625d4f292ba"
+#define GAIT_W_DECODER_N8_ENCODER_SHA256 ""
 #define GAIT_W_DECODER_N8_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 18)"
 #define GAIT_W_DECODER_N8_DATA "none"
 #define GAIT_W_DECODER_N8_TRAINING "none (untrained)"

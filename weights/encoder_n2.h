@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 2
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_ENCODER_N2_H
@@ -25,6 +26,7 @@
 #define GAIT_W_ENCODER_N2_OUT_ACT GAIT_ACT_LINEAR
 #define GAIT_W_ENCODER_N2_TRAINED 0
 #define GAIT_W_ENCODER_N2_SHA256 "d57707ddc682b426e10244e48644fe282f691f6b3ba2f67df160dabacc5fc050"
+#define GAIT_W_ENCODER_N2_ENCODER_SHA256 ""
 #define GAIT_W_ENCODER_N2_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 2)"
 #define GAIT_W_ENCODER_N2_DATA "none"
 #define GAIT_W_ENCODER_N2_TRAINING "none (untrained)"

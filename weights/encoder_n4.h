@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 4
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_ENCODER_N4_H
@@ -25,6 +26,7 @@
 #define GAIT_W_ENCODER_N4_OUT_ACT GAIT_ACT_LINEAR
 #define GAIT_W_ENCODER_N4_TRAINED 0
 #define GAIT_W_ENCODER_N4_SHA256 "d0a95d02ffd6f7018fd59525a645b24be0418215e1abea33c8c51fb15a59ad7c"
+#define GAIT_W_ENCODER_N4_ENCODER_SHA256 ""
 #define GAIT_W_ENCODER_N4_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 4)"
 #define GAIT_W_ENCODER_N4_DATA "none"
 #define GAIT_W_ENCODER_N4_TRAINING "none (untrained)"

@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 8
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_ENCODER_N8_H
@@ -25,6 +26,7 @@
 #define GAIT_W_ENCODER_N8_OUT_ACT GAIT_ACT_LINEAR
 #define GAIT_W_ENCODER_N8_TRAINED 0
 #define GAIT_W_ENCODER_N8_SHA256 "79987272696458432d79148871478b542d2ca9857dde6f9855ab6b06d68b0ff5"
+#define GAIT_W_ENCODER_N8_ENCODER_SHA256 ""
 #define GAIT_W_ENCODER_N8_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 8)"
 #define GAIT_W_ENCODER_N8_DATA "none"
 #define GAIT_W_ENCODER_N8_TRAINING "none (untrained)"

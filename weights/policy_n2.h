@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 22
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N2_H
@@ -24,6 +25,7 @@
 #define GAIT_W_POLICY_N2_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N2_TRAINED 0
 #define GAIT_W_POLICY_N2_SHA256 "624626ee57e30f92d10168c1765ca1cb1955d99baceeb4d9d581ad37a06905d4"
+#define GAIT_W_POLICY_N2_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N2_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 22)"
 #define GAIT_W_POLICY_N2_DATA "none"
 #define GAIT_W_POLICY_N2_TRAINING "none (untrained)"

@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 24
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N4_H
@@ -24,6 +25,7 @@
 #define GAIT_W_POLICY_N4_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N4_TRAINED 0
 #define GAIT_W_POLICY_N4_SHA256 "84c97c71f4d4e0d205b0a5edd6f398587b477aa36564a2d0486040bacf6ee4e5"
+#define GAIT_W_POLICY_N4_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N4_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 24)"
 #define GAIT_W_POLICY_N4_DATA "none"
 #define GAIT_W_POLICY_N4_TRAINING "none (untrained)"

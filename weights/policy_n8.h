@@ -6,6 +6,7 @@
  * training:   none (untrained)
  * final loss: n/a
  * source:     random init, seed 28
+ * goes with:  encoder sha256 (not recorded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N8_H
@@ -24,6 +25,7 @@
 #define GAIT_W_POLICY_N8_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N8_TRAINED 0
 #define GAIT_W_POLICY_N8_SHA256 "2a5b5ccb801671dac39d5f377d40acc22ba07aa161bb3e5b0072033e766560d1"
+#define GAIT_W_POLICY_N8_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N8_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 28)"
 #define GAIT_W_POLICY_N8_DATA "none"
 #define GAIT_W_POLICY_N8_TRAINING "none (untrained)"

@@ -3,6 +3,7 @@
  * architecture's (gait/mlp.h) and that every array holds exactly as many floats as its shape says.
  * The table is constant data; nothing here is mutable. */
 #include <stddef.h>
+#include <string.h>
 #include "gait/mlp.h"
 
 #include "encoder_n2.h"
@@ -59,7 +60,8 @@ POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
 
-#define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE
+#define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
+                P##_ENCODER_SHA256
 #define NORM(p) p##_in_mean, p##_in_std, p##_out_scale, p##_out_bias
 #define NET4(P, p)                                                                            \
   {P##_NAME, P##_KIND, P##_LATENT, 4, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, P##_DIM4},      \
@@ -102,6 +104,12 @@ int gait_net_trained(const gait_net *net) { return net && net->trained ? 1 : 0; 
 int gait_net_require_trained(const gait_net *net, int allow_untrained) {
   if (!net) return GAIT_E_INVAL;
   return net->trained || allow_untrained ? GAIT_OK : GAIT_E_UNTRAINED;
+}
+
+int gait_net_check_pair(const gait_net *encoder, const gait_net *net) {
+  if (!encoder || !net || encoder->kind != GAIT_NET_ENCODER || !encoder->sha256) return GAIT_E_INVAL;
+  if (!net->encoder_sha256 || !net->encoder_sha256[0]) return GAIT_OK;
+  return strcmp(net->encoder_sha256, encoder->sha256) ? GAIT_E_MODEL : GAIT_OK;
 }
 
 const char *gait_net_kind_name(gait_net_kind kind) {

@@ -101,6 +101,32 @@ static void test_trained_flag(void) {
   CHECK(gait_net_trained(pol) == pol->trained, "trained flag");
 }
 
+static void test_pairing(void) {
+  const gait_net *enc, *pol, *enc4;
+  gait_net_find(GAIT_NET_ENCODER, 2, &enc);
+  gait_net_find(GAIT_NET_ENCODER, 4, &enc4);
+  gait_net_find(GAIT_NET_POLICY, 2, &pol);
+  gait_net p = *pol;
+  p.encoder_sha256 = "";
+  CHECK(gait_net_check_pair(enc, &p) == GAIT_OK, "unrecorded encoder accepted");
+  p.encoder_sha256 = enc->sha256;
+  CHECK(gait_net_check_pair(enc, &p) == GAIT_OK, "matching encoder");
+  p.encoder_sha256 = enc4->sha256;
+  CHECK(gait_net_check_pair(enc, &p) == GAIT_E_MODEL, "policy of another encoder accepted");
+  CHECK(gait_net_check_pair(pol, &p) == GAIT_E_INVAL && gait_net_check_pair(NULL, &p) == GAIT_E_INVAL,
+        "bad arguments");
+  /* the registry's own pairs are consistent */
+  for (int n = 2; n <= 8; n *= 2) {
+    const gait_net *e, *d, *q;
+    gait_net_find(GAIT_NET_ENCODER, n, &e);
+    gait_net_find(GAIT_NET_DECODER, n, &d);
+    gait_net_find(GAIT_NET_POLICY, n, &q);
+    CHECK(gait_net_check_pair(e, d) == GAIT_OK, "decoder_n%d is not its encoder's", n);
+    if (gait_net_check_pair(e, q) != GAIT_OK)
+      printf("test_mlp: note: policy_n%d was trained with another encoder than encoder_n%d\n", n, n);
+  }
+}
+
 static void test_bad_input(void) {
   const gait_net *enc;
   gait_net_find(GAIT_NET_ENCODER, 4, &enc);
@@ -174,6 +200,7 @@ int main(void) {
   test_registry();
   test_vectors();
   test_trained_flag();
+  test_pairing();
   test_bad_input();
   test_policy_state();
   test_no_alloc();

@@ -115,6 +115,9 @@ def test_checkpoint_export_deterministic_and_faithful(tmp_path):
         assert "0.00123" in d[f"{P}_FINAL_LOSS"] and "held-out 0.00234" in d[f"{P}_FINAL_LOSS"]
         assert "/data/gaits.npz" in d[f"{P}_DATA"]
         assert "git abc123" in d[f"{P}_PRODUCER"]
+    # the decoder records the encoder it belongs to
+    assert defines(outs[0] / "decoder_n2.h")["GAIT_W_DECODER_N2_ENCODER_SHA256"] == \
+        defines(outs[0] / "encoder_n2.h")["GAIT_W_ENCODER_N2_SHA256"]
     # the header computes what train/ae.py's model does, in raw units
     enc = export.module_from_header(outs[0] / "encoder_n2.h")
     dec = export.module_from_header(outs[0] / "decoder_n2.h")
@@ -132,10 +135,11 @@ def test_policy_checkpoint_trained_flag(tmp_path):
     for trained in (False, True):
         ck = tmp_path / f"pol{trained}.pt"
         nets.save_policy_checkpoint(ck, pol, {"what": "ppo", "iterations_done": 0 if not trained else 50,
-                                              "trained": trained, "final_loss": 0.5})
+                                              "trained": trained, "final_loss": 0.5, "encoder_sha256": "ab" * 32})
         out = tmp_path / f"o{trained}"
         assert run_export(str(ck), "--out", str(out)) == 0
         assert defines(out / "policy_n4.h")["GAIT_W_POLICY_N4_TRAINED"] == ("1" if trained else "0")
+        assert defines(out / "policy_n4.h")["GAIT_W_POLICY_N4_ENCODER_SHA256"] == '"' + "ab" * 32 + '"'
     m = export.module_from_header(out / "policy_n4.h")
     s = torch.randn(16, 12)
     with torch.no_grad():

@@ -70,6 +70,9 @@ typedef struct {
   const char *training;        /* how long / how much it trained */
   const char *final_loss;
   const char *source;          /* checkpoint the header was exported from */
+  /* sha256 of the encoder this network goes with: for a policy the encoder whose z it was trained
+   * on, for a decoder its autoencoder's encoder; "" when not recorded */
+  const char *encoder_sha256;
 } gait_net;
 
 /* Number of networks in the registry (a count, not a status). */
@@ -83,6 +86,10 @@ int gait_net_trained(const gait_net *net);
 /* GAIT_OK if trained or allow_untrained, GAIT_E_UNTRAINED otherwise, GAIT_E_INVAL for NULL:
  * the check the controller makes before walking on a policy. */
 int gait_net_require_trained(const gait_net *net, int allow_untrained);
+/* GAIT_OK if net (a policy or decoder) records no encoder or records this encoder's sha256;
+ * GAIT_E_MODEL if it was trained with another encoder (its inputs would mean something else);
+ * GAIT_E_INVAL for NULL or an encoder that is not an encoder. */
+int gait_net_check_pair(const gait_net *encoder, const gait_net *net);
 /* "encoder", "decoder", "policy" (a static string; "?" for an unknown kind). */
 const char *gait_net_kind_name(gait_net_kind kind);
 
