@@ -1,6 +1,7 @@
 /* MLP inference against torch: the test vectors that `python -m train export` writes next to each
- * weight header (inputs and torch's float32 outputs) must be reproduced to 1e-5 absolute. Also: the
- * registry, bad input, the trained flag, and zero heap allocations during inference. */
+ * weight header (inputs and torch's outputs, float64 pass rounded to float32) must be reproduced to
+ * 1e-5 absolute, by every instruction-set path (make test-mlp-isa). Also: the registry, encoder
+ * pairing, bad input, the trained flag, and zero heap allocations during inference. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
