@@ -36,16 +36,17 @@ static double urand(unsigned long long *s) {
 #define NIN 256 /* distinct inputs, cycled */
 
 int bench_mlp(int argc, char **argv) {
-  int iters = 100000, latent = 2, torch_iters = 100000, no_torch = 0;
+  int iters = 100000, latent = 2, torch_iters = 100000, no_torch = 0, cold = 0;
   const char *python = NULL;
   const cli_opt opts[] = {
     {"--iters", OPT_INT, &iters, "N", "timed calls of the C inference (default 100000)", NULL},
     {"--latent", OPT_INT, &latent, "N", "latent size: 2, 4 or 8 (default 2)", NULL},
     {"--torch-iters", OPT_INT, &torch_iters, "N", "timed calls of torch eager (default 100000)", NULL},
     {"--no-torch", OPT_FLAG, &no_torch, "", "skip the torch baseline", NULL},
+    {"--cold", OPT_FLAG, &cold, "", "evict L1/L2 (write 4 MiB) before every C call, as after 20 controller ticks", NULL},
     {"--python", OPT_STRING, &python, "PATH", "python with torch (default: the source tree's .venv)", NULL},
   };
-  int rc = cli_parse("bench mlp", "[--iters N] [--latent N] [--torch-iters N] [--no-torch] [--python PATH]", opts,
+  int rc = cli_parse("bench mlp", "[--iters N] [--latent N] [--torch-iters N] [--no-torch] [--cold] [--python PATH]", opts,
                      (int)(sizeof opts / sizeof opts[0]), argc, argv);
   if (rc) return rc < 0 ? CLI_OK : rc;
   if (latent != 2 && latent != 4 && latent != 8) return cli_usage_error("bench mlp", "--latent must be 2, 4 or 8");
@@ -71,9 +72,15 @@ int bench_mlp(int argc, char **argv) {
     fprintf(stderr, "gaitctl bench mlp: out of memory\n");
     return CLI_FAIL;
   }
-  const int warm = 5000, nin_pol = pol->dims[0];
+  const int warm = cold ? 100 : 5000, nin_pol = pol->dims[0];
   float z[GAIT_LATENT_MAX], s[GAIT_NET_MAX_WIDTH] = {0}, a[GAIT_ACTION_DIM];
   int bad = 0;
+  enum { EVICT = 1 << 20 }; /* floats: 4 MiB, twice this CPU's L2 */
+  float *evict = cold ? calloc(EVICT, sizeof(float)) : NULL;
+  if (cold && !evict) {
+    fprintf(stderr, "gaitctl bench mlp: out of memory\n");
+    return CLI_FAIL;
+  }
   long long tt0 = now_ns();
   /* three passes, each call between two clock reads: encoder alone, policy alone, then both as the
    * planner runs them (encoder, pack s, policy) */
@@ -81,6 +88,8 @@ int bench_mlp(int argc, char **argv) {
     double *t = pass == 0 ? t_enc : pass == 1 ? t_pol : t_all;
     for (int k = -warm; k < iters; k++) {
       const float *x = xs[k & (NIN - 1)];
+      if (evict)
+        for (int i = 0; i < EVICT; i += 16) evict[i] += 1.0f; /* one write per 64-byte line */
       long long t0 = now_ns();
       if (pass != 1) bad |= gait_net_forward(enc, x, z);
       if (pass != 0) {
@@ -112,7 +121,8 @@ int bench_mlp(int argc, char **argv) {
   quantiles(t_all, iters, &c_med[2], &c_p99[2]);
   printf("gaitctl bench mlp: N=%d, %d timed calls per row (%.2f s in all), one thread; networks %s (%s) + %s (%s)\n", latent, iters,
          wall, enc->name, enc->trained ? "trained" : "untrained", pol->name, pol->trained ? "trained" : "untrained");
-  printf("clock read: median %.3f us (included in each figure below)\n", clk);
+  printf("clock read: median %.3f us (included in each figure below)%s\n", clk,
+         cold ? "; C calls with cold L1/L2 (--cold), torch with warm caches" : "");
   const char *names[3] = {"encoder", "policy", "encoder+policy"};
   double t_med[3] = {0, 0, 0}, t_p99[3] = {0, 0, 0};
   int have_torch = 0;
@@ -153,6 +163,7 @@ int bench_mlp(int argc, char **argv) {
     else
       printf("%-15s %12.3f %12.3f %14s %14s %9s %9s\n", names[i], c_med[i], c_p99[i], "-", "-", "-", "-");
   }
+  free(evict);
   free(t_enc);
   free(t_pol);
   free(t_all);
