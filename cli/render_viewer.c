@@ -5,7 +5,8 @@
  *   left drag rotate the camera, right drag move it, scroll or middle drag zoom, esc/q close
  *   double-click select a body; ctrl + right drag pulls it (translation), ctrl + left drag
  *   twists it, as in MuJoCo's own viewer: a spring from the body to the mouse, applied as an
- *   external wrench through gait_plant_set_perturb. */
+ *   external wrench through gait_plant_set_perturb.
+ * GAIT_VIEWER_DEBUG=1 prints each draw's cost and, at the end, where the wall time went. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

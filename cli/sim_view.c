@@ -3,7 +3,8 @@
  * Rendering only reads the plant (mjv_updateScene takes const model and data), so a run's results
  * are the same with and without it. The video is rendered offscreen in a headless EGL context (or
  * the viewer's window context) at every 1/fps of simulated time and piped as raw RGB frames into
- * Debian's ffmpeg, which encodes H.264 (.mp4, .mkv, ...) or a palette GIF (.gif). */
+ * Debian's ffmpeg, which encodes H.264 (.mp4, .mkv, ...), a palette GIF (.gif), or keeps the last
+ * frame as a still (.png, .jpg). */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -118,7 +119,12 @@ static int start_ffmpeg(sim_view *v) {
                         "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0",
                         "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-preset", "veryfast",
                         "-crf", "20", "-pix_fmt", "yuv420p", "-movflags", "+faststart", v->o.video_path, NULL};
-  const char **argv = ends_with(v->o.video_path, ".gif") ? gif : h264;
+  /* an image keeps the last frame: a still of where the run ended */
+  const char *still[] = {"ffmpeg", "-hide_banner", "-loglevel", "error", "-nostats", "-y", "-f", "rawvideo",
+                         "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0", "-update", "1", v->o.video_path, NULL};
+  const char *p = v->o.video_path;
+  const char **argv = ends_with(p, ".gif") ? gif
+                    : (ends_with(p, ".png") || ends_with(p, ".jpg") || ends_with(p, ".jpeg")) ? still : h264;
   int fds[2];
   if (pipe(fds)) { fprintf(stderr, "gaitctl sim: --video: pipe: %s\n", strerror(errno)); return CLI_FAIL; }
   posix_spawn_file_actions_t fa;
@@ -181,7 +187,7 @@ int sim_view_open(sim_view **out, const sim_view_opts *o, struct gait_plant *pla
   mjv_defaultCamera(&r->cam);
   r->cam.type = mjCAMERA_TRACKING;
   r->cam.trackbodyid = r->base_body;
-  r->cam.distance = 3.5;
+  r->cam.distance = 3.0;
   r->cam.azimuth = 115;   /* from the robot's right, a little ahead: forward walking and x pushes show */
   r->cam.elevation = -15;
   /* the tracking camera eases towards the robot's centre of mass: start it there */
