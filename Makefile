@@ -14,7 +14,7 @@ OPT ?= -O2
 
 BUILD_BASE := $(BUILD)
 ifeq ($(SAN),1)
-BUILD := $(BUILD)-san
+override BUILD := $(BUILD)-san
 SANFLAGS := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all -DGAIT_SAN=1
 endif
 
