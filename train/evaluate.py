@@ -48,6 +48,9 @@ TRACK_ERR = 0.1      # a staircase level is "tracked" when |mean v - v^d| <= thi
 PUSH_FORCES = (-100, -80, -60, -40, -20, 20, 40, 60)
 PUSH_DURS = (0.1, 0.5, 1.0, 1.5)
 PUSH_PHASES = (0.0, 0.5)    # fraction of the step at push onset (0: just after touchdown)
+# Beyond the paper's range, to find where a controller does fall (onset at phase 0 only: cheap).
+PUSH_EXTRA_FORCES = (-250, -200, -150, 100, 150, 200)
+PUSH_EXTRA_DURS = (0.5, 1.5)
 PUSH_SPEED = 0.5
 PUSH_AFTER = 2.5            # seconds simulated after the push ends
 SWEEP = (-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.7, 1.0, 1.2, 1.4)
@@ -334,8 +337,8 @@ def push_times(ref_log, t_after, phases):
     return out
 
 
-def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp):
-    R = {"controllers": [{k: v for k, v in c.items() if k != "args"} for c in ctrls]}
+def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
+    R = {"controllers": [{k: v for k, v in c.items() if k != "args"} for c in ctrls], "push_tail": cfg["push_tail"]}
     ok = [c["name"] for c in ctrls if c["status"] == "ok"]
     by = lambda kind, cname, **kw: next((j for j in jobs if j["kind"] == kind and j["ctrl"] == cname and
                                          all(j.get(k) == v for k, v in kw.items())), None)
@@ -368,7 +371,9 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp):
             L = read_csv(j["log"])
             lev = staircase_levels(L, start, step, cfg["stair_hold"], n)
             held, tracked = probe_result(lev)
-            row[tag] = {"command": cmd_of(j), "levels": lev, "held": held, "tracked": tracked,
+            meas = [v for _, v in lev if v is not None]
+            peak = (max(meas) if step > 0 else min(meas)) if meas else None
+            row[tag] = {"command": cmd_of(j), "levels": lev, "held": held, "tracked": tracked, "peak": peak,
                         "fell": bool(j["summary"].get("fell")), "fall_t": j["summary"].get("fall_t"),
                         "_t": L.get("t"), "_v": window_velocity(L["t"], L["q_base_x"]) if L else None,
                         "_cmd": L.get("cmd_vx")}
@@ -424,25 +429,37 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp):
                 k = np.where(np.abs(L["push_fx"]) > 0)[0]
                 ph_on = float(L["phase"][k[0]]) if len(k) else None
             rows.append({"force": j["force"], "dur": j["dur"], "phase": j["phase"], "t_on": j["t_on"],
+                         "extra": j["extra"],
                          "phase_logged": ph_on, "survived": j["rc"] == 0 and not j["summary"].get("fell"),
                          "fall_t": j["summary"].get("fall_t"), "rc": j["rc"], "command": cmd_of(j)})
         R["push"][c] = rows
     # latent PCA at run time
-    R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp)
+    R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp, gaitctl)
     return R
 
 
-def encoder_for(n):
-    """The exported encoder (weights/encoder_nN.h rebuilt in torch, exactly as the C code computes it),
-    or None when its header is marked untrained."""
+def compiled_weights(gaitctl):
+    """{network name: (sha256 prefix, trained)} as `gaitctl info` reports the weights compiled into it."""
+    r = subprocess.run([gaitctl, "info"], capture_output=True, text=True, timeout=60)
+    return {m.group(1): (m.group(3), m.group(2) != "UNTRAINED")
+            for m in re.finditer(r"^\s+(\w+_n\d)\s+[\d-]+\s+(\S+) sha256 ([0-9a-f]+)", r.stdout, flags=re.M)}
+
+
+def encoder_for(n, compiled):
+    """(the exported encoder: weights/encoder_nN.h rebuilt in torch, exactly as the C code computes it,
+    or None, why not). None when the header is marked untrained or is not the one compiled into gaitctl."""
     from train import export
     path = os.path.join(TOP, "weights", f"encoder_n{n}.h")
     if not export.trained_header(path):
-        return None
-    return export.module_from_header(path)
+        return None, "untrained"
+    sha = header_meta(path).get("sha256", "")
+    c = compiled.get(f"encoder_n{n}")
+    if c is None or not sha.startswith(c[0]):
+        return None, "weights/ header differs from the one compiled into gaitctl (rebuild)"
+    return export.module_from_header(path), "ok"
 
 
-def pca_inputs(cfg, ctrls, hold, tool, model, tmp):
+def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
     """Per walking controller: the 61-D encoder input x of its constant-speed runs (log_features, the
     dataset's own definition) and z = encoder(x) for every trained encoder."""
     import torch
@@ -463,10 +480,12 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp):
         x, v = np.concatenate(xs), np.concatenate(vs)
         ns = [c["n"]] if c["n"] else list(cfg["latents"])
         z = {}
+        compiled = compiled_weights(gaitctl)
         for n in ns:
-            enc = encoder_for(n)
+            enc, why = encoder_for(n, compiled)
             if enc is None:
                 z[n] = None
+                cfg.setdefault("encoder_skipped", {})[n] = why
                 continue
             with torch.no_grad():
                 z[n] = enc(torch.from_numpy(x.astype(np.float32))).numpy().astype(np.float64)
@@ -565,9 +584,9 @@ def figures(R, out):
                                 squeeze=False)
         for i, c in enumerate(ctrl):
             rows = R["push"][c]
-            F = sorted({r["force"] for r in rows})
-            D = sorted({r["dur"] for r in rows})
             for k, p in enumerate(phases):
+                F = sorted({r["force"] for r in rows if r["phase"] == p})
+                D = sorted({r["dur"] for r in rows if r["phase"] == p})
                 ax = axs[i][k]
                 M = np.full((len(D), len(F)), np.nan)
                 for r in rows:
@@ -583,7 +602,7 @@ def figures(R, out):
                 ax.set_xlabel("push force $F_x$, N", fontsize=8)
                 ax.set_ylabel("duration, s", fontsize=8)
                 ax.set_title(f"{c}, onset at step phase {p:g}", fontsize=9)
-        fig.suptitle(f"Push survival while walking at {PUSH_SPEED} m/s (green: walked on {PUSH_AFTER:g} s after)",
+        fig.suptitle(f"Push survival while walking at {PUSH_SPEED} m/s (green: walked on {R['push_tail']:g} s after)",
                      fontsize=9)
         fig.tight_layout()
         files.append(_save(fig, out, "eval_push.png"))
@@ -742,6 +761,9 @@ def report(R, args, cfg, files, prof, info):
             cells += [_f(e["held"]) + (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else " (did not fall)"),
                       _f(e["tracked"]), _f(meas, "%.3f")]
         A(f"| {c} | " + " | ".join(cells) + " |")
+    A("\nFastest measured level mean: " + "; ".join(
+        f"{c} forward {_f(R['probe'][c]['fwd']['peak'], '%.3f')}, backward {_f(R['probe'][c]['bwd']['peak'], '%.3f')} m/s"
+        for c in okc) + ".")
     A("\n```")
     for c in okc:
         A(R["probe"][c]["fwd"]["command"])
@@ -819,27 +841,38 @@ def report(R, args, cfg, files, prof, info):
     A("## 4. Pushes (paper: robustness figure)\n")
     if "eval_push.png" in files:
         A("![push](eval_push.png)\n")
-    F = sorted({r["force"] for c in R["push"] for r in R["push"][c]})
-    D = sorted({r["dur"] for c in R["push"] for r in R["push"][c]})
-    P = sorted({r["phase"] for c in R["push"] for r in R["push"][c]})
+    F = sorted({r["force"] for c in R["push"] for r in R["push"][c] if not r["extra"]})
+    D = sorted({r["dur"] for c in R["push"] for r in R["push"][c] if not r["extra"]})
+    P = sorted({r["phase"] for c in R["push"] for r in R["push"][c] if not r["extra"]})
     A(f"Walking at {PUSH_SPEED} m/s (ramp as in the constant-speed runs), a force F_x on the base (world x: "
       f"forward is +) for each duration, starting when the push-free run of the same seed is at step phase "
-      f"{', '.join('%g' % p for p in P)} (0 = touchdown); survived = no fall in the {PUSH_AFTER:g} s after the push "
+      f"{', '.join('%g' % p for p in P)} (0 = touchdown); survived = no fall in the {cfg['push_tail']:g} s after the push "
       f"ends. Grid: forces {', '.join('%g' % f for f in F)} N × durations {', '.join('%g' % d for d in D)} s.\n")
-    A("| controller | survived | falls (force N, duration s, phase) |")
+    A("| controller | survived (paper's range) | falls (force N, duration s, phase) |")
     A("|---|---|---|")
     for c in ctrls:
         if c not in okc:
             A(f"| {c} | {status[c]} | |")
             continue
-        rows = R["push"].get(c, [])
+        rows = [r for r in R["push"].get(c, []) if not r["extra"]]
         falls = [r for r in rows if not r["survived"]]
         A(f"| {c} | {len(rows) - len(falls)}/{len(rows)} | "
           + (", ".join(f"({r['force']:g}, {r['dur']:g}, {r['phase']:g})" for r in falls) or "none") + " |")
+    ext = [r for c in okc for r in R["push"].get(c, []) if r["extra"]]
+    if ext:
+        A("\nBeyond the paper's range (onset at phase 0; also in the phase-0 map):\n")
+        A("| controller | " + " | ".join(f"{r['force']:+g} N, {r['dur']:g} s" for r in R["push"][okc[0]]
+                                        if r["extra"]) + " |")
+        A("|---|" + "---|" * sum(r["extra"] for r in R["push"][okc[0]]))
+        for c in okc:
+            ex = [r for r in R["push"].get(c, []) if r["extra"]]
+            if ex:
+                A(f"| {c} | " + " | ".join("survived" if r["survived"] else
+                                           (f"fell at {r['fall_t']:.1f} s" if r["fall_t"] else "fell") for r in ex) + " |")
     for c in okc:
         rows = R["push"].get(c, [])
         if rows:
-            A(f"\n{c}, largest survived impulse forward / backward: "
+            A(f"\n{c}, largest survived impulse (any push run) forward / backward: "
               f"{_f(max([r['force'] * r['dur'] for r in rows if r['survived'] and r['force'] > 0], default=None), '%.0f')} / "
               f"{_f(min([r['force'] * r['dur'] for r in rows if r['survived'] and r['force'] < 0], default=None), '%.0f')} N·s; "
               f"logged phase at onset: {', '.join(sorted({_f(r['phase_logged'], '%.2f') for r in rows}))}.")
@@ -859,10 +892,9 @@ def report(R, args, cfg, files, prof, info):
     A("|---|---|---|---|")
     for r in R.get("pca_r2", []):
         A(f"| {r['panel']} | {r['dims']} | {100 * r['evr'][0]:.0f} %, {100 * r['evr'][1]:.0f} % | {r['r2_pca2']:.3f} |")
-    untr = [n for c in R["pca"].values() for n, z in c["z"].items() if z is None]
-    if untr:
-        A(f"\nEncoders N = {', '.join(str(n) for n in sorted(set(untr)))}: weights marked untrained, no z panel "
-          "(a random encoder's PCA would mean nothing).")
+    for n, why in sorted(cfg.get("encoder_skipped", {}).items()):
+        A(f"\nEncoder N = {n}: no z panel -- {why}" +
+          (" (a random encoder's PCA would mean nothing)." if why == "untrained" else "."))
     A("")
 
     A("## Where the paper's claims stand\n")
@@ -883,9 +915,13 @@ def claims(R, okc, status):
     a = "ALIP"
     pf = R["probe"].get(a, {}).get("fwd")
     if pf:
-        out.append(f"*The ALIP planner fails above 1.2 m/s* (paper). Ours: forward staircase held up to "
-                   f"{_f(pf['held'])} m/s" + (f", fell at {pf['fall_t']:.1f} s" if pf["fell"] else " without falling")
-                   + f"; tracked within {TRACK_ERR} m/s up to {_f(pf['tracked'])} m/s.")
+        out.append(f"*The ALIP planner fails above 1.2 m/s* (paper). Ours, forward staircase: walks without falling "
+                   f"up to a commanded {_f(pf['held'])} m/s" +
+                   (f" and falls at the next level (t = {pf['fall_t']:.1f} s)" if pf["fell"] else "") +
+                   f", but its measured speed saturates: the fastest level mean is {_f(pf['peak'], '%.2f')} m/s, and "
+                   f"it tracks within {TRACK_ERR} m/s only up to {_f(pf['tracked'])} m/s. Against the paper's 1.2 m/s: "
+                   + ("higher" if (pf["held"] or 0) > 1.2 else "not higher") + " in commanded speed, "
+                   + ("higher" if (pf["peak"] or 0) > 1.2 else "not higher") + " in measured speed.")
     tr = R["tracking"].get(a)
     if tr:
         out.append(f"ALIP on the −0.75..1.4 m/s tracking profile: " +
@@ -902,7 +938,7 @@ def claims(R, okc, status):
             out.append(f"{c} on the tracking profile: " + (f"fell at {e['fall_t']:.1f} s" if e["fell"] else "completed")
                        + f", RMS {e['rms']:.3f} m/s (ALIP {tr['rms']:.3f})." if tr else ".")
         for c in lat:
-            rows = R["push"].get(c, [])
+            rows = [r for r in R["push"].get(c, []) if not r["extra"]]
             if rows:
                 n_ok = sum(r["survived"] for r in rows)
                 out.append(f"Pushes, {c}: survived {n_ok}/{len(rows)} (paper: all of −100..60 N, 0.1..1.5 s)."
@@ -910,9 +946,14 @@ def claims(R, okc, status):
             h = R["height"].get(c)
             if h:
                 out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m") + ".")
-    rows = R["push"].get(a, [])
+    rows = [r for r in R["push"].get(a, []) if not r["extra"]]
     if rows:
-        out.append(f"Pushes, ALIP: survived {sum(r['survived'] for r in rows)}/{len(rows)}.")
+        ext = [r for r in R["push"].get(a, []) if r["extra"]]
+        out.append(f"Pushes, ALIP: survived {sum(r['survived'] for r in rows)}/{len(rows)} of the paper's range "
+                   "(the paper shows only its policy there)" +
+                   (f"; beyond it, {sum(r['survived'] for r in ext)}/{len(ext)} (falls: " +
+                    (", ".join(f"{r['force']:+g} N for {r['dur']:g} s" for r in ext if not r["survived"]) or "none")
+                    + ")" if ext else "") + ".")
     h = R["height"].get(a)
     if h:
         out.append(f"Base height, ALIP: " + (f"fell at {h['fall_t']:.1f} s" if h["fell"] else "walked through 0.85..1.1 m")
@@ -927,11 +968,13 @@ def config(args):
         return dict(stair_fwd=(0.6, 0.8), stair_bwd=(-0.4, -0.5), stair_hold=1.5, stair_dur=None,
                     track_dur=4.0, sweep=(0.7, 1.0), hold_total=4.0, hold_tail=1.5, height_total=22.0,
                     height_dur=3.0, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
-                    push_after_t=2.0, push_tail=1.0, latents=args.latent, ood_latent=args.ood_latent)
+                    push_after_t=2.0, push_tail=1.0, push_extra=[(-150, 0.1, 0.0)], latents=args.latent,
+                    ood_latent=args.ood_latent)
     return dict(stair_fwd=(0.6, 2.0), stair_bwd=(-0.4, -1.5), stair_hold=4.0, stair_dur=None,
                 track_dur=None, sweep=SWEEP, hold_total=10.0, hold_tail=5.0, height_total=22.0, height_dur=None,
                 push_forces=PUSH_FORCES, push_durs=PUSH_DURS, push_phases=PUSH_PHASES, push_after_t=3.0,
-                push_tail=PUSH_AFTER, latents=args.latent, ood_latent=args.ood_latent)
+                push_tail=PUSH_AFTER, latents=args.latent, ood_latent=args.ood_latent,
+                push_extra=[(f, d, 0.0) for f in PUSH_EXTRA_FORCES for d in PUSH_EXTRA_DURS])
 
 
 def add_args(p):
@@ -973,7 +1016,8 @@ def main(args):
         jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
         okc = [c for c in ctrls if c["status"] == "ok"]
         push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
-        npush = len(push_ctrl) * len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"])
+        npush = len(push_ctrl) * (len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"]) +
+                                  len(cfg["push_extra"]))
         runner = Runner(gaitctl, args.jobs, len(jobs) + npush, args.quiet)
         runner.progress("")
         runner.run(jobs)
@@ -992,14 +1036,16 @@ def main(args):
             times = push_times(L, cfg["push_after_t"], cfg["push_phases"]) if L else {}
             if not times:  # no reference run (quick mode): nominal times
                 times = {p: round(cfg["push_after_t"] + p * STEP_S, 3) for p in cfg["push_phases"]}
-            for p, ton in times.items():
-                for f in cfg["push_forces"]:
-                    for d in cfg["push_durs"]:
-                        name = f"push {c['name']} {f:+g}N {d:g}s ph{p:g}"
-                        pushes.append(dict(kind="push", ctrl=c["name"], force=f, dur=d, phase=p, t_on=ton, name=name,
-                                           args=[*c["args"], "--profile", hp, "--duration", f"{ton + d + cfg['push_tail']:g}",
-                                                 "--push", f"{ton:g},{f:g},0,{d:g}", "--seed", str(args.seed)],
-                                           log=os.path.join(tmp, re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv")))
+            grid = [(f, d, p, False) for p in times for f in cfg["push_forces"] for d in cfg["push_durs"]]
+            grid += [(f, d, p, True) for f, d, p in cfg["push_extra"] if p in times]
+            for f, d, p, extra in grid:
+                ton = times[p]
+                name = f"push {c['name']} {f:+g}N {d:g}s ph{p:g}"
+                pushes.append(dict(kind="push", ctrl=c["name"], force=f, dur=d, phase=p, t_on=ton, name=name,
+                                   extra=extra,
+                                   args=[*c["args"], "--profile", hp, "--duration", f"{ton + d + cfg['push_tail']:g}",
+                                         "--push", f"{ton:g},{f:g},0,{d:g}", "--seed", str(args.seed)],
+                                   log=os.path.join(tmp, re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv")))
         runner.total = len(jobs) + len(pushes)
         runner.run(pushes)
         if not args.quiet and sys.stderr.isatty():
@@ -1010,7 +1056,7 @@ def main(args):
             print(f"evaluate: {j['name']} failed (gaitctl exit {j['rc']}): {' '.join(j['tail'])}\n"
                   f"  command: {' '.join(j['cmd'])}", file=sys.stderr)
             return 1
-        R = analyse(cfg, ctrls, jobs, pushes, tool, model, tmp)
+        R = analyse(cfg, ctrls, jobs, pushes, tool, model, tmp, gaitctl)
         files = figures(R, args.out)
         wall = time.perf_counter() - t0
         info = {"command": "python -m train evaluate " + " ".join(_argv(args)),

@@ -83,7 +83,9 @@ def test_quick_runs_end_to_end(tmp_path):
     assert "--seed 3" in md and "--quick" in md
     alip = R["tracking"]["ALIP"]
     assert np.isfinite(alip["rms"]) and 0 < alip["rms"] < 1.0
-    assert len(R["push"]["ALIP"]) == 2 and all("survived" in p for p in R["push"]["ALIP"])
+    pushes = R["push"]["ALIP"]
+    assert len(pushes) == 3 and sum(p["extra"] for p in pushes) == 1 and all("survived" in p for p in pushes)
+    assert "Beyond the paper's range" in md
     for c in R["controllers"]:
         if c["n"] is not None and c["status"] != "ok":
             # an untrained policy is named as such and has no numbers
