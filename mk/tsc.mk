@@ -1,8 +1,10 @@
 # Task-space controller: the QP solver is generated at build time by OSQP's code generation
 # (PyPI wheel in the venv) into $(BUILD)/gen; OSQP's sources are never committed.
+# TSC_NWORK: controllers that can exist at once in one process (one generated workspace each)
 TSC_NWORK ?= 8
 TSC_GEN := $(BUILD)/gen/tsc
-TSC_STAMP := $(TSC_GEN)/.stamp
+# the count is in the stamp's name, so a different count regenerates
+TSC_STAMP := $(TSC_GEN)/.stamp-$(TSC_NWORK)
 TSC_OSQP_SRC := algebra_libs auxil csc_math csc_utils error kkt matrix osqp_api qdldl qdldl_interface \
   scaling util vector
 TSC_GEN_SRCS := $(TSC_OSQP_SRC:%=$(TSC_GEN)/osqp/src/%.c) \
@@ -17,9 +19,12 @@ CFLAGS += $(TSC_INC)
 
 $(TSC_STAMP): libgait/codegen/gen_tsc_qp.py mk/tsc.mk
 	@mkdir -p $(TSC_GEN)
+	@rm -f $(TSC_GEN)/.stamp-*
 	$(PY) libgait/codegen/gen_tsc_qp.py $(TSC_GEN) --workspaces $(TSC_NWORK)
 	@touch $@
 $(TSC_GEN_SRCS): $(TSC_STAMP) ;
+# the generated headers too, so make re-reads their time and rebuilds tsc.o after a regeneration
+$(TSC_GEN)/tsc_pattern.h $(TSC_GEN)/tsc_workspaces.h: $(TSC_STAMP) ;
 
 BENCH_TARGETS += bench-tick
 .PHONY: bench-tick
