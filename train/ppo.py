@@ -13,7 +13,10 @@ Velocity commands: uniform over [-0.75, 1.4] x [-0.2, 0.2] m/s at each reset, re
 
 --bc-steps K (default 0: pure PPO, the paper's method) first runs K environment steps with the ALIP
 planner's actions and fits the policy to them (behaviour cloning) before PPO: a warm start that is
-not in the paper, recorded in the checkpoint's metadata when used.
+not in the paper. --expert-coef C (default 0) adds C * mean(((mu(s) - a_ALIP(s)) / std)^2) to the
+policy loss on every state the rollouts visit (the environment reports ALIP's action for each
+observation): DAgger-style guidance, also not in the paper. Both are recorded in the checkpoint's
+metadata when used.
 
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
@@ -33,7 +36,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
-              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "sps"]
+              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "im_mse", "sps"]
 
 
 def add_args(p):
@@ -59,6 +62,9 @@ def add_args(p):
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
     p.add_argument("--bc-steps", type=int, default=0, help="ALIP-driven steps for a behaviour-cloning warm start")
     p.add_argument("--bc-epochs", type=int, default=60)
+    p.add_argument("--expert-coef", type=float, default=0.0,
+                   help="weight of an imitation term toward ALIP's action on the states the policy visits "
+                        "(DAgger-style; 0, the default, is plain PPO as in the paper)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -132,6 +138,8 @@ def main(args):
         print("ppo: --envs must be 1..8 (the TSC has 8 QP workspaces per process)", file=sys.stderr)
         return 2
 
+    import signal
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))  # kill: stop cleanly
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(args.seed)
@@ -139,7 +147,7 @@ def main(args):
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
-    it0, samples, wall_done, best, bc_info = 0, 0, 0.0, -math.inf, None
+    it0, samples, wall_done, best, bc_info, expert_from = 0, 0, 0.0, -math.inf, None, 0
     if args.resume:
         if not state_path.exists():
             print(f"ppo: --resume: {state_path} not found", file=sys.stderr)
@@ -155,6 +163,7 @@ def main(args):
         norm.load(st["norm"])
         it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
         bc_info = st.get("bc")
+        expert_from = st.get("expert_from", 0)
         rng = np.random.default_rng(st["rng_seed_next"])
         torch.manual_seed(st["rng_seed_next"])
     elif log_path.exists():
@@ -210,6 +219,17 @@ def main(args):
     # --- PPO ----------------------------------------------------------------------------------
     T, n = args.steps, args.envs
     ep_ret, ep_len = np.zeros(n), np.zeros(n, dtype=np.int64)
+    if args.expert_coef > 0 and not expert_from:
+        expert_from = it0 + 1
+    if log_path.exists():  # an older log with other columns: rewrite it with this version's
+        with open(log_path, newline="") as f:
+            old = list(csv.DictReader(f))
+        if old and list(old[0].keys()) != LOG_FIELDS:
+            with open(log_path, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=LOG_FIELDS, restval="")
+                w.writeheader()
+                for r in old:
+                    w.writerow({k: r.get(k, "") for k in LOG_FIELDS})
     log_new = not log_path.exists()
     logf = open(log_path, "a", newline="")
     logw = csv.DictWriter(logf, fieldnames=LOG_FIELDS)
@@ -229,12 +249,13 @@ def main(args):
             NV = np.zeros((T, n))
             TERM = np.zeros((T, n))
             DONE = np.zeros((T, n))
+            EXP = np.zeros((T, n, 4))
             rets, lens, fells, verr, terms = [], [], [], [], []
             for t in range(T):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
                 a = mu + std * rng.standard_normal(mu.shape)
-                O[t], A[t] = obs, a
+                O[t], A[t], EXP[t] = obs, a, envs.expert
                 LP[t] = -0.5 * (((a - mu) / std) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
                 V[t] = value(obs)
                 obs, rew, done, fin, info = envs.step(a)
@@ -269,7 +290,8 @@ def main(args):
             advt = torch.tensor(adv.reshape(-1), dtype=torch.float32)
             advt = (advt - advt.mean()) / (advt.std() + 1e-8)
             rett = torch.tensor(ret.reshape(-1), dtype=torch.float32)
-            pis, vls, kls, cfs = [], [], [], []
+            expt = torch.tensor(EXP.reshape(T * n, 4), dtype=torch.float32)
+            pis, vls, kls, cfs, ims = [], [], [], [], []
             for _ in range(args.epochs):
                 perm = torch.randperm(T * n)
                 for i in range(0, T * n, args.minibatch):
@@ -280,8 +302,10 @@ def main(args):
                     s1 = ratio * advt[j]
                     s2 = torch.clamp(ratio, 1 - args.clip, 1 + args.clip) * advt[j]
                     pi_loss = -torch.min(s1, s2).mean()
+                    im = (((mu - expt[j]) / std_t) ** 2).mean()
+                    loss = pi_loss + args.expert_coef * im if args.expert_coef > 0 else pi_loss
                     opt_pi.zero_grad()
-                    pi_loss.backward()
+                    loss.backward()
                     torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
                     opt_pi.step()
                     x = (ob[j] - pol.in_mean) / pol.in_std
@@ -294,6 +318,7 @@ def main(args):
                         kls.append(float((lp_old[j] - lp).mean()))
                         cfs.append(float(((ratio - 1).abs() > args.clip).float().mean()))
                     pis.append(float(pi_loss.detach()))
+                    ims.append(float(((mu.detach() - expt[j]) ** 2).mean()))
                     vls.append(float(v_loss.detach()))
             wall = wall_done + time.time() - t_start
             ve = np.concatenate(verr) if verr else np.zeros(0)
@@ -309,6 +334,7 @@ def main(args):
                    "fell_frac": round(float(np.mean(fells)), 3) if fells else "",
                    "pi_loss": round(float(np.mean(pis)), 5), "v_loss": round(float(np.mean(vls)), 5),
                    "kl": round(float(np.mean(kls)), 5), "clip_frac": round(float(np.mean(cfs)), 4),
+                   "im_mse": round(float(np.mean(ims)), 6),
                    "sps": round(T * n / (time.time() - t_it), 1)}
             logw.writerow(row)
             logf.flush()
@@ -319,8 +345,10 @@ def main(args):
                     "git": git_rev(),
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
-                            + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else ""),
-                    "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
+                            + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else "")
+                            + (f"; imitation term toward ALIP (coef {args.expert_coef:g}) from iteration "
+                               f"{expert_from}" if expert_from else ""),
+                    "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
                     "device": "cpu", "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
                     "trained": True}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
@@ -330,13 +358,14 @@ def main(args):
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "bc": bc_info,
+                  "expert_from": expert_from,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:
                 print(f"ppo it {it + 1:4d}  samples {samples:8d}  wall {wall:7.0f} s  ret {row['ep_return']!s:>8}  "
                       f"len {row['ep_len']!s:>6}  verr {row['vel_err']!s:>7}  fell {row['fell_frac']!s:>5}  "
-                      f"kl {row['kl']:.4f}  {row['sps']} steps/s", flush=True)
+                      f"kl {row['kl']:.4f}  im {row['im_mse']:.2g}  {row['sps']} steps/s", flush=True)
             if (args.max_samples and samples >= args.max_samples) or (args.max_wall and time.time() - t_start >= args.max_wall):
                 break
     except KeyboardInterrupt:

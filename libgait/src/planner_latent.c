@@ -27,14 +27,13 @@ int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int
     set_err(err, errlen, buf);
     return GAIT_E_UNTRAINED;
   }
-  /* a trained policy names the encoder it learnt on; another encoder is another latent space */
-  const char *tag = lp->policy->data ? strstr(lp->policy->data, "encoder sha256 ") : NULL;
-  if (tag && lp->policy->trained && !allow_untrained && lp->encoder->sha256 &&
-      strncmp(tag + 15, lp->encoder->sha256, 64) != 0) {
+  /* a policy records the encoder it learnt on; another encoder is another latent space */
+  int pr = gait_net_check_pair(lp->encoder, lp->policy);
+  if (pr && !allow_untrained) {
     snprintf(buf, sizeof buf, "%s was trained against another %s (sha256 %.12s..., compiled %.12s...): retrain or re-export",
-             lp->policy->name, lp->encoder->name, tag + 15, lp->encoder->sha256);
+             lp->policy->name, lp->encoder->name, lp->policy->encoder_sha256, lp->encoder->sha256);
     set_err(err, errlen, buf);
-    return GAIT_E_UNTRAINED;
+    return pr;
   }
   return GAIT_OK;
 }

@@ -21,11 +21,10 @@ typedef struct {
   const gait_net *policy;      /* policy_nN */
 } gait_latent;
 
-/* Finds encoder_nN and policy_nN in the registry. GAIT_E_UNTRAINED (err says which) when the
- * policy is marked untrained and allow_untrained is 0, or when a trained policy records the
- * encoder it was trained against (its data metadata names "encoder sha256 <hex>") and that is not
- * the compiled encoder: a policy is only meaningful on the latent space it learnt. GAIT_E_INVAL for
- * N not in {2, 4, 8} or lp NULL. */
+/* Finds encoder_nN and policy_nN in the registry. Unless allow_untrained: GAIT_E_UNTRAINED (err
+ * says why) when the policy is marked untrained, GAIT_E_MODEL when the policy records another
+ * encoder than the compiled one (gait_net_check_pair: a policy is only meaningful on the latent
+ * space it learnt). GAIT_E_INVAL for N not in {2, 4, 8} or lp NULL. */
 int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen);
 
 /* s[n + 8] from the planner input (z through `encoder`, an encoder network of the registry or of

@@ -1,0 +1,86 @@
+"""The Python binding of libgait's training environment (train/env.py): shapes, same seed -> same
+trajectory through the batch API, and the reward recomputed from what the step reports."""
+import os
+
+import numpy as np
+import pytest
+
+from train.env import Env, Envs
+
+GAITCTL = os.environ.get("GAITCTL", "build/gaitctl")
+LIB = os.path.join(os.environ.get("GAIT_BUILD", os.path.dirname(os.path.abspath(GAITCTL))), "libgait.so")
+
+
+# Runs in a fresh process with the environments of both runs alive at once: each then has a QP
+# workspace nobody used before. (A workspace keeps OSQP's adapted rho across gait_reset and across
+# controllers, so a reused one need not repeat a fresh one's trajectory bit for bit.)
+SCRIPT = r"""
+import sys, numpy as np
+from train.env import Envs
+def rollout(envs, seed, steps=25):
+    obs, rews, bases = [envs.reset(seed)], [], []
+    for k in range(steps):
+        a = envs.expert + 0.02 * np.sin(np.arange(8).reshape(2, 4) + k)
+        o, r, d, fin, info = envs.step(a)
+        obs.append(o); rews.append(r); bases.append(info["base"])
+    return np.array(obs), np.array(rews), np.array(bases)
+lib = sys.argv[1]
+A, B, C = (Envs(n=2, latent=2, lib=lib, cmd_change_prob=0.1) for _ in range(3))
+o1, r1, b1 = rollout(A, 5); o2, r2, b2 = rollout(B, 5); o3, r3, b3 = rollout(C, 6)
+np.savez(sys.argv[2], o1=o1, o2=o2, o3=o3, r1=r1, r2=r2, b1=b1, b2=b2, b3=b3)
+"""
+
+
+def test_same_seed_same_trajectory_batch(tmp_path):
+    import subprocess
+    import sys
+    out = tmp_path / "t.npz"
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    r = subprocess.run([sys.executable, "-c", SCRIPT, LIB, str(out)], cwd=root, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    t = np.load(out)
+    assert t["o1"].shape == (26, 2, 10)
+    assert np.array_equal(t["o1"], t["o2"]) and np.array_equal(t["r1"], t["r2"]) and np.array_equal(t["b1"], t["b2"])
+    # the two environments of a batch start from different seeds: different states
+    assert not np.array_equal(t["b1"][:, 0], t["b1"][:, 1])
+    assert not np.array_equal(t["b1"], t["b3"])  # another seed
+
+
+def test_reward_is_the_papers_formula():
+    env = Env(latent=2, lib=LIB)
+    obs, info = env.reset(3, command=[0.5, 0.1])
+    assert obs.shape == (10,)
+    assert np.allclose(obs[4:6], [0.5, 0.1], atol=0.05)  # v^d (heading frame, yaw ~ 0)
+    assert np.all(obs[6:] == 0)                            # a_{-1} = 0
+    a_prev = np.zeros(4)
+    for k in range(15):
+        a = info["expert"].copy()
+        obs, info = env.step(a)
+        assert not info["done"]
+        ev = np.sum((info["vbar"] - info["cmd"]) ** 2)
+        eL = np.sum(info["L_com"] ** 2)
+        ea = np.sum((a - a_prev) ** 2)
+        assert info["r_v"] == pytest.approx(np.exp(-ev), rel=1e-12)
+        assert info["r_L"] == pytest.approx(np.exp(-eL), rel=1e-12)
+        assert info["r_a"] == pytest.approx(np.exp(-ea), rel=1e-12)
+        assert info["reward"] == pytest.approx(0.6 * np.exp(-ev) + 0.3 * np.exp(-eL) + 0.1 * np.exp(-ea), rel=1e-12)
+        assert np.allclose(obs[6:], a)                     # the observation carries a_k as a_prev
+        a_prev = a
+    assert info["steps"] == 15
+    env.close()
+
+
+def test_actions_are_clipped_and_fall_ends_the_episode():
+    env = Env(latent=2, lib=LIB)
+    obs, info = env.reset(4, command=[0.0, 0.0])
+    # a swing foot thrown far forward every step: clipped to the bound, and the robot falls
+    for k in range(400):
+        obs, info = env.step([5.0, 0.0, -5.0, 0.0])
+        assert np.allclose(obs[6:], [0.6, 0.0, -0.5, 0.0])
+        if info["done"]:
+            break
+    assert info["done"] and info["fell"] and info["reward"] == 0
+    with pytest.raises(RuntimeError):
+        env.step([0, 0, 0, 0])  # no episode after the end: GAIT_E_STATE
+    env.close()

@@ -1,0 +1,89 @@
+"""python -m train ppo: a two-iteration smoke run (tiny batch), --resume, the export of its checkpoint,
+and -- only once weights/policy_n2.h holds a trained policy -- the deployed policy walking 10 s at
+0.8 m/s in `gaitctl sim` (its default planner)."""
+import csv
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+GAITCTL = os.environ.get("GAITCTL", str(ROOT / "build" / "gaitctl"))
+LIB = os.path.join(os.environ.get("GAIT_BUILD", os.path.dirname(os.path.abspath(GAITCTL))), "libgait.so")
+
+
+def ppo(*args):
+    return subprocess.run([sys.executable, "-m", "train", "ppo", "--lib", LIB, *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_two_iterations_resume_and_export(tmp_path):
+    out = tmp_path / "run"
+    common = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
+              "--epochs", "2", "--seed", "3", "--out", str(out)]
+    r = ppo(*common, "--iters", "2", "--bc-steps", "8", "--bc-epochs", "2")
+    assert r.returncode == 0, r.stderr
+    assert "behaviour cloning on 8 ALIP steps" in r.stdout
+    log = rows(out / "log.csv")
+    assert [int(x["iter"]) for x in log] == [1, 2]
+    assert int(log[1]["samples"]) == 8 + 2 * 2 * 12
+    # max_steps 10 with 12 steps per iteration: every environment finished an episode
+    assert int(log[0]["episodes"]) >= 2 and float(log[0]["ep_len"]) <= 10
+    for k in ("ep_return", "vel_err", "r_v", "r_L", "r_a", "kl"):
+        assert log[1][k] != "", k
+    assert (out / "state.pt").exists() and (out / "model.pt").exists() and (out / "last.pt").exists()
+    r = ppo(*common, "--iters", "1", "--resume", "--expert-coef", "0.5")
+    assert r.returncode == 0, r.stderr
+    log = rows(out / "log.csv")
+    assert [int(x["iter"]) for x in log] == [1, 2, 3]
+    assert int(log[2]["samples"]) == int(log[1]["samples"]) + 24
+    assert float(log[2]["im_mse"]) >= 0
+    # the checkpoint exports through train/export.py with honest metadata
+    wout = tmp_path / "weights"
+    r = subprocess.run([sys.executable, "-m", "train", "export", str(out / "last.pt"), "--out", str(wout)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    h = (wout / "policy_n2.h").read_text()
+    enc = (ROOT / "weights" / "encoder_n2.h").read_text()
+    sha = re.search(r'GAIT_W_ENCODER_N2_SHA256 "([0-9a-f]+)"', enc).group(1)
+    assert f"encoder sha256 {sha}" in h  # the latent space it learnt on (gait_latent_init checks it)
+    assert "3 iterations" in h and "80 training samples" in h and "behaviour-cloning warm start on 8" in h
+    assert "mean episode return" in h
+    assert "imitation term toward ALIP (coef 0.5) from iteration 3" in h
+
+
+def test_resume_without_state_is_refused(tmp_path):
+    r = ppo("--out", str(tmp_path / "none"), "--resume", "--iters", "1")
+    assert r.returncode == 2 and "not found" in r.stderr
+
+
+def policy_trained():
+    text = (ROOT / "weights" / "policy_n2.h").read_text()
+    return re.search(r"GAIT_W_POLICY_N2_TRAINED (\d)", text).group(1) == "1"
+
+
+@pytest.mark.skipif(not policy_trained(), reason="weights/policy_n2.h is untrained (seeded random): no "
+                                                 "deployed policy to walk yet")
+def test_deployed_policy_walks_10s_at_0p8():
+    r = subprocess.run([GAITCTL, "sim", "--speed", "0.8", "--duration", "10"], capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "latent planner" in r.stdout and "result: walked 10.00 s" in r.stdout
+    m = re.search(r"measured mean \(([-0-9.]+), ([-0-9.]+)\)", r.stdout)
+    assert m and float(m.group(1)) > 0.4, r.stdout  # it walks forward, not in place
+
+
+def test_untrained_policy_is_refused_by_gaitctl():
+    if policy_trained():
+        pytest.skip("weights/policy_n2.h is trained")
+    r = subprocess.run([GAITCTL, "sim", "--speed", "0.8", "--duration", "0.1"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "untrained" in r.stderr and "--allow-untrained" in r.stderr
