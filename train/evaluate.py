@@ -918,10 +918,16 @@ def claims(R, okc, status):
         out.append(f"*The ALIP planner fails above 1.2 m/s* (paper). Ours, forward staircase: walks without falling "
                    f"up to a commanded {_f(pf['held'])} m/s" +
                    (f" and falls at the next level (t = {pf['fall_t']:.1f} s)" if pf["fell"] else "") +
-                   f", but its measured speed saturates: the fastest level mean is {_f(pf['peak'], '%.2f')} m/s, and "
+                   f"; the fastest measured level mean is {_f(pf['peak'], '%.2f')} m/s, and "
                    f"it tracks within {TRACK_ERR} m/s only up to {_f(pf['tracked'])} m/s. Against the paper's 1.2 m/s: "
                    + ("higher" if (pf["held"] or 0) > 1.2 else "not higher") + " in commanded speed, "
                    + ("higher" if (pf["peak"] or 0) > 1.2 else "not higher") + " in measured speed.")
+    hv = [(float(k), e["v_mean"]) for k, e in R["hold"].get(a, {}).items() if "v_mean" in e]
+    if hv:
+        worst = max(hv, key=lambda p: abs(p[1] - p[0]))
+        out.append(f"ALIP at constant speeds: mean |measured - commanded| {np.mean([abs(v - vd) for vd, v in hv]):.3f} m/s "
+                   f"over {len(hv)} speeds; the largest, {worst[1] - worst[0]:+.3f} m/s, at v^d = {worst[0]:+.2f} m/s "
+                   "(measured " f"{worst[1]:+.3f}).")
     tr = R["tracking"].get(a)
     if tr:
         out.append(f"ALIP on the −0.75..1.4 m/s tracking profile: " +
@@ -936,7 +942,7 @@ def claims(R, okc, status):
         for c in lat:
             e = R["tracking"][c]
             out.append(f"{c} on the tracking profile: " + (f"fell at {e['fall_t']:.1f} s" if e["fell"] else "completed")
-                       + f", RMS {e['rms']:.3f} m/s (ALIP {tr['rms']:.3f})." if tr else ".")
+                       + f", RMS {e['rms']:.3f} m/s" + (f" (ALIP {tr['rms']:.3f})." if tr else "."))
         for c in lat:
             rows = [r for r in R["push"].get(c, []) if not r["extra"]]
             if rows:
