@@ -15,7 +15,8 @@ Velocity commands: uniform over [-0.75, 1.4] x [-0.2, 0.2] m/s at each reset, re
 planner's actions and fits the policy to them (behaviour cloning) before PPO: a warm start that is
 not in the paper. --expert-coef C (default 0) adds C * mean(((mu(s) - a_ALIP(s)) / std)^2) to the
 policy loss on every state the rollouts visit (the environment reports ALIP's action for each
-observation): DAgger-style guidance, also not in the paper. Both are recorded in the checkpoint's
+observation): DAgger-style guidance, also not in the paper; --dagger K adds K imitation minibatches per
+iteration drawn from the aggregate of all visited states (DAgger proper). Both are recorded in the checkpoint's
 metadata when used.
 
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
@@ -65,6 +66,9 @@ def add_args(p):
     p.add_argument("--expert-coef", type=float, default=0.0,
                    help="weight of an imitation term toward ALIP's action on the states the policy visits "
                         "(DAgger-style; 0, the default, is plain PPO as in the paper)")
+    p.add_argument("--dagger", type=int, default=0, metavar="K",
+                   help="with --expert-coef: also fit, after each PPO update, K minibatches of ALIP's actions "
+                        "on the aggregate of every state visited so far (DAgger; default 0: off)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -147,7 +151,7 @@ def main(args):
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
-    it0, samples, wall_done, best, bc_info, expert_from = 0, 0, 0.0, -math.inf, None, 0
+    it0, samples, wall_done, best, bc_info, expert_from, agg = 0, 0, 0.0, -math.inf, None, 0, None
     if args.resume:
         if not state_path.exists():
             print(f"ppo: --resume: {state_path} not found", file=sys.stderr)
@@ -164,6 +168,7 @@ def main(args):
         it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
         bc_info = st.get("bc")
         expert_from = st.get("expert_from", 0)
+        agg = st.get("agg")
         rng = np.random.default_rng(st["rng_seed_next"])
         torch.manual_seed(st["rng_seed_next"])
     elif log_path.exists():
@@ -211,6 +216,7 @@ def main(args):
         with torch.no_grad():
             mse = float(((pol(Xt) - Yt) ** 2).mean())
         samples += len(X)
+        agg = (X.astype(np.float32), Y.astype(np.float32))
         bc_info = {"steps": int(len(X)), "epochs": args.bc_epochs, "mse": mse}
         if not args.quiet:
             print(f"ppo: behaviour cloning on {len(X)} ALIP steps: action MSE {mse:.4g}", flush=True)
@@ -320,6 +326,18 @@ def main(args):
                     pis.append(float(pi_loss.detach()))
                     ims.append(float(((mu.detach() - expt[j]) ** 2).mean()))
                     vls.append(float(v_loss.detach()))
+            if args.dagger > 0 and args.expert_coef > 0:
+                Xn, Yn = O.reshape(T * n, -1).astype(np.float32), EXP.reshape(T * n, 4).astype(np.float32)
+                agg = (Xn, Yn) if agg is None else (np.concatenate([agg[0], Xn])[-200000:],
+                                                     np.concatenate([agg[1], Yn])[-200000:])
+                Xa, Ya = torch.from_numpy(agg[0]), torch.from_numpy(agg[1])
+                for _ in range(args.dagger):
+                    j = torch.randint(len(Xa), (args.minibatch,))
+                    im = args.expert_coef * (((pol(Xa[j]) - Ya[j]) / std_t) ** 2).mean()
+                    opt_pi.zero_grad()
+                    im.backward()
+                    torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
+                    opt_pi.step()
             wall = wall_done + time.time() - t_start
             ve = np.concatenate(verr) if verr else np.zeros(0)
             tm = np.concatenate(terms) if terms else np.zeros((0, 3))
@@ -347,7 +365,8 @@ def main(args):
                             f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
                             + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else "")
                             + (f"; imitation term toward ALIP (coef {args.expert_coef:g}) from iteration "
-                               f"{expert_from}" if expert_from else ""),
+                               f"{expert_from}" if expert_from else "")
+                            + (f", DAgger {args.dagger} minibatches per iteration" if args.dagger else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
                     "device": "cpu", "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
                     "trained": True}
@@ -358,7 +377,7 @@ def main(args):
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "bc": bc_info,
-                  "expert_from": expert_from,
+                  "expert_from": expert_from, "agg": agg,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)

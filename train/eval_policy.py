@@ -1,0 +1,92 @@
+"""python -m train.eval_policy: velocity tracking of a policy checkpoint beside ALIP, in libgait's environment.
+
+Both planners drive the same controller (the training environment, gait/env.h) through the same
+velocity profile with abrupt changes spanning [-0.75, 1.4] m/s: the policy (its mean action, torch,
+on the observation the C encoder makes) and ALIP (the action the environment reports for each
+observation). Prints, per planner: time survived, RMS of (vbar - v^d) over the run (vbar the
+controller's average velocity over the last step; the second after each command change left out),
+and the same per profile segment.
+
+    python -m train.eval_policy --ckpt train/runs/ppo_n2/model.pt [--lib build/libgait.so] [--seed 0]
+"""
+import argparse
+import sys
+
+import numpy as np
+
+# (start time s, v_x m/s): abrupt steps over the paper's range, v_y = 0
+PROFILE = [(0.0, 0.3), (3.0, 0.8), (6.0, 1.2), (9.0, 1.4), (12.0, 0.0), (15.0, -0.5), (18.0, -0.75), (21.0, 0.5)]
+T_END = 24.0
+SETTLE = 1.0
+
+
+def cmd_at(t):
+    v = PROFILE[0][1]
+    for t0, vx in PROFILE:
+        if t >= t0:
+            v = vx
+    return np.array([v, 0.0])
+
+
+def run(env, act, seed):
+    obs, info = env.reset(seed, command=cmd_at(0.0))
+    t, rows = 0.0, []
+    while t < T_END:
+        a = act(obs, info)
+        obs, info = env.step(a)
+        t = float(info["t"])
+        rows.append((t, *info["cmd"], *info["vbar"]))
+        if info["done"]:
+            break
+        env.set_command(cmd_at(t))
+    r = np.array(rows)
+    return t, bool(info["fell"]), r
+
+
+def summary(name, t, fell, r):
+    tt, err = r[:, 0], np.hypot(r[:, 3] - r[:, 1], r[:, 4] - r[:, 2])
+    keep = np.ones(len(tt), bool)
+    for t0, _ in PROFILE[1:]:
+        keep &= ~((tt >= t0) & (tt < t0 + SETTLE))
+    rms = float(np.sqrt(np.mean(err[keep] ** 2))) if keep.any() else float("nan")
+    segs = []
+    for i, (t0, vx) in enumerate(PROFILE):
+        t1 = PROFILE[i + 1][0] if i + 1 < len(PROFILE) else T_END
+        m = keep & (tt >= t0) & (tt < t1)
+        segs.append(f"{vx:+.2f}:{np.sqrt(np.mean(err[m] ** 2)):.2f}" if m.any() else f"{vx:+.2f}:-")
+    print(f"{name:7s} survived {t:5.2f} s of {T_END:.0f}{' (FELL)' if fell else ''}; RMS |vbar - v^d| "
+          f"{rms:.3f} m/s; per segment (v^d:RMS) {' '.join(segs)}")
+    return rms
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m train.eval_policy", description=__doc__.splitlines()[0])
+    p.add_argument("--ckpt", required=True)
+    p.add_argument("--lib", default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-alip", action="store_true")
+    a = p.parse_args(argv)
+    import torch
+    from train import nets
+    from train.env import Env
+    ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
+    n = int(ck["latent"])
+    pol = nets.Policy(n)
+    pol.load_state_dict(ck["state_dict"])
+    pol.eval()
+    env = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
+
+    def policy(obs, info):
+        with torch.no_grad():
+            return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+
+    print(f"eval: {a.ckpt} (N = {n}), profile {PROFILE}, seed {a.seed}")
+    summary("policy", *run(env, policy, a.seed))
+    if not a.no_alip:
+        summary("ALIP", *run(env, lambda obs, info: info["expert"], a.seed))
+    env.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
