@@ -284,7 +284,7 @@ static void publish_status(lcm_loop *L, double now) {
   s->tick_us_max = L->tick_max_us;
   s->handle_us_max = L->handle_max_us;
   s->qp_iter = L->qp_iter;
-  s->qp_us = -1; /* gait_output does not report QP time yet */
+  s->qp_us = L->tick_n ? L->out.qp_us : -1; /* the last tick's QP solve time; -1: no tick */
   publish_msg(L, L->o.status_channel, libgait_status_t_encode(L->tx, 0, sizeof L->tx, s));
   L->faults_now = 0;
   L->tick_sum_us = 0;

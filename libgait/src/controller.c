@@ -4,6 +4,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <mujoco/mujoco.h>
 #include "gait/controller.h"
 #include "gait/features.h"
@@ -39,7 +40,9 @@ typedef struct {
   double td_dz, td_vz;              /* touchdown: sole this close to the landing height, not rising */
   double land_load0;                /* landing foot's initial share of the normal-force limit */
   double kd_damp;                   /* joint damping of the fallback / DAMP mode, N m s */
-  double fallback_decay;            /* per tick */
+  double fallback_decay;            /* per nominal tick (cfg.tick_dt); scaled to the elapsed time */
+  double max_dt;                    /* elapsed time per tick is clamped to this, s */
+  double max_utime_jump;            /* a state further ahead of the last one is rejected, s */
 } gait_gains;
 
 struct gait_model {
@@ -52,7 +55,9 @@ struct gait_model {
   gait_gains g;
   gait_alip_params alip;
   gait_latent latent;               /* encoder + policy (planner kind latent) */
-  int planner_every;                /* ticks per planner step */
+  int planner_every;                /* ticks per planner step at the nominal tick_dt */
+  int64_t tick_us, planner_us;      /* tick_dt and planner_dt, microseconds */
+  int64_t max_dt_us, max_jump_us;
 };
 
 struct gait_data {
@@ -70,10 +75,13 @@ struct gait_data {
   double step_t;
   gait_swing swing;
   double action[4], a_prev[4];
-  long planner_count;               /* ticks until the next planner step */
+  int64_t planner_us;               /* time since the last planner step, us */
+  int clock_started;                /* last_utime holds the previous tick's state time */
+  int64_t last_utime;
   double yaw_des;
   double stand_xy[2];
   double hist[VBAR_HIST][2];
+  int64_t hist_ut[VBAR_HIST];       /* state utime of each sample */
   int hist_n, hist_i;
   double vbar[2];
   double tau_last[GAIT_NU];
@@ -102,6 +110,8 @@ static void default_gains(gait_gains *g) {
   g->land_load0 = 1.0;  /* < 1 ramps the landing foot's load too; measured: no fewer QP iterations */
   g->kd_damp = 5;
   g->fallback_decay = 0.98;
+  g->max_dt = 0.05;          /* beyond this the robot went uncontrolled anyway; don't jump the gait ahead */
+  g->max_utime_jump = 1.0;   /* as the LCM layer's default max_utime_jump_s */
 }
 
 void gait_config_default(gait_config *c) {
@@ -204,6 +214,12 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   m->alip.step_width = m->cfg.step_width;
   m->planner_every = (int)lround(c->planner_dt / c->tick_dt);
   if (m->planner_every < 1) m->planner_every = 1;
+  m->tick_us = llround(c->tick_dt * 1e6);
+  if (m->tick_us < 1) m->tick_us = 1;
+  m->planner_us = llround(c->planner_dt * 1e6);
+  if (m->planner_us < m->tick_us) m->planner_us = m->tick_us;
+  m->max_dt_us = llround(m->g.max_dt * 1e6);
+  m->max_jump_us = llround(m->g.max_utime_jump * 1e6);
   *out = m;
   return GAIT_OK;
 }
@@ -270,7 +286,9 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->step_t = 0;
   memset(d->action, 0, sizeof d->action);
   memset(d->a_prev, 0, sizeof d->a_prev);
-  d->planner_count = 0;
+  d->planner_us = 0;
+  d->clock_started = 0;
+  d->last_utime = 0;
   d->yaw_des = yaw_of_quat(s->qpos + 3);
   for (int k = 0; k < 2; k++) d->stand_xy[k] = 0.5 * (d->terms.foot_pos[0][k] + d->terms.foot_pos[1][k]);
   d->hist_n = 0;
@@ -341,11 +359,15 @@ static int planner_step(const gait_model *m, gait_data *d, const gait_command *c
   if (n_step > VBAR_HIST - 1) n_step = VBAR_HIST - 1;
   d->hist[d->hist_i][0] = d->terms.base_pos[0];
   d->hist[d->hist_i][1] = d->terms.base_pos[1];
+  d->hist_ut[d->hist_i] = d->s_now ? d->s_now->utime : 0;
   if (d->hist_n < VBAR_HIST) d->hist_n++;
   int back = d->hist_n - 1 < n_step ? d->hist_n - 1 : n_step;
   if (back > 0) {
     int j = (d->hist_i - back + VBAR_HIST) % VBAR_HIST;
-    for (int k = 0; k < 2; k++) d->vbar[k] = (d->hist[d->hist_i][k] - d->hist[j][k]) / (back * m->cfg.planner_dt);
+    /* over the states' own time span: samples are not evenly spaced (touchdowns, skipped states) */
+    double span = 1e-6 * (double)(d->hist_ut[d->hist_i] - d->hist_ut[j]);
+    if (span > 0)
+      for (int k = 0; k < 2; k++) d->vbar[k] = (d->hist[d->hist_i][k] - d->hist[j][k]) / span;
   }
   d->hist_i = (d->hist_i + 1) % VBAR_HIST;
   fill_planner_input(m, d, cmd, height);
@@ -366,9 +388,12 @@ static void start_step(const gait_model *m, gait_data *d, int stance) {
   gait_swing_start(&d->swing, m->cfg.step_duration, m->cfg.swing_apex, d->terms.foot_pos[1 - stance], target);
 }
 
-static void fallback_torque(const gait_model *m, gait_data *d, const gait_state *s, double tau[GAIT_NU]) {
+static void fallback_torque(const gait_model *m, gait_data *d, const gait_state *s, double dt,
+                            double tau[GAIT_NU]) {
+  /* the decay is per nominal tick: the same fade per second whatever the tick spacing */
+  const double decay = pow(m->g.fallback_decay, dt / m->cfg.tick_dt);
   for (int i = 0; i < GAIT_NU; i++) {
-    d->tau_last[i] *= m->g.fallback_decay;
+    d->tau_last[i] *= decay;
     double t = d->tau_last[i] - m->g.kd_damp * s->qvel[m->motor_qvel[i]];
     tau[i] = fmin(m->tau_max[i], fmax(-m->tau_max[i], t));
   }
@@ -445,8 +470,20 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   if (!state_finite(s) || !isfinite(cmd->vx) || !isfinite(cmd->vy) || !isfinite(cmd->height))
     return GAIT_E_NONFINITE;
   if (cmd->mode < GAIT_MODE_STAND || cmd->mode > GAIT_MODE_STOP) return GAIT_E_INVAL;
+  /* elapsed time from the state's own clock: a controller that falls behind (states skipped) keeps
+   * the gait in step with the robot. The first tick after a reset has no previous state: nominal. */
+  int64_t du = m->tick_us;
+  if (d->clock_started) {
+    if (s->utime < d->last_utime) return GAIT_E_REJECTED;
+    uint64_t ahead = (uint64_t)s->utime - (uint64_t)d->last_utime;  /* no signed overflow */
+    if (ahead > (uint64_t)m->max_jump_us) return GAIT_E_REJECTED;
+    du = ahead > (uint64_t)m->max_dt_us ? m->max_dt_us : (int64_t)ahead;
+  }
+  d->clock_started = 1;
+  d->last_utime = s->utime;
   memset(out, 0, sizeof *out);
-  const double dt = m->cfg.tick_dt;
+  const double dt = (double)du / 1e6;
+  out->dt = dt;
   const double T = m->cfg.step_duration;
   double height = cmd->height > 0 ? cmd->height : m->cfg.height;
   int rc = gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
@@ -469,7 +506,7 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   int want_walk = cmd->mode == GAIT_MODE_WALK;
   if (want_walk && !d->walking) {
     d->walking = 1;
-    d->planner_count = 0;
+    d->planner_us = 0;
     d->yaw_des = d->terms.yaw;
     /* first swing: the foot on the side of the commanded lateral motion, else the right */
     int stance = cmd->vy > 0.05 ? GAIT_RIGHT : GAIT_LEFT;
@@ -496,11 +533,11 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
         d->stance = sw;
         if ((rc = planner_step(m, d, cmd, height))) return rc;
         out->planner_ran = 1;
-        d->planner_count = 0;
+        d->planner_us = 0;
         start_step(m, d, sw);
       }
-    } else if (++d->planner_count >= m->planner_every) {
-      d->planner_count = 0;
+    } else if ((d->planner_us += du) >= m->planner_us) {
+      d->planner_us %= m->planner_us;  /* one step per tick, no catching up on missed ones */
       if ((rc = planner_step(m, d, cmd, height))) return rc;
       out->planner_ran = 1;
       /* late retargets would ask the swing leg for accelerations it cannot give */
@@ -526,13 +563,17 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
     }
   }
   build_tasks(m, d, s, cmd, height, contact, fz_scale);
+  struct timespec q0, q1;
+  clock_gettime(CLOCK_MONOTONIC, &q0);
   rc = gait_tsc_solve(d->tsc, &d->terms, &d->tasks, &d->res);
+  clock_gettime(CLOCK_MONOTONIC, &q1);
+  out->qp_us = 1e6 * (double)(q1.tv_sec - q0.tv_sec) + 1e-3 * (double)(q1.tv_nsec - q0.tv_nsec);
   out->qp_iter = d->res.iter;
   if (rc == GAIT_OK) {
     memcpy(out->tau, d->res.tau, sizeof out->tau);
     memcpy(d->tau_last, d->res.tau, sizeof d->tau_last);
   } else {
-    fallback_torque(m, d, s, out->tau);
+    fallback_torque(m, d, s, dt, out->tau);
     out->fallback = 1;
     d->fallbacks++;
   }

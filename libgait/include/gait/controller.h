@@ -66,6 +66,9 @@ typedef struct {
   int qp_iter;               /* QP iterations this tick (0: no QP) */
   int fallback;              /* 1: this tick used the safe fallback command */
   long fallbacks;            /* fallback ticks since reset */
+  double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */
+  double dt;                 /* elapsed time this tick advanced the gait by, s: from the states' utime,
+                              * clamped to 50 ms; cfg.tick_dt on the first tick after gait_reset */
 } gait_output;
 
 /* err (may be NULL) receives a one-line reason on failure. */
@@ -78,6 +81,9 @@ void gait_data_free(gait_data *d);
 
 /* Start from a state (must be called before the first tick). */
 int gait_reset(const gait_model *m, gait_data *d, const gait_state *s);
+/* The gait clock (step phase, swing trajectory, planner schedule, filters) runs on s->utime: a state
+ * older than the last tick's, or more than 1 s after it, returns GAIT_E_REJECTED and changes nothing
+ * (the next good state goes on); a repeated utime advances nothing. */
 int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
               gait_output *out);
 
