@@ -22,6 +22,7 @@ void gait_alip_params_default(gait_alip_params *p) {
   p->vbar_gain = 0.0;
   p->integral_rate = 1.0;
   p->integral_max = 0.4;
+  p->integral_err_max = 0.1;
   p->planner_dt = 0.02;
 }
 
@@ -49,11 +50,11 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
   if (!p || !in || !a) return GAIT_E_INVAL;
   const double pd[] = {p->step_width, p->max_step_x, p->max_step_y, p->min_step_y, p->gravity,
                        p->min_height, p->vbar_gain, p->integral_rate, p->integral_max,
-                       p->planner_dt};
+                       p->planner_dt, p->integral_err_max};
   const double sc[] = {in->t, in->T, in->mass, in->step_width, in->yaw};
   const int integral = p->velocity_offsets == 2;
   const int need_vbar = p->vbar_gain > 0 || integral;
-  if (!finite_n(pd, 10) || (need_vbar && !finite_n(in->vbar, 2)) || (integral && !finite_n(in->a_prev + 2, 2)) ||
+  if (!finite_n(pd, 11) || (need_vbar && !finite_n(in->vbar, 2)) || (integral && !finite_n(in->a_prev + 2, 2)) ||
       !finite_n(sc, 5) ||
       !finite_n(in->cmd_v, 2) || !finite_n(in->base_pos, 3) ||
       !finite_n(in->com, 3) || !finite_n(in->stance_foot, 3) || !finite_n(in->L_stance, 3))
@@ -61,7 +62,8 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
   if (!(p->gravity > 0) || !(p->min_height > 0) || !(p->max_step_x > 0) || !(p->max_step_y > 0) ||
       p->min_step_y < 0 || p->min_step_y >= p->max_step_y || p->vbar_gain < 0 ||
       p->velocity_offsets < 0 || p->velocity_offsets > 2 ||
-      (integral && (p->integral_rate < 0 || p->integral_max < 0 || !(p->planner_dt > 0))))
+      (integral && (p->integral_rate < 0 || p->integral_max < 0 || !(p->planner_dt > 0) ||
+                    !(p->integral_err_max > 0))))
     return GAIT_E_INVAL;
   if (!(in->T > 0) || !(in->mass > 0) || (in->stance != GAIT_LEFT && in->stance != GAIT_RIGHT))
     return GAIT_E_INVAL;
@@ -87,9 +89,12 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
   if (need_vbar) {
     const double vb[2] = {TO_H_X(in->vbar[0], in->vbar[1]), TO_H_Y(in->vbar[0], in->vbar[1])};
     for (int k = 0; k < 2; k++) {
-      if (integral) /* the previous offsets are the integrator's state */
-        integ[k] = clampd(in->a_prev[2 + k] + p->integral_rate * p->planner_dt * (vd[k] - vb[k]),
-                          -p->integral_max, p->integral_max);
+      if (integral) { /* the previous offsets are the integrator's state; the clipped error keeps
+                       * a start or a speed change from winding it up */
+        double e = clampd(vd[k] - vb[k], -p->integral_err_max, p->integral_err_max);
+        integ[k] = clampd(in->a_prev[2 + k] + p->integral_rate * p->planner_dt * e, -p->integral_max,
+                          p->integral_max);
+      }
       vt[k] += integ[k] + p->vbar_gain * (vd[k] - vb[k]);
     }
   }

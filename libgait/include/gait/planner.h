@@ -57,7 +57,7 @@ typedef struct {
                                 2 (default): a[2..3] = an integral correction i of the velocity: the momentum
                                 target is built from v^d + i and the controller tracks v^d + i; i is
                                 kept in the action itself: i = clamp(in->a_prev[2..3] + integral_rate
-                                planner_dt (v^d - in->vbar), +-integral_max). Not in Gong & Grizzle:
+                                planner_dt clamp(v^d - in->vbar, +-integral_err_max), +-integral_max). Not in Gong & Grizzle:
                                 it removes the steady offset a flat-footed robot gets from contact
                                 torques the point-foot ALIP ignores */
   double vbar_gain;          /* >= 0; not in Gong & Grizzle: the momentum target is also built from
@@ -65,12 +65,14 @@ typedef struct {
                                 the last step (in->vbar): a proportional correction (default 0) */
   double integral_rate;      /* 1/s, for velocity_offsets 2 (default 1) */
   double integral_max;       /* m/s, for velocity_offsets 2 (default 0.4) */
+  double integral_err_max;   /* m/s, for velocity_offsets 2: the integrated error is clipped to this,
+                                so starts and speed changes do not wind it up (default 0.1) */
   double planner_dt;         /* s between planner calls, for velocity_offsets 2 (default 0.02) */
 } gait_alip_params;
 
 /* Defaults: step_width 0 (from the input), max_step_x 0.5, max_step_y 0.6, min_step_y 0.12, g 9.81,
  * min_height 0.3, target_mean_velocity 1, velocity_offsets 2, vbar_gain 0, integral_rate 1,
- * integral_max 0.4, planner_dt 0.02. */
+ * integral_max 0.4, integral_err_max 0.1, planner_dt 0.02. */
 void gait_alip_params_default(gait_alip_params *p);
 
 /* ALIP (Gong & Grizzle 2022): predicts the angular momentum about the stance contact at the end of
