@@ -262,6 +262,11 @@ class Runner:
                     j["rc"] = p.returncode
                     j["summary"] = parse(text)
                     j["tail"] = [l for l in text.replace("\r", "\n").splitlines() if l.strip()][-2:]
+                    # a run that ends without a fall: the controller reported an error (e.g. gait_tick refused the state)
+                    m = re.search(r"^result: FAILED at t = ([0-9.]+) s", text, flags=re.M)
+                    why = re.findall(r"^gaitctl sim: (.*)$", text, flags=re.M)
+                    j["fault"] = (f"controller error at t = {float(m.group(1)):.2f} s"
+                                  + (f" ({why[-1]})" if why else "")) if m else None
                     self.sim_s += j["summary"].get("tsim", 0.0)
                     self.done += 1
                     fell = j["summary"].get("fell")
@@ -431,7 +436,8 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
             rows.append({"force": j["force"], "dur": j["dur"], "phase": j["phase"], "t_on": j["t_on"],
                          "extra": j["extra"],
                          "phase_logged": ph_on, "survived": j["rc"] == 0 and not j["summary"].get("fell"),
-                         "fall_t": j["summary"].get("fall_t"), "rc": j["rc"], "command": cmd_of(j)})
+                         "fall_t": j["summary"].get("fall_t"), "fault": j.get("fault"), "rc": j["rc"],
+                         "command": cmd_of(j)})
         R["push"][c] = rows
     # latent PCA at run time
     R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp, gaitctl)
@@ -591,18 +597,22 @@ def figures(R, out):
                 M = np.full((len(D), len(F)), np.nan)
                 for r in rows:
                     if r["phase"] == p:
-                        M[D.index(r["dur"]), F.index(r["force"])] = 1.0 if r["survived"] else 0.0
+                        # 1 survived, 0 fell, 0.25 the controller stopped with an error (not survived either)
+                        M[D.index(r["dur"]), F.index(r["force"])] = (1.0 if r["survived"] else
+                                                                     (0.25 if r.get("fault") else 0.0))
                 ax.imshow(M, cmap="RdYlGn", vmin=0, vmax=1, origin="lower", aspect="auto")
                 for a in range(len(D)):
                     for b in range(len(F)):
                         if np.isfinite(M[a, b]):
-                            ax.text(b, a, "ok" if M[a, b] else "fell", ha="center", va="center", fontsize=7)
+                            ax.text(b, a, {1.0: "ok", 0.0: "fell"}.get(float(M[a, b]), "error"), ha="center",
+                                    va="center", fontsize=7)
                 ax.set_xticks(range(len(F)), [f"{f:g}" for f in F], fontsize=7)
                 ax.set_yticks(range(len(D)), [f"{d:g}" for d in D], fontsize=7)
                 ax.set_xlabel("push force $F_x$, N", fontsize=8)
                 ax.set_ylabel("duration, s", fontsize=8)
                 ax.set_title(f"{c}, onset at step phase {p:g}", fontsize=9)
-        fig.suptitle(f"Push survival while walking at {PUSH_SPEED} m/s (green: walked on {R['push_tail']:g} s after)",
+        fig.suptitle(f"Push survival while walking at {PUSH_SPEED} m/s (green: walked on {R['push_tail']:g} s after; "
+                     "error: gaitctl stopped on a controller error)",
                      fontsize=9)
         fig.tight_layout()
         files.append(_save(fig, out, "eval_push.png"))
@@ -857,7 +867,8 @@ def report(R, args, cfg, files, prof, info):
         rows = [r for r in R["push"].get(c, []) if not r["extra"]]
         falls = [r for r in rows if not r["survived"]]
         A(f"| {c} | {len(rows) - len(falls)}/{len(rows)} | "
-          + (", ".join(f"({r['force']:g}, {r['dur']:g}, {r['phase']:g})" for r in falls) or "none") + " |")
+          + (", ".join(f"({r['force']:g}, {r['dur']:g}, {r['phase']:g}" + (", controller error" if r.get("fault") else "")
+                       + ")" for r in falls) or "none") + " |")
     ext = [r for c in okc for r in R["push"].get(c, []) if r["extra"]]
     if ext:
         A("\nBeyond the paper's range (onset at phase 0; also in the phase-0 map):\n")
@@ -868,7 +879,8 @@ def report(R, args, cfg, files, prof, info):
             ex = [r for r in R["push"].get(c, []) if r["extra"]]
             if ex:
                 A(f"| {c} | " + " | ".join("survived" if r["survived"] else
-                                           (f"fell at {r['fall_t']:.1f} s" if r["fall_t"] else "fell") for r in ex) + " |")
+                                           (f"fell at {r['fall_t']:.1f} s" if r["fall_t"] else
+                                            (r["fault"] or "failed")) for r in ex) + " |")
     for c in okc:
         rows = R["push"].get(c, [])
         if rows:
