@@ -177,6 +177,11 @@ def write_report(a, vxs, vys, results, pr, grid_wall):
                  a.duration, (" " + a.sim_args) if a.sim_args else "", PASS_ERR))
     if win != 10:
         L.append("Note: with --duration %g the error window is the last %g s, not 10 s.\n" % (a.duration, win))
+    L.append("The planner is libgait's ALIP planner with its defaults (libgait/include/gait/planner.h): Gong & "
+             "Grizzle foot placement from the predicted end-of-step angular momentum about the stance contact, "
+             "targeting the mean velocity v^d, plus an integral velocity correction kept in the action's "
+             "velocity offsets (not in the paper; it removes the steady bias the flat foot's centre of "
+             "pressure adds to the point-foot ALIP). The robot starts standing at rest; v^d is a step at t = 0.\n")
     L.append("**%d / %d points pass, %d fell.**\n" % (npass, len(results), nfell))
     L.append("## Mean velocity error over the last %g s, m/s (F: fell at that time, s; ✗: error above %.1f)\n" % (win, PASS_ERR))
     L.append("| v_x \\ v_y | " + " | ".join("%+.1f" % vy for vy in vys) + " |")

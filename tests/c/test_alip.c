@@ -237,6 +237,21 @@ static void test_integral_correction(void) {
       CHECK(fabs(s.a_prev[2]) < 0.02 && fabs(s.a_prev[3]) < 0.02, "no bias, no correction: %.3f %.3f",
             s.a_prev[2], s.a_prev[3]);
   }
+  /* anti-windup: from standing to 1 m/s the integrator grows no faster than rate * err_max */
+  {
+    double v[2], spread, width, vd1[2] = {1.0, 0.0};
+    alip_sim s;
+    gait_alip_params_default(&p);
+    start(&s, 0.95, 0.4, 0.27);
+    walk(&s, &p, vd1, 2, 1, v, &spread, &width);
+    CHECK(fabs(s.a_prev[2]) <= p.integral_rate * p.integral_err_max * 0.8 + 1e-9, "wound up to %.3f",
+          s.a_prev[2]);
+    p.integral_err_max = 10; /* without the clip the start winds it up */
+    start(&s, 0.95, 0.4, 0.27);
+    walk(&s, &p, vd1, 2, 1, v, &spread, &width);
+    CHECK(s.a_prev[2] > 0.2, "unclipped integrator only reached %.3f", s.a_prev[2]);
+    gait_alip_params_default(&p);
+  }
   /* non-finite a_prev or vbar is an error only when the mode reads them */
   gait_planner_input in;
   sample_input(&in, GAIT_LEFT);
