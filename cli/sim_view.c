@@ -108,20 +108,22 @@ static int ends_with(const char *s, const char *suffix) {
 
 /* ffmpeg reads raw RGB frames from a pipe; its own errors go to our stderr. */
 static int start_ffmpeg(sim_view *v) {
-  char size[32], fps[16];
+  char size[32], fps[16], out[4096];
+  /* a name starting with '-' would read as an option */
+  snprintf(out, sizeof out, "%s%s", v->o.video_path[0] == '-' ? "./" : "", v->o.video_path);
   snprintf(size, sizeof size, "%dx%d", v->o.width, v->o.height);
   snprintf(fps, sizeof fps, "%d", v->o.fps);
   const char *gif[] = {"ffmpeg", "-hide_banner", "-loglevel", "error", "-nostats", "-y", "-f", "rawvideo",
                        "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0",
-                       "-vf", "split[a][b];[a]palettegen=stats_mode=diff[p];[b][p]paletteuse", v->o.video_path, NULL};
+                       "-vf", "split[a][b];[a]palettegen=stats_mode=diff[p];[b][p]paletteuse", out, NULL};
   /* yuv420p (what players expect) needs even sizes: pad by one pixel where needed */
   const char *h264[] = {"ffmpeg", "-hide_banner", "-loglevel", "error", "-nostats", "-y", "-f", "rawvideo",
                         "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0",
                         "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-preset", "veryfast",
-                        "-crf", "20", "-pix_fmt", "yuv420p", "-movflags", "+faststart", v->o.video_path, NULL};
+                        "-crf", "20", "-pix_fmt", "yuv420p", "-movflags", "+faststart", out, NULL};
   /* an image keeps the last frame: a still of where the run ended */
   const char *still[] = {"ffmpeg", "-hide_banner", "-loglevel", "error", "-nostats", "-y", "-f", "rawvideo",
-                         "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0", "-update", "1", v->o.video_path, NULL};
+                         "-pix_fmt", "rgb24", "-s", size, "-r", fps, "-i", "pipe:0", "-update", "1", out, NULL};
   const char *p = v->o.video_path;
   const char **argv = ends_with(p, ".gif") ? gif
                     : (ends_with(p, ".png") || ends_with(p, ".jpg") || ends_with(p, ".jpeg")) ? still : h264;

@@ -19,7 +19,18 @@ STAND = ["sim", "--planner", "alip", "--stand"]
 SIM = [*STAND, "--duration", str(DUR), "--push", PUSH]
 
 
+def render_env():
+    """In an AddressSanitizer build (make SAN=1), leak checking is off for rendering runs only:
+    Mesa's llvmpipe leaves two 56-byte blocks allocated from JIT code that LeakSanitizer cannot
+    name or suppress. The runs without rendering keep it."""
+    env = dict(os.environ)
+    env["ASAN_OPTIONS"] = ":".join(filter(None, [env.get("ASAN_OPTIONS", ""), "detect_leaks=0"]))
+    return env
+
+
 def run(args, env=None, timeout=300):
+    if env is None and any(a in ("--video", "--viewer") for a in args):
+        env = render_env()
     return subprocess.run([GAITCTL, *args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -113,7 +124,7 @@ def test_unwritable_video_path_is_a_usage_error(tmp_path):
 
 
 def test_viewer_without_display_one_line_exit_2():
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env = {k: v for k, v in render_env().items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = run([*STAND, "--duration", "0.1", "--viewer"], env=env)
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = [l for l in r.stderr.splitlines() if l.strip()]
@@ -123,7 +134,7 @@ def test_viewer_without_display_one_line_exit_2():
 def test_viewer_opens_and_closes_under_xvfb():
     if not shutil.which("xvfb-run"):
         pytest.skip("xvfb-run not installed (Debian xvfb): the viewer needs an X server to test")
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env = {k: v for k, v in render_env().items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 800x600x24", GAITCTL, *STAND, "--duration", "0.5",
                         "--viewer", "--size", "400x300"], capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, (r.returncode, r.stdout, r.stderr)
