@@ -12,7 +12,8 @@ TOP = os.path.dirname(os.path.dirname(HERE))
 GAITCTL = os.path.abspath(os.environ.get("GAITCTL", os.path.join(TOP, "build", "gaitctl")))
 BUILD = os.path.abspath(os.environ.get("GAIT_BUILD", os.path.dirname(GAITCTL)))
 GEN_PY = os.path.join(BUILD, "gen", "python")
-URL = "udpm://239.255.76.67:7667?ttl=0"
+# a 4 MiB receive buffer (the kernel's rmem_max here) so a descheduled lcm-logger loses nothing
+URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
 NETNS = ["unshare", "-n", "sh", "-c",
          'ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"']
 

@@ -14,6 +14,7 @@ PROGRAM = textwrap.dedent(
       gait_config cfg;
       gait_config_default(&cfg);
       cfg.model_path = argv[1];
+      cfg.planner = GAIT_PLANNER_ALIP; /* the default latent planner refuses untrained weights */
       gait_model *m = NULL;
       char err[512];
       int rc = gait_model_load(&cfg, &m, err, sizeof err);
