@@ -53,6 +53,8 @@ def add_args(p):
     p.add_argument("--docs", default=os.path.join(TOP, "docs"), help="where the figures and AUTOENCODER.md go")
     p.add_argument("--gait", default="0.5,0.0", help="v_x,v_y of the gait in the reconstruction figure")
     p.add_argument("--seconds", type=float, default=2.0, help="length of the reconstruction window, s")
+    p.add_argument("--partial", action="store_true",
+                   help="report an unfinished run from its last.pt when model.pt is missing (marked in the tables)")
     p.add_argument("--extra", default=None, help="a markdown file whose text is appended to AUTOENCODER.md")
 
 
@@ -72,6 +74,9 @@ def main(args):
     models = {}
     for n in Ns:
         path = os.path.join(args.runs, f"ae_n{n}", "model.pt")
+        if not os.path.exists(path) and args.partial and os.path.exists(os.path.join(args.runs, f"ae_n{n}", "last.pt")):
+            path = os.path.join(args.runs, f"ae_n{n}", "last.pt")
+            print(f"latent_report: warning: N={n}: using the unfinished run's {path}", file=sys.stderr)
         if not os.path.exists(path):
             print(f"latent_report: {path} missing (train it: python -m train ae --latent {n})", file=sys.stderr)
             return 2
@@ -108,8 +113,8 @@ def main(args):
         ("base x velocity, m/s", channel(names, "base_vx", "x31")),
         ("base y (stance frame), m", channel(names, "base_y", "x1")),
         ("base y velocity, m/s", channel(names, "base_vy", "x32")),
-        ("left knee, rad", channel(names, "left_knee", "x10")),
-        ("left knee velocity, rad/s", channel(names, "left_knee_vel", "x40")),
+        ("left knee, rad", channel(names, "l_knee", "x10")),
+        ("left knee velocity, rad/s", channel(names, "l_knee_vel", "x40")),
     ]
     fig, axs = plt.subplots(3, 2, figsize=(9, 7), dpi=120, sharex=True)
     t = d["t"][sel]
@@ -172,7 +177,7 @@ def main(args):
     print(f"latent_report: wrote {args.docs}/AUTOENCODER.md, ae_reconstruction.png, ae_latent_pca.png, ae_loss.png")
     for n in Ns:
         print(f"  N={n}: held-out MSE {mse[n][0]:.5f} (training {mse[n][1]:.5f}), "
-              f"{models[n][3]['meta']['epochs_done']} epochs in {models[n][3]['meta']['wall_s']:.0f} s")
+              f"{models[n][3]['meta']['epochs_done']} epochs in {models[n][3]['meta'].get('wall_s', float('nan')):.0f} s")
     for label, k, r2f, r2p in rows:
         print(f"  R^2 (v_x, v_y) from {label}: all {k} dims {r2f[0]:.3f} {r2f[1]:.3f}; 2-D PCA {r2p[0]:.3f} {r2p[1]:.3f}")
     return 0
@@ -218,12 +223,20 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append("|---|---|---|---|---|---|---|---|---|")
     for n in Ns:
         m = models[n][3]["meta"]
-        L.append(f"| {n} | {m['epochs_done']} | {m['device']}, {m['threads']} | {m['wall_s']:.0f} s "
-                 f"({m['wall_s'] / 60:.1f} min) | {m.get('cpu_s', float('nan')):.0f} s | "
-                 f"{m.get('loadavg_1min_start', '?')}, {m.get('loadavg_1min_end', '?')} | {m['loss_initial']:.4f} | "
+        done = f"{m['epochs_done']}" if m["epochs_done"] >= m["epochs"] else f"**{m['epochs_done']} of {m['epochs']} (unfinished)**"
+        wall = m.get("wall_s")
+        L.append(f"| {n} | {done} | {m['device']}, {m['threads']} | "
+                 + (f"{wall:.0f} s ({wall / 60:.1f} min)" if wall else "n/a") + " | "
+                 f"{m.get('cpu_s', float('nan')):.0f} s | "
+                 f"{m.get('loadavg_1min_start', '?')}, {m.get('loadavg_1min_end', '?')} | {m.get('loss_initial', float('nan')):.4f} | "
                  f"{mse[n][1]:.5f} | {mse[n][0]:.5f} |")
     L.append("\nThe paper: ≈ 10 min for 400 epochs on an RTX 2080; the goal here: under 3 min on this 2-core CPU. "
-             "Commands:\n")
+             "This machine is shared: the wall time is only meaningful next to the load average it ran under "
+             "(2 cores; a load of 2 is a full machine). The CPU time is the process's own (one thread), "
+             "which is what an otherwise idle core would take, within cache effects. Training runs one thread "
+             "because at batch 128 these layers are too small to split: measured 0.34 s per epoch with 1 "
+             "thread against 0.57 s with 2 (fused Adam; 0.55 s with the default Adam).\n")
+    L.append("Commands:\n")
     L.append("```")
     for n in Ns:
         L.append(models[n][3]["meta"]["command"])
@@ -249,6 +262,18 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
         L.append(f"| {label} | {k} | {r2f[0]:.3f} | {r2f[1]:.3f} | {r2p[0]:.3f} | {r2p[1]:.3f} |")
     L.append("\nThe paper's claim is the PCA one: in 2-D, the latent space sorts the speeds where the full state's "
              "PCA does not. The all-dims column is the fairer test of what a linear read-out can get.\n")
+    L.append("## Notes on the method\n")
+    L.append("- Standardisation is per feature with the training split's mean and std, as the paper's MSE on "
+             "standardised inputs implies; a feature with std < 1e-6 would only be centred. Some channels "
+             "barely move (the locked shin springs, std ≈ 1e-5 rad; the arm joint rates, held at a nominal "
+             "pose) and are weighted like the base motion by this loss; the table above gives physical-unit "
+             "errors of the channels that matter for the figure.")
+    L.append("- The encoder input is libgait's own `gait_features` (libgait/include/gait/features.h: base "
+             "position, orientation and linear velocity in the stance sole's heading frame), computed from the "
+             "logged state with the stance sole's pose from MuJoCo kinematics, so the dataset and the "
+             "controller's planner input share one definition.")
+    L.append("- The first seconds of every run are the transition from standing into the gait, which is why the "
+             "training loss (start of each run) sits above the held-out loss (its end).\n")
     L.append("## Commands\n")
     L.append("```")
     L.append(dm.get("command") or f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}")
