@@ -65,7 +65,12 @@ def main(argv=None):
     p.add_argument("--lib", default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-alip", action="store_true")
+    p.add_argument("--speed", type=float, default=None, help="a constant v_x^d instead of the profile")
+    p.add_argument("--duration", type=float, default=None, help="s (with --speed; default 10)")
     a = p.parse_args(argv)
+    global PROFILE, T_END
+    if a.speed is not None:
+        PROFILE, T_END = [(0.0, a.speed)], a.duration or 10.0
     import torch
     from train import nets
     from train.env import Env
