@@ -69,6 +69,7 @@ def add_args(p):
     p.add_argument("--dagger", type=int, default=0, metavar="K",
                    help="with --expert-coef: also fit, after each PPO update, K minibatches of ALIP's actions "
                         "on the aggregate of every state visited so far (DAgger; default 0: off)")
+    p.add_argument("--dagger-lr", type=float, default=1e-3, help="Adam learning rate of the DAgger minibatches")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -150,6 +151,7 @@ def main(args):
     pol, critic = make_nets(torch, nets, N)
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
+    opt_im = torch.optim.Adam(pol.net.parameters(), lr=args.dagger_lr)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
     it0, samples, wall_done, best, bc_info, expert_from, agg = 0, 0, 0.0, -math.inf, None, 0, None
     if args.resume:
@@ -164,6 +166,8 @@ def main(args):
         critic.load_state_dict(st["critic"])
         opt_pi.load_state_dict(st["opt_pi"])
         opt_v.load_state_dict(st["opt_v"])
+        if "opt_im" in st:
+            opt_im.load_state_dict(st["opt_im"])
         norm.load(st["norm"])
         it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
         bc_info = st.get("bc")
@@ -334,10 +338,10 @@ def main(args):
                 for _ in range(args.dagger):
                     j = torch.randint(len(Xa), (args.minibatch,))
                     im = args.expert_coef * (((pol(Xa[j]) - Ya[j]) / std_t) ** 2).mean()
-                    opt_pi.zero_grad()
+                    opt_im.zero_grad()
                     im.backward()
                     torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
-                    opt_pi.step()
+                    opt_im.step()
             wall = wall_done + time.time() - t_start
             ve = np.concatenate(verr) if verr else np.zeros(0)
             tm = np.concatenate(terms) if terms else np.zeros((0, 3))
@@ -366,7 +370,7 @@ def main(args):
                             + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else "")
                             + (f"; imitation term toward ALIP (coef {args.expert_coef:g}) from iteration "
                                f"{expert_from}" if expert_from else "")
-                            + (f", DAgger {args.dagger} minibatches per iteration" if args.dagger else ""),
+                            + (f", DAgger {args.dagger} minibatches per iteration (lr {args.dagger_lr:g})" if args.dagger else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
                     "device": "cpu", "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
                     "trained": True}
@@ -375,7 +379,7 @@ def main(args):
                 best = score
                 nets.save_policy_checkpoint(out / "model.pt", pol, meta)
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
-                  "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
+                  "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "opt_im": opt_im.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "bc": bc_info,
                   "expert_from": expert_from, "agg": agg,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}

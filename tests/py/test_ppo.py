@@ -40,7 +40,7 @@ def test_two_iterations_resume_and_export(tmp_path):
     for k in ("ep_return", "vel_err", "r_v", "r_L", "r_a", "kl"):
         assert log[1][k] != "", k
     assert (out / "state.pt").exists() and (out / "model.pt").exists() and (out / "last.pt").exists()
-    r = ppo(*common, "--iters", "1", "--resume", "--expert-coef", "0.5")
+    r = ppo(*common, "--iters", "1", "--resume", "--expert-coef", "0.5", "--dagger", "2")
     assert r.returncode == 0, r.stderr
     log = rows(out / "log.csv")
     assert [int(x["iter"]) for x in log] == [1, 2, 3]
@@ -57,7 +57,7 @@ def test_two_iterations_resume_and_export(tmp_path):
     assert f"encoder sha256 {sha}" in h  # the latent space it learnt on (gait_latent_init checks it)
     assert "3 iterations" in h and "80 training samples" in h and "behaviour-cloning warm start on 8" in h
     assert "mean episode return" in h
-    assert "imitation term toward ALIP (coef 0.5) from iteration 3" in h
+    assert "imitation term toward ALIP (coef 0.5) from iteration 3, DAgger 2 minibatches" in h
 
 
 def test_resume_without_state_is_refused(tmp_path):
