@@ -931,7 +931,7 @@ def claims(R, okc, status):
                    f"up to a commanded {_f(pf['held'])} m/s" +
                    (f" and falls at the next level (t = {pf['fall_t']:.1f} s)" if pf["fell"] else "") +
                    f"; the fastest measured level mean is {_f(pf['peak'], '%.2f')} m/s, and "
-                   f"it tracks within {TRACK_ERR} m/s only up to {_f(pf['tracked'])} m/s. Against the paper's 1.2 m/s: "
+                   f"it tracks within {TRACK_ERR} m/s up to {_f(pf['tracked'])} m/s. Against the paper's 1.2 m/s: "
                    + ("higher" if (pf["held"] or 0) > 1.2 else "not higher") + " in commanded speed, "
                    + ("higher" if (pf["peak"] or 0) > 1.2 else "not higher") + " in measured speed.")
     hv = [(float(k), e["v_mean"]) for k, e in R["hold"].get(a, {}).items() if "v_mean" in e]
