@@ -939,7 +939,9 @@ def claims(R, okc, status):
         worst = max(hv, key=lambda p: abs(p[1] - p[0]))
         out.append(f"ALIP at constant speeds: mean |measured - commanded| {np.mean([abs(v - vd) for vd, v in hv]):.3f} m/s "
                    f"over {len(hv)} speeds; the largest, {worst[1] - worst[0]:+.3f} m/s, at v^d = {worst[0]:+.2f} m/s "
-                   "(measured " f"{worst[1]:+.3f}).")
+                   "(measured " f"{worst[1]:+.3f})." +
+                   "".join(f" Fell holding {float(k):+.2f} m/s (at t = {e['fall_t']:.1f} s)." for k, e in R["hold"][a].items()
+                           if e.get("fell")))
     tr = R["tracking"].get(a)
     if tr:
         out.append(f"ALIP on the −0.75..1.4 m/s tracking profile: " +
