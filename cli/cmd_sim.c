@@ -18,8 +18,9 @@ static const char *USAGE =
   "error, falls, QP fallbacks, tick time median/p99, real-time factor).\n"
   "\nPlanners: --planner alip (ALIP foot placement, walks) or latent (the default: encoder + PPO\n"
   "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
-  "marked untrained (one-line message, exit 2) unless --allow-untrained; until trained weights are\n"
-  "committed, only --planner alip walks. --stand uses no planner.\n"
+  "marked untrained (one-line message, exit 2) unless --allow-untrained. Without --planner, untrained\n"
+  "weights make it walk with ALIP instead and say so (gaitctl info shows which are trained).\n"
+  "--stand uses no planner.\n"
   "\n--profile FILE: lines 'time vx vy [height]' (s, m/s, m/s, m; spaces or commas; '#' starts a\n"
   "comment; times non-decreasing). The command is PIECEWISE LINEAR between points, held constant\n"
   "before the first and after the last; two points with the same time give a step change. Either\n"
@@ -257,13 +258,13 @@ int cmd_sim(int argc, char **argv) {
   if ((rc = take_pushes(&ac, av, push, &npush))) { free(av); return rc; }
 
   int stand = 0, latent_n = 2, allow_untrained = 0, seed = 0, seen_seed = 0, seen_duration = 0;
-  int seen_speed = 0, seen_lateral = 0;
+  int seen_speed = 0, seen_lateral = 0, seen_planner = 0;
   double speed = 0, lateral = 0, duration = 10, height = 0, noise = 0.01;
   const char *model = NULL, *planner = "latent", *profile_path = NULL, *log_path = NULL, *push_dummy = NULL;
   sim_view_opts vo = {NULL, 0, 30, 640, 480};
   const char *size = NULL;
   const cli_opt opts[] = {
-    {"--planner", OPT_STRING, &planner, "alip|latent", "foot placement: ALIP or the latent policy (default latent)", NULL},
+    {"--planner", OPT_STRING, &planner, "alip|latent", "foot placement: ALIP or the latent policy (default latent; ALIP while the policy is untrained)", &seen_planner},
     {"--speed", OPT_DOUBLE, &speed, "VX", "desired forward velocity v_x^d, m/s (default 0)", &seen_speed},
     {"--lateral", OPT_DOUBLE, &lateral, "VY", "desired lateral velocity v_y^d, m/s (default 0)", &seen_lateral},
     {"--duration", OPT_DOUBLE, &duration, "S", "simulated seconds (default 10, or the profile's last time)", &seen_duration},
@@ -323,7 +324,14 @@ int cmd_sim(int argc, char **argv) {
   float *tick_us = NULL;
   sim_view *view = NULL;
   int exit_rc = CLI_OK;
-  if ((rc = gait_model_load(&cfg, &gm, err, sizeof err)) || (rc = gait_plant_make(path, &plant, err, sizeof err))) {
+  rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  if (rc == GAIT_E_UNTRAINED && !seen_planner) {
+    /* the default planner only: a latent policy asked for by name still refuses */
+    fprintf(stderr, "gaitctl sim: note: %s; walking with the ALIP planner instead (--planner latent insists)\n", err);
+    kind = cfg.planner = GAIT_PLANNER_ALIP;
+    rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  }
+  if (rc || (rc = gait_plant_make(path, &plant, err, sizeof err))) {
     if (rc == GAIT_E_UNTRAINED)
       fprintf(stderr, "gaitctl sim: %s (pass --allow-untrained to walk on them anyway; --planner alip walks)\n", err);
     else

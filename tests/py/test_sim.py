@@ -90,19 +90,34 @@ def test_bad_options(args, needle):
     one_line_error(run(*args), needle)
 
 
-def test_latent_default_refuses_untrained_weights():
-    # the default planner is the latent policy: on weights marked untrained it refuses in one line,
-    # and --allow-untrained lets it run; with trained weights compiled in it simply runs
-    r = run("--speed", "0.3", "--duration", "0.1")
-    if r.returncode == 2:
+def policy_trained(n=2):
+    info = subprocess.run([GAITCTL, "info"], capture_output=True, text=True, timeout=60).stdout
+    line = next(l for l in info.splitlines() if l.strip().startswith(f"policy_n{n} "))
+    return "UNTRAINED" not in line
+
+
+def test_latent_planner_refuses_untrained_weights():
+    # asked for by name, the latent policy refuses weights marked untrained in one line;
+    # --allow-untrained lets it run; with trained weights compiled in it simply runs
+    r = run("--planner", "latent", "--speed", "0.3", "--duration", "0.1")
+    if not policy_trained():
         one_line_error(r, "untrained")
         assert "--allow-untrained" in r.stderr
-        r2 = run("--speed", "0.3", "--duration", "0.1", "--allow-untrained")
-        assert r2.returncode in (0, 1), r2.stderr
-        assert "latent planner" in r2.stdout
+        r = run("--planner", "latent", "--speed", "0.3", "--duration", "0.1", "--allow-untrained")
+    assert r.returncode in (0, 1), r.stderr
+    assert "latent planner" in r.stdout
+
+
+def test_default_planner_falls_back_to_alip_on_untrained_weights():
+    # `make sim` runs plain `gaitctl sim --speed 0.8`: the default planner is the latent policy, or
+    # ALIP with a note saying so while the policy is untrained
+    r = run("--speed", "0.3", "--duration", "0.2")
+    assert r.returncode == 0, r.stderr
+    if policy_trained():
+        assert "latent planner" in r.stdout and "ALIP planner instead" not in r.stderr
     else:
-        assert r.returncode in (0, 1), r.stderr
-        assert "latent planner" in r.stdout
+        assert "ALIP planner" in r.stdout, r.stdout
+        assert "untrained" in r.stderr and "walking with the ALIP planner instead" in r.stderr, r.stderr
 
 
 # --- the log -------------------------------------------------------------------------------------
