@@ -191,7 +191,8 @@ def write_profile(path, pts, comment):
 def header_meta(path):
     if not os.path.exists(path):
         return {}
-    defs = dict(re.findall(r"^#define GAIT_W_\w+?_(TRAINED|SHA256|TRAINING|DATA|SOURCE|FINAL_LOSS) (.+)$",
+    P = "GAIT_W_" + os.path.splitext(os.path.basename(path))[0].upper()
+    defs = dict(re.findall(rf"^#define {P}_(TRAINED|SHA256|ENCODER_SHA256|TRAINING|DATA|SOURCE|FINAL_LOSS) (.+)$",
                            open(path).read(), flags=re.M))
     return {k.lower(): v.strip('"') for k, v in defs.items()}
 
@@ -1012,6 +1013,8 @@ def add_args(p):
 
 
 def main(args):
+    import signal
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so the running simulations are stopped too
     gaitctl = os.path.abspath(args.gaitctl or collect.default_gaitctl())
     if not (os.path.isfile(gaitctl) and os.access(gaitctl, os.X_OK)):
         print(f"evaluate: gaitctl not found at {gaitctl} (build it: make, or pass --gaitctl)", file=sys.stderr)
