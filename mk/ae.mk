@@ -21,7 +21,8 @@ train/runs/ae_n%/model.pt: $(AE_DATA) train/ae.py $(wildcard train/nets.py)
 	$(PY) -m train ae --latent $* --data $(AE_DATA) --seed $(AE_SEED) --force $(AE_TRAIN_FLAGS)
 
 ae-report: $(AE_MODELS)
-	$(PY) -m train.latent_report --data $(AE_DATA) --latent $(shell echo $(AE_LATENTS) | tr ' ' ,)
+	$(PY) -m train.latent_report --data $(AE_DATA) --latent $(shell echo $(AE_LATENTS) | tr ' ' ,) \
+	  --extra train/ae_report_notes.md
 
 ae-all: ae-report
 	@$(MAKE) --no-print-directory weights

@@ -55,7 +55,8 @@ def add_args(p):
     p.add_argument("--seconds", type=float, default=2.0, help="length of the reconstruction window, s")
     p.add_argument("--partial", action="store_true",
                    help="report an unfinished run from its last.pt when model.pt is missing (marked in the tables)")
-    p.add_argument("--extra", default=None, help="a markdown file whose text is appended to AUTOENCODER.md")
+    p.add_argument("--extra", default=None, help="a markdown file whose text is appended to AUTOENCODER.md "
+                   "(hand-written reading of the numbers: train/ae_report_notes.md)")
 
 
 def main(args):
@@ -153,7 +154,10 @@ def main(args):
         ax.tick_params(labelsize=7)
         r2_pca = r2_linear(p2[tr], y[tr], p2[ho], y[ho])
         r2_full = r2_linear(feats[tr], y[tr], feats[ho], y[ho])
-        rows.append((label, feats.shape[1], r2_full, r2_pca))
+        # a ring or a fan (speed as a radius) is separated but not linearly: also a quadratic read-out
+        q2 = np.column_stack([p2, p2[:, 0] ** 2, p2[:, 1] ** 2, p2[:, 0] * p2[:, 1]])
+        r2_quad = r2_linear(q2[tr], y[tr], q2[ho], y[ho])
+        rows.append((label, feats.shape[1], r2_full, r2_pca, r2_quad))
     cb = fig.colorbar(sc, ax=list(axs), shrink=0.85)
     cb.set_label("commanded v_x, m/s", fontsize=8)
     fig.savefig(os.path.join(args.docs, "ae_latent_pca.png"), bbox_inches="tight")
@@ -178,7 +182,7 @@ def main(args):
     for n in Ns:
         print(f"  N={n}: held-out MSE {mse[n][0]:.5f} (training {mse[n][1]:.5f}), "
               f"{models[n][3]['meta']['epochs_done']} epochs in {models[n][3]['meta'].get('wall_s', float('nan')):.0f} s")
-    for label, k, r2f, r2p in rows:
+    for label, k, r2f, r2p, _ in rows:
         print(f"  R^2 (v_x, v_y) from {label}: all {k} dims {r2f[0]:.3f} {r2f[1]:.3f}; 2-D PCA {r2p[0]:.3f} {r2p[1]:.3f}")
     return 0
 
@@ -198,8 +202,11 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append(f"- `{dm.get('created_by', '?')}`: {len(d['grid'])} gaits, {len(d['x'])} samples at "
              f"{dm.get('planner_hz', 50)} Hz, {dm.get('duration_s', '?')} s each, mode `{dm.get('mode', '?')}`, "
              f"seed {dm.get('seed', '?')}, git {dm.get('git', '?')}.")
-    L.append(f"- v_x in {sorted(set(np.round(d['grid'][:, 0], 2)))} m/s, v_y in "
-             f"{sorted(set(np.round(d['grid'][:, 1], 2)))} m/s.")
+    fmt = lambda v: ", ".join(f"{float(a):g}" for a in sorted(set(np.round(v, 2))))
+    L.append(f"- v_x in {{{fmt(d['grid'][:, 0])}}} m/s, v_y in {{{fmt(d['grid'][:, 1])}}} m/s.")
+    if dm.get("git_train") and dm.get("git") != dm.get("git_train"):
+        L.append(f"- gaitctl and log_features were built from commit {dm['git']} (a clean `git archive` of it, "
+                 f"so no uncommitted work of the shared tree went in); train/ was at {dm['git_train']}.")
     L.append(f"- Dataset file: `{rel}` (outside git), sha256 `{d['sha256'][:16]}…`; encoder input: "
              f"{dm.get('features', '?')}.")
     # how well the controller realised the grid: the gaits are only as distinct as their speeds
@@ -212,7 +219,7 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append(f"- Realised speeds (the controller's average velocity over the second half of each run against "
              f"the command): mean |error| v_x {err[:, 0].mean():.3f} m/s (max {err[:, 0].max():.3f}), "
              f"v_y {err[:, 1].mean():.3f} m/s (max {err[:, 1].max():.3f}).")
-    L.append(f"- Split: the last {models[Ns[0]][3]['meta'].get('holdout', '?')} is held out: "
+    L.append(f"- Split: the {models[Ns[0]][3]['meta'].get('holdout', '?')} is held out: "
              f"{len(tr)} training and {len(ho)} held-out samples. Consecutive 50 Hz samples are nearly identical, "
              "so a random split would score the model on neighbours of its training samples.\n")
     L.append("## Training\n")
@@ -256,10 +263,12 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append("Separation: R² on the held-out split of an affine least-squares map to the commanded (v_x, v_y), "
              "fitted on the training split, from the features named (PCA also fitted on the training split; "
              "x standardised):\n")
-    L.append("| features | dims | R² v_x | R² v_y | R² v_x, 2-D PCA | R² v_y, 2-D PCA |")
-    L.append("|---|---|---|---|---|---|")
-    for label, k, r2f, r2p in rows:
-        L.append(f"| {label} | {k} | {r2f[0]:.3f} | {r2f[1]:.3f} | {r2p[0]:.3f} | {r2p[1]:.3f} |")
+    L.append("| features | dims | R² v_x | R² v_y | R² v_x, 2-D PCA | R² v_y, 2-D PCA | "
+             "R² v_x, 2-D PCA quadratic | R² v_y, 2-D PCA quadratic |")
+    L.append("|---|---|---|---|---|---|---|---|")
+    for label, k, r2f, r2p, r2q in rows:
+        L.append(f"| {label} | {k} | {r2f[0]:.3f} | {r2f[1]:.3f} | {r2p[0]:.3f} | {r2p[1]:.3f} | "
+                 f"{r2q[0]:.3f} | {r2q[1]:.3f} |")
     L.append("\nThe paper's claim is the PCA one: in 2-D, the latent space sorts the speeds where the full state's "
              "PCA does not. The all-dims column is the fairer test of what a linear read-out can get.\n")
     L.append("## Notes on the method\n")
@@ -276,7 +285,8 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              "training loss (start of each run) sits above the held-out loss (its end).\n")
     L.append("## Commands\n")
     L.append("```")
-    L.append(dm.get("command") or f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}")
+    L.append(dm.get("command") or (f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}" + (
+        f"  # with --gaitctl/--model of a build of {dm['git']}" if dm.get("git") != dm.get("git_train") else "")))
     for n in Ns:
         L.append(models[n][3]["meta"]["command"])
     cmd = f"python -m train.latent_report --data {rel} --latent {args.latent}"
@@ -284,6 +294,8 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
         cmd += f" --runs {args.runs}"
     if os.path.abspath(args.docs) != os.path.abspath(os.path.join(TOP, "docs")):
         cmd += f" --docs {args.docs}"
+    if args.extra:
+        cmd += f" --extra {os.path.relpath(os.path.abspath(args.extra), TOP)}"
     L.append(cmd + f" --gait {args.gait} --seconds {args.seconds:g}")
     L.append("```\n")
     if args.extra and os.path.exists(args.extra):
