@@ -1033,6 +1033,7 @@ def main(args):
     cfg = config(args)
     t0 = time.perf_counter()
     load0 = os.getloadavg()
+    git0 = ds.git_rev()  # before this run rewrites its own (tracked) outputs in docs/
     tmp = tempfile.mkdtemp(prefix="gait-eval-")
     try:
         ctrls = controllers(gaitctl, args.latent, tmp)
@@ -1085,7 +1086,7 @@ def main(args):
         info = {"command": "python -m train evaluate " + " ".join(_argv(args)),
                 "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 "machine": machine(), "load_start": load0, "load_end": os.getloadavg(), "wall_s": wall,
-                "runs": len(jobs) + len(pushes), "sim_s": runner.sim_s, "git": ds.git_rev(), "gaitctl": gaitctl}
+                "runs": len(jobs) + len(pushes), "sim_s": runner.sim_s, "git": git0, "gaitctl": gaitctl}
         report(R, args, cfg, files, prof, info)
         with open(os.path.join(args.out, "eval_results.json"), "w") as f:
             json.dump(_public({"info": info, "config": cfg, **R}), f, indent=1, sort_keys=True, default=_jsonable)
