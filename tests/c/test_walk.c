@@ -69,19 +69,11 @@ static void report(const char *what, const walk_result *r) {
 }
 
 int main(void) {
-  char err[600] = "";
-  gait_config cfg;
-  gait_config_default(&cfg);
-  cfg.planner = GAIT_PLANNER_ALIP;
-  gait_model *gm = NULL;
-  gait_data *gd = NULL;
-  gait_plant *plant = NULL;
-  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
-  CHECK(rc == GAIT_OK, "model: %s", err);
-  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
-  CHECK(rc == GAIT_OK, "plant: %s", err);
-  if (!rc) rc = gait_data_make(gm, &gd);
-  CHECK(rc == GAIT_OK, "data: %s", gait_strerror(rc));
+  gait_model *gm;
+  gait_data *gd;
+  gait_plant *plant;
+  int rc = test_controller_setup(&gm, &gd, &plant);
+  const gait_config cfg = rc ? (gait_config){0} : *gait_model_config(gm);
   if (rc) return test_report("test_walk");
 
   /* (b) stepping in place: 3 s */

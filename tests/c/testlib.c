@@ -10,3 +10,22 @@ int test_report(const char *name) {
   printf("%s: ok\n", name);
   return 0;
 }
+
+int test_controller_setup(gait_model **gm, gait_data **gd, gait_plant **plant) {
+  char err[600] = "";
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  *gm = NULL; *gd = NULL; *plant = NULL;
+  int rc = gait_model_load(&cfg, gm, err, sizeof err);
+  CHECK(rc == GAIT_OK, "model: %s", err);
+  if (!rc) {
+    rc = gait_plant_make(NULL, plant, err, sizeof err);
+    CHECK(rc == GAIT_OK, "plant: %s", err);
+  }
+  if (!rc) {
+    rc = gait_data_make(*gm, gd);
+    CHECK(rc == GAIT_OK, "data: %s", gait_strerror(rc));
+  }
+  return rc;
+}

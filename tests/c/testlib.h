@@ -3,6 +3,7 @@
 #define GAIT_TESTLIB_H
 #include <math.h>
 #include <stdio.h>
+#include "gait/gait.h"
 
 extern int test_failures;
 
@@ -28,6 +29,10 @@ extern int test_failures;
 
 /* Prints a summary line and returns the process exit status. */
 int test_report(const char *name);
+
+/* The usual controller fixture: the ALIP-planner controller on models/digit.xml, its data and a
+ * plant, each step CHECKed. Returns GAIT_OK or the first failing status. */
+int test_controller_setup(gait_model **gm, gait_data **gd, gait_plant **plant);
 
 /* Counts malloc/calloc/realloc/aligned allocations made by anything in the process
  * (libgait, MuJoCo, libstdc++) between begin and end. */
