@@ -449,7 +449,7 @@ def compiled_weights(gaitctl):
     """{network name: (sha256 prefix, trained)} as `gaitctl info` reports the weights compiled into it."""
     r = subprocess.run([gaitctl, "info"], capture_output=True, text=True, timeout=60)
     return {m.group(1): (m.group(3), m.group(2) != "UNTRAINED")
-            for m in re.finditer(r"^\s+(\w+_n\d)\s+[\d-]+\s+(\S+) sha256 ([0-9a-f]+)", r.stdout, flags=re.M)}
+            for m in re.finditer(r"^\s+(\w+_n\d)\s+[\d-]+\s+(\S+)\s+sha256 ([0-9a-f]+)", r.stdout, flags=re.M)}
 
 
 def encoder_for(n, compiled):
