@@ -42,6 +42,11 @@ LIB_CXX_SRCS := $(wildcard libgait/src/*.cpp)
 CLI_SRCS := $(wildcard cli/*.c)
 TEST_SRCS := $(wildcard tests/c/test_*.c)
 
+# the products, named before mk/*.mk so their rules can depend on them
+LIBA := $(BUILD)/libgait.a
+LIBSO := $(BUILD)/libgait.so
+GAITCTL := $(BUILD)/gaitctl
+
 .DEFAULT_GOAL := all
 include $(sort $(wildcard mk/*.mk))
 
@@ -51,9 +56,6 @@ CLI_OBJS := $(CLI_SRCS:%.c=$(BUILD)/obj/%.o) $(CLI_GEN_SRCS:%.c=%.o)
 TEST_BINS := $(TEST_SRCS:tests/c/%.c=$(BUILD)/tests/%)
 TESTLIB_OBJS := $(BUILD)/obj/tests/c/testlib.o $(BUILD)/obj/tests/c/alloc_count.o
 
-LIBA := $(BUILD)/libgait.a
-LIBSO := $(BUILD)/libgait.so
-GAITCTL := $(BUILD)/gaitctl
 
 .PHONY: all deps deps-core check test test-c test-py sim bench install clean weights
 all: $(LIBA) $(LIBSO) $(GAITCTL)
