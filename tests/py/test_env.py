@@ -5,7 +5,10 @@ import os
 import numpy as np
 import pytest
 
+from conftest import needs_plain_libgait_so
 from train.env import Env, Envs
+
+pytestmark = needs_plain_libgait_so
 
 GAITCTL = os.environ.get("GAITCTL", "build/gaitctl")
 LIB = os.path.join(os.environ.get("GAIT_BUILD", os.path.dirname(os.path.abspath(GAITCTL))), "libgait.so")

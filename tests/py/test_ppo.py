@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import needs_plain_libgait_so
+
 ROOT = Path(__file__).resolve().parents[2]
 GAITCTL = os.environ.get("GAITCTL", str(ROOT / "build" / "gaitctl"))
 LIB = os.path.join(os.environ.get("GAIT_BUILD", os.path.dirname(os.path.abspath(GAITCTL))), "libgait.so")
@@ -25,6 +27,7 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+@needs_plain_libgait_so
 def test_two_iterations_resume_and_export(tmp_path):
     out = tmp_path / "run"
     common = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
@@ -60,6 +63,7 @@ def test_two_iterations_resume_and_export(tmp_path):
     assert "imitation term toward ALIP (coef 0.5) from iteration 3, DAgger 2 minibatches" in h
 
 
+@needs_plain_libgait_so
 def test_resume_without_state_is_refused(tmp_path):
     r = ppo("--out", str(tmp_path / "none"), "--resume", "--iters", "1")
     assert r.returncode == 2 and "not found" in r.stderr

@@ -7,6 +7,10 @@ import os
 
 import pytest
 
+from conftest import needs_plain_libgait_so
+
+pytestmark = needs_plain_libgait_so
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BUILD = os.environ.get("GAIT_BUILD") or os.path.join(ROOT, "build")
 LIB = os.path.join(BUILD, "libgait.so")
