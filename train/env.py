@@ -95,8 +95,25 @@ def info_dict(infos):
     return {f: np.array([np.array(getattr(i, f)) for i in infos]) for f in INFO_FIELDS}
 
 
-class Envs:
+class _Handle:
+    """Owns a C environment handle; _FREE names the libgait function that releases it."""
+    _FREE = None
+
+    def close(self):
+        if getattr(self, "h", None):
+            getattr(self.L, self._FREE)(self.h)
+            self.h = C.c_void_p()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class Envs(_Handle):
     """A batch of n environments stepped in parallel in C. Episodes restart by themselves."""
+    _FREE = "gait_envs_free"
 
     def __init__(self, n=2, latent=2, lib=None, **cfg):
         self.L = load(lib)
@@ -134,20 +151,11 @@ class Envs:
         self.expert = self._exp.copy()
         return self._obs.copy(), self._rew.copy(), self._done.astype(bool), self._fin.copy(), info_dict(self._info)
 
-    def close(self):
-        if self.h:
-            self.L.gait_envs_free(self.h)
-            self.h = C.c_void_p()
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
 
 
-class Env:
+class Env(_Handle):
     """One environment with an explicit reset(seed, command) and set_command (evaluation)."""
+    _FREE = "gait_env_free"
 
     def __init__(self, latent=2, lib=None, **cfg):
         self.L = load(lib)
@@ -184,13 +192,3 @@ class Env:
         c = np.asarray(command, dtype=np.float64)
         self.L.gait_env_set_command(self.h, _dp(c))
 
-    def close(self):
-        if self.h:
-            self.L.gait_env_free(self.h)
-            self.h = C.c_void_p()
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
