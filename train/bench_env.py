@@ -12,7 +12,12 @@ import os
 import sys
 import time
 
-import numpy as np
+# The environments run in C threads; an idle OpenBLAS pool only competes with them for the cores
+# (set before numpy loads OpenBLAS; an explicit setting in the environment wins).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 
 def main(argv=None):
