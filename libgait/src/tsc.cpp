@@ -193,10 +193,16 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
 
   // rows to unit infinity norm (OSQP's own equilibration is left light: it is redone on every
   // matrix update, and this is the cheap half of it)
-  double rs[NC];
+  // (the norms run over the pattern's entries only, column by column: A is 0 outside the pattern,
+  // which gait_tsc_outside_pattern checks, and a strided scan of every dense row cost more)
+  double nrm[NC] = {0}, rs[NC];
+  for (int c = 0; c < NX; c++)
+    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) {
+      const int r = tsc_A_i[p];
+      nrm[r] = std::fmax(nrm[r], std::fabs(A(r, c)));
+    }
   for (int r = 0; r < NC; r++) {
-    double nrm = A.row(r).cwiseAbs().maxCoeff();
-    rs[r] = nrm > 1e-9 ? 1.0 / nrm : 1.0;
+    rs[r] = nrm[r] > 1e-9 ? 1.0 / nrm[r] : 1.0;
     t->ls(r) = l(r) <= -INF ? -INF : l(r) * rs[r];
     t->us(r) = u(r) >= INF ? INF : u(r) * rs[r];
   }
