@@ -10,6 +10,7 @@ COMMANDS = {
     "export": ("train.export", "torch checkpoints -> weight headers in weights/"),
     "collect": ("train.collect", "run the ALIP controller over the data grid -> dataset"),
     "ae": ("train.ae", "train the autoencoder on the dataset"),
+    "imitate": ("train.imitate", "DAgger imitation of the ALIP planner: a warm start for ppo --init"),
     "ppo": ("train.ppo", "train the latent-state gait policy with PPO"),
     "bench": ("train.bench", "torch eager baselines for gaitctl bench"),
     "evaluate": ("train.evaluate", "the paper's experiments: figures and docs/RESULTS.md"),

@@ -31,7 +31,7 @@ class EnvInfo(C.Structure):
                 ("done", C.c_int), ("fell", C.c_int), ("truncated", C.c_int), ("error", C.c_int),
                 ("steps", C.c_long), ("t", C.c_double), ("cmd", C.c_double * 2), ("vbar", C.c_double * 2),
                 ("L_com", C.c_double * 3), ("base", C.c_double * 3), ("expert", C.c_double * 4),
-                ("fallback_ticks", C.c_long)]
+                ("fallback_ticks", C.c_long), ("stance", C.c_int), ("step_t", C.c_double)]
 
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]

@@ -107,6 +107,8 @@ def _meta_strings(meta, default_what):
         parts.append(f"{m['epochs_done']}" + (f"/{m['epochs']}" if "epochs" in m else "") + " epochs")
     if "iterations_done" in m:
         parts.append(f"{m['iterations_done']} iterations")
+    if "rounds_done" in m:
+        parts.append(f"{m['rounds_done']} DAgger rounds")
     if "batch" in m:
         parts.append(f"batch {m['batch']}")
     if "lr" in m:

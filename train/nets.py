@@ -31,10 +31,11 @@ POLICY_HIDDEN = (128, 128)
 POLICY_EXTRA = 8  # e_vbar (2), v_d (2), a_prev (4)
 ACTION_DIM = 4
 LATENTS = (2, 4, 8)
-# Default bound of each action (tanh output scale): swing-foot landing x, y relative to the base (m),
-# base-velocity offsets x, y (m/s). Chosen from Digit's leg length and the paper's speed range; PPO may
-# set its own (it is a buffer, exported with the weights).
-POLICY_SCALE = (0.6, 0.5, 0.5, 0.5)
+# Default bound of each action (tanh output scale), in the policy's frame (gait/latent.h): swing-foot
+# landing point relative to the stance foot, x forward and y towards the swing side (m; ALIP's steps
+# reach about 0.55 m in x at 1.4 m/s and 0.55 m in y when starting), base-velocity offsets x, y (m/s).
+# Must equal gait_env_config.action_bound (the environment clips to it); a buffer, exported.
+POLICY_SCALE = (0.8, 0.8, 0.5, 0.5)
 
 
 def dims(kind, n):

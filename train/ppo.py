@@ -11,13 +11,14 @@ around the policy's tanh-times-scale output, experience collected from parallel 
 Velocity commands: uniform over [-0.75, 1.4] x [-0.2, 0.2] m/s at each reset, redrawn within episodes
 (gait_env_config.cmd_change_prob). Everything is seeded (--seed): torch, numpy and the environments.
 
---bc-steps K (default 0: pure PPO, the paper's method) first runs K environment steps with the ALIP
-planner's actions and fits the policy to them (behaviour cloning) before PPO: a warm start that is
-not in the paper. --expert-coef C (default 0) adds C * mean(((mu(s) - a_ALIP(s)) / std)^2) to the
-policy loss on every state the rollouts visit (the environment reports ALIP's action for each
-observation): DAgger-style guidance, also not in the paper; --dagger K adds K imitation minibatches per
-iteration drawn from the aggregate of all visited states (DAgger proper). Both are recorded in the checkpoint's
-metadata when used.
+--init CKPT starts from a policy checkpoint (in practice `python -m train imitate`'s DAgger imitation
+of ALIP: not in the paper, a warm start because this machine gives a few hundred environment steps
+per second). The policy's input normalisation then stays the checkpoint's (the network was fitted
+to it), and --critic-warmup K first trains only the value network for K iterations, so the first
+policy updates see sensible advantages. Both are recorded in the checkpoint's metadata.
+
+A checkpoint counts as trained (the header's TRAINED flag, which gaitctl checks) when it started from
+a trained --init or has seen --min-trained-samples samples of PPO: a smoke run from scratch is not.
 
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
@@ -37,7 +38,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
-              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "im_mse", "sps"]
+              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps"]
 
 
 def add_args(p):
@@ -61,15 +62,13 @@ def add_args(p):
     p.add_argument("--lam", type=float, default=0.95)
     p.add_argument("--clip", type=float, default=0.2)
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
-    p.add_argument("--bc-steps", type=int, default=0, help="ALIP-driven steps for a behaviour-cloning warm start")
-    p.add_argument("--bc-epochs", type=int, default=60)
-    p.add_argument("--expert-coef", type=float, default=0.0,
-                   help="weight of an imitation term toward ALIP's action on the states the policy visits "
-                        "(DAgger-style; 0, the default, is plain PPO as in the paper)")
-    p.add_argument("--dagger", type=int, default=0, metavar="K",
-                   help="with --expert-coef: also fit, after each PPO update, K minibatches of ALIP's actions "
-                        "on the aggregate of every state visited so far (DAgger; default 0: off)")
-    p.add_argument("--dagger-lr", type=float, default=1e-3, help="Adam learning rate of the DAgger minibatches")
+    p.add_argument("--init", default=None, metavar="CKPT",
+                   help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt); its input "
+                        "normalisation is kept fixed")
+    p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
+                   help="iterations that train only the value network (with --init)")
+    p.add_argument("--min-trained-samples", type=int, default=100000,
+                   help="PPO samples after which a run from scratch counts as trained")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -151,9 +150,8 @@ def main(args):
     pol, critic = make_nets(torch, nets, N)
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
-    opt_im = torch.optim.Adam(pol.net.parameters(), lr=args.dagger_lr)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
-    it0, samples, wall_done, best, bc_info, expert_from, agg = 0, 0, 0.0, -math.inf, None, 0, None
+    it0, samples, wall_done, best, init_info = 0, 0, 0.0, -math.inf, None
     if args.resume:
         if not state_path.exists():
             print(f"ppo: --resume: {state_path} not found", file=sys.stderr)
@@ -166,19 +164,33 @@ def main(args):
         critic.load_state_dict(st["critic"])
         opt_pi.load_state_dict(st["opt_pi"])
         opt_v.load_state_dict(st["opt_v"])
-        if "opt_im" in st:
-            opt_im.load_state_dict(st["opt_im"])
         norm.load(st["norm"])
         it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
-        bc_info = st.get("bc")
-        expert_from = st.get("expert_from", 0)
-        agg = st.get("agg")
+        init_info = st.get("init")
         rng = np.random.default_rng(st["rng_seed_next"])
         torch.manual_seed(st["rng_seed_next"])
-    elif log_path.exists():
-        log_path.unlink()
+    else:
+        if log_path.exists():
+            log_path.unlink()
+        if args.init:
+            if not Path(args.init).exists():
+                print(f"ppo: --init: {args.init} not found", file=sys.stderr)
+                return 2
+            ck = torch.load(args.init, map_location="cpu", weights_only=False)
+            if ck.get("kind") != "policy" or ck.get("latent") != N:
+                print(f"ppo: --init: {args.init} is not a policy checkpoint for N = {N}", file=sys.stderr)
+                return 2
+            pol.load_state_dict(ck["state_dict"])
+            im = ck.get("meta", {})
+            init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
+                         "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),
+                         "encoder_sha256": im.get("encoder_sha256")}
 
     enc_sha, enc_trained = encoder_meta(N)
+    if init_info and init_info["encoder_sha256"] not in (None, enc_sha):
+        print(f"ppo: --init: {args.init} was trained on another encoder_n{N} than the compiled one", file=sys.stderr)
+        return 2
+    fixed_norm = init_info is not None
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps)
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
@@ -196,41 +208,9 @@ def main(args):
 
     t_start = time.time()
 
-    # --- behaviour-cloning warm start (optional, not the paper's) --------------------------------
-    if args.bc_steps > 0 and not args.resume:
-        X, Y = [], []
-        for _ in range(max(1, args.bc_steps // args.envs)):
-            a = envs.expert.copy()
-            X.append(obs.copy())
-            Y.append(a)
-            obs, _, _, _, _ = envs.step(a)
-        X, Y = np.concatenate(X), np.concatenate(Y)
-        norm.update(X)
-        set_norm()
-        opt_bc = torch.optim.Adam(pol.net.parameters(), lr=1e-3)
-        Xt, Yt = torch.tensor(X, dtype=torch.float32), torch.tensor(Y, dtype=torch.float32)
-        for ep in range(args.bc_epochs):
-            perm = torch.randperm(len(Xt))
-            for i in range(0, len(Xt), 256):
-                j = perm[i:i + 256]
-                loss = (((pol(Xt[j]) - Yt[j]) / std_t) ** 2).mean()
-                opt_bc.zero_grad()
-                loss.backward()
-                opt_bc.step()
-        with torch.no_grad():
-            mse = float(((pol(Xt) - Yt) ** 2).mean())
-        samples += len(X)
-        agg = (X.astype(np.float32), Y.astype(np.float32))
-        bc_info = {"steps": int(len(X)), "epochs": args.bc_epochs, "mse": mse}
-        if not args.quiet:
-            print(f"ppo: behaviour cloning on {len(X)} ALIP steps: action MSE {mse:.4g}", flush=True)
-        obs = envs.reset(env_seed + 1)
-
     # --- PPO ----------------------------------------------------------------------------------
     T, n = args.steps, args.envs
     ep_ret, ep_len = np.zeros(n), np.zeros(n, dtype=np.int64)
-    if args.expert_coef > 0 and not expert_from:
-        expert_from = it0 + 1
     if log_path.exists():  # an older log with other columns: rewrite it with this version's
         with open(log_path, newline="") as f:
             old = list(csv.DictReader(f))
@@ -249,8 +229,10 @@ def main(args):
     try:
         for it in range(it0, it0 + args.iters):
             t_it = time.time()
-            norm.update(obs)
-            set_norm()
+            if not fixed_norm:
+                norm.update(obs)
+                set_norm()
+            warmup = it < args.critic_warmup
             O = np.zeros((T, n, obs.shape[1]))
             A = np.zeros((T, n, 4))
             LP = np.zeros((T, n))
@@ -259,13 +241,12 @@ def main(args):
             NV = np.zeros((T, n))
             TERM = np.zeros((T, n))
             DONE = np.zeros((T, n))
-            EXP = np.zeros((T, n, 4))
             rets, lens, fells, verr, terms = [], [], [], [], []
             for t in range(T):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
                 a = mu + std * rng.standard_normal(mu.shape)
-                O[t], A[t], EXP[t] = obs, a, envs.expert
+                O[t], A[t] = obs, a
                 LP[t] = -0.5 * (((a - mu) / std) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
                 V[t] = value(obs)
                 obs, rew, done, fin, info = envs.step(a)
@@ -300,8 +281,7 @@ def main(args):
             advt = torch.tensor(adv.reshape(-1), dtype=torch.float32)
             advt = (advt - advt.mean()) / (advt.std() + 1e-8)
             rett = torch.tensor(ret.reshape(-1), dtype=torch.float32)
-            expt = torch.tensor(EXP.reshape(T * n, 4), dtype=torch.float32)
-            pis, vls, kls, cfs, ims = [], [], [], [], []
+            pis, vls, kls, cfs = [], [], [], []
             for _ in range(args.epochs):
                 perm = torch.randperm(T * n)
                 for i in range(0, T * n, args.minibatch):
@@ -312,12 +292,11 @@ def main(args):
                     s1 = ratio * advt[j]
                     s2 = torch.clamp(ratio, 1 - args.clip, 1 + args.clip) * advt[j]
                     pi_loss = -torch.min(s1, s2).mean()
-                    im = (((mu - expt[j]) / std_t) ** 2).mean()
-                    loss = pi_loss + args.expert_coef * im if args.expert_coef > 0 else pi_loss
-                    opt_pi.zero_grad()
-                    loss.backward()
-                    torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
-                    opt_pi.step()
+                    if not warmup:
+                        opt_pi.zero_grad()
+                        pi_loss.backward()
+                        torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
+                        opt_pi.step()
                     x = (ob[j] - pol.in_mean) / pol.in_std
                     v_loss = ((critic(x).squeeze(-1) - rett[j]) ** 2).mean()
                     opt_v.zero_grad()
@@ -328,20 +307,7 @@ def main(args):
                         kls.append(float((lp_old[j] - lp).mean()))
                         cfs.append(float(((ratio - 1).abs() > args.clip).float().mean()))
                     pis.append(float(pi_loss.detach()))
-                    ims.append(float(((mu.detach() - expt[j]) ** 2).mean()))
                     vls.append(float(v_loss.detach()))
-            if args.dagger > 0 and args.expert_coef > 0:
-                Xn, Yn = O.reshape(T * n, -1).astype(np.float32), EXP.reshape(T * n, 4).astype(np.float32)
-                agg = (Xn, Yn) if agg is None else (np.concatenate([agg[0], Xn])[-200000:],
-                                                     np.concatenate([agg[1], Yn])[-200000:])
-                Xa, Ya = torch.from_numpy(agg[0]), torch.from_numpy(agg[1])
-                for _ in range(args.dagger):
-                    j = torch.randint(len(Xa), (args.minibatch,))
-                    im = args.expert_coef * (((pol(Xa[j]) - Ya[j]) / std_t) ** 2).mean()
-                    opt_im.zero_grad()
-                    im.backward()
-                    torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
-                    opt_im.step()
             wall = wall_done + time.time() - t_start
             ve = np.concatenate(verr) if verr else np.zeros(0)
             tm = np.concatenate(terms) if terms else np.zeros((0, 3))
@@ -356,39 +322,39 @@ def main(args):
                    "fell_frac": round(float(np.mean(fells)), 3) if fells else "",
                    "pi_loss": round(float(np.mean(pis)), 5), "v_loss": round(float(np.mean(vls)), 5),
                    "kl": round(float(np.mean(kls)), 5), "clip_frac": round(float(np.mean(cfs)), 4),
-                   "im_mse": round(float(np.mean(ims)), 6),
+                   "critic_only": int(warmup),
                    "sps": round(T * n / (time.time() - t_it), 1)}
             logw.writerow(row)
             logf.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the
             # return rate of the (all surviving) rollout scaled to a full episode
             score = float(np.mean(rets)) if rets else float(R.mean()) * args.max_steps
+            trained = bool(init_info and init_info["trained"]) or samples >= args.min_trained_samples
             meta = {"what": f"train/ppo.py PPO, N={N}", "command": "python -m train ppo " + " ".join(sys.argv[2:]),
                     "git": git_rev(),
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
-                            + (f"; behaviour-cloning warm start on {bc_info['steps']} ALIP steps" if bc_info else "")
-                            + (f"; imitation term toward ALIP (coef {args.expert_coef:g}) from iteration "
-                               f"{expert_from}" if expert_from else "")
-                            + (f", DAgger {args.dagger} minibatches per iteration (lr {args.dagger_lr:g})" if args.dagger else ""),
-                    "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr, "wall_s": round(wall, 1),
-                    "device": "cpu", "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
-                    "trained": True}
+                            + (f"; started from {init_info['what']} ({init_info['samples']} samples, "
+                               f"{init_info['wall_s']:.0f} s), input normalisation kept" if init_info else "")
+                            + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else ""),
+                    "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
+                    "wall_s": round(wall, 1), "device": "cpu",
+                    "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
+                    "stage": "imitation+ppo" if init_info else "ppo", "trained": trained}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
             if score > best:
                 best = score
                 nets.save_policy_checkpoint(out / "model.pt", pol, meta)
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
-                  "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "opt_im": opt_im.state_dict(), "norm": norm.state(),
-                  "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "bc": bc_info,
-                  "expert_from": expert_from, "agg": agg,
+                  "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
+                  "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:
                 print(f"ppo it {it + 1:4d}  samples {samples:8d}  wall {wall:7.0f} s  ret {row['ep_return']!s:>8}  "
                       f"len {row['ep_len']!s:>6}  verr {row['vel_err']!s:>7}  fell {row['fell_frac']!s:>5}  "
-                      f"kl {row['kl']:.4f}  im {row['im_mse']:.2g}  {row['sps']} steps/s", flush=True)
+                      f"kl {row['kl']:.4f}{'  critic only' if warmup else ''}  {row['sps']} steps/s", flush=True)
             if (args.max_samples and samples >= args.max_samples) or (args.max_wall and time.time() - t_start >= args.max_wall):
                 break
     except KeyboardInterrupt:

@@ -24,7 +24,7 @@
 #define GAIT_W_POLICY_N2_HIDDEN_ACT GAIT_ACT_RELU
 #define GAIT_W_POLICY_N2_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N2_TRAINED 0
-#define GAIT_W_POLICY_N2_SHA256 "624626ee57e30f92d10168c1765ca1cb1955d99baceeb4d9d581ad37a06905d4"
+#define GAIT_W_POLICY_N2_SHA256 "1c7c95cff6e1244dac801d3caa847f98f1f7c3d6f8010297cf8bc228a368e97d"
 #define GAIT_W_POLICY_N2_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N2_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 22)"
 #define GAIT_W_POLICY_N2_DATA "none"
@@ -2366,7 +2366,7 @@ static const float gait_w_policy_n2_in_std[] GAIT_ALIGNED(64) = {
 };
 
 static const float gait_w_policy_n2_out_scale[] GAIT_ALIGNED(64) = {
-  0.600000024f, 0.5f, 0.5f, 0.5f
+  0.800000012f, 0.800000012f, 0.5f, 0.5f
 };
 
 static const float gait_w_policy_n2_out_bias[] GAIT_ALIGNED(64) = {

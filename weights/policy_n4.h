@@ -24,7 +24,7 @@
 #define GAIT_W_POLICY_N4_HIDDEN_ACT GAIT_ACT_RELU
 #define GAIT_W_POLICY_N4_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N4_TRAINED 0
-#define GAIT_W_POLICY_N4_SHA256 "84c97c71f4d4e0d205b0a5edd6f398587b477aa36564a2d0486040bacf6ee4e5"
+#define GAIT_W_POLICY_N4_SHA256 "0cbf934375168f90e17f1003eb22cf49c63d66462a81bbd8787e13fa4758f000"
 #define GAIT_W_POLICY_N4_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N4_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 24)"
 #define GAIT_W_POLICY_N4_DATA "none"
@@ -2398,7 +2398,7 @@ static const float gait_w_policy_n4_in_std[] GAIT_ALIGNED(64) = {
 };
 
 static const float gait_w_policy_n4_out_scale[] GAIT_ALIGNED(64) = {
-  0.600000024f, 0.5f, 0.5f, 0.5f
+  0.800000012f, 0.800000012f, 0.5f, 0.5f
 };
 
 static const float gait_w_policy_n4_out_bias[] GAIT_ALIGNED(64) = {

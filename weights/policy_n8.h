@@ -24,7 +24,7 @@
 #define GAIT_W_POLICY_N8_HIDDEN_ACT GAIT_ACT_RELU
 #define GAIT_W_POLICY_N8_OUT_ACT GAIT_ACT_TANH
 #define GAIT_W_POLICY_N8_TRAINED 0
-#define GAIT_W_POLICY_N8_SHA256 "2a5b5ccb801671dac39d5f377d40acc22ba07aa161bb3e5b0072033e766560d1"
+#define GAIT_W_POLICY_N8_SHA256 "4d3a950be091e105fb66b86adb8c15b711ab713aa015639c851d27ff8daa68be"
 #define GAIT_W_POLICY_N8_ENCODER_SHA256 ""
 #define GAIT_W_POLICY_N8_PRODUCER "train/export.py: seeded random initialisation (torch default init, seed 28)"
 #define GAIT_W_POLICY_N8_DATA "none"
@@ -2462,7 +2462,7 @@ static const float gait_w_policy_n8_in_std[] GAIT_ALIGNED(64) = {
 };
 
 static const float gait_w_policy_n8_out_scale[] GAIT_ALIGNED(64) = {
-  0.600000024f, 0.5f, 0.5f, 0.5f
+  0.800000012f, 0.800000012f, 0.5f, 0.5f
 };
 
 static const float gait_w_policy_n8_out_bias[] GAIT_ALIGNED(64) = {

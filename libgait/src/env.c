@@ -81,7 +81,7 @@ void gait_env_config_default(gait_env_config *c) {
   c->vy_min = -0.2; c->vy_max = 0.2;
   c->cmd_change_prob = 1.0 / 150.0;
   c->w_v = 0.6; c->w_L = 0.3; c->w_a = 0.1;
-  c->action_bound[0] = 0.6; c->action_bound[1] = 0.5; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
+  c->action_bound[0] = 0.8; c->action_bound[1] = 0.8; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
 }
 
 double gait_env_reward(const gait_env_config *c, const double vbar[2], const double vd[2], const double L_com[3],
@@ -153,7 +153,11 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   memcpy(info->vbar, in->vbar, sizeof info->vbar);
   memcpy(info->L_com, in->L_com, sizeof info->L_com);
   memcpy(info->base, in->base_pos, sizeof info->base);
-  if (gait_alip_plan(&e->alip, in, info->expert)) memset(info->expert, 0, sizeof info->expert);
+  info->stance = in->stance;
+  info->step_t = in->t;
+  double alip[4];  /* the label is ALIP's action in the policy's frame, like the caller's actions */
+  if (gait_alip_plan(&e->alip, in, alip) || gait_latent_from_action(in, alip, info->expert))
+    memset(info->expert, 0, sizeof info->expert);
   if (e->steps > 0) {
     double terms[3];
     info->reward = gait_env_reward(&e->cfg, in->vbar, in->cmd_v, in->L_com, e->a_cur, e->a_prev, terms);
@@ -170,13 +174,15 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   double act[4];
   if (wait_request(e, act) != REQ_ACTION) return GAIT_E_STATE;  /* a reset or quit interrupts */
   memset(info, 0, sizeof *info);
+  double u[4];  /* the caller's action, in the policy's frame (gait/latent.h), clipped */
   for (int k = 0; k < 4; k++) {
     double b = e->cfg.action_bound[k];
     double v = isfinite(act[k]) ? act[k] : 0.0;
-    a[k] = v > b ? b : (v < -b ? -b : v);
+    u[k] = v > b ? b : (v < -b ? -b : v);
   }
+  if ((rc = gait_latent_to_action(in, u, a))) return rc;
   memcpy(e->a_prev, e->a_cur, sizeof e->a_prev);
-  memcpy(e->a_cur, a, sizeof e->a_cur);
+  memcpy(e->a_cur, a, sizeof e->a_cur);  /* the reward's a_k - a_{k-1}: the controller's actions */
   e->steps++;
   e->redraw = 1;
   return GAIT_OK;

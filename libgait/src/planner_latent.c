@@ -38,6 +38,25 @@ int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int
   return GAIT_OK;
 }
 
+/* sign of the swing foot's side: +1 when the left foot swings (right stance) */
+static int swing_side(const gait_planner_input *in, double *side) {
+  if (in->stance != GAIT_LEFT && in->stance != GAIT_RIGHT) return GAIT_E_INVAL;
+  *side = in->stance == GAIT_RIGHT ? 1.0 : -1.0;
+  return GAIT_OK;
+}
+
+static int frame_map(const gait_planner_input *in, const double v[4], double out[4]) {
+  if (!in || !v || !out) return GAIT_E_INVAL;
+  double side;
+  int rc = swing_side(in, &side);
+  if (rc) return rc;
+  const double r[4] = {v[0], side * v[1], v[2], side * v[3]};  /* the map is its own inverse */
+  for (int i = 0; i < 4; i++)
+    if (!isfinite(r[i])) return GAIT_E_NONFINITE;
+  memcpy(out, r, sizeof r);
+  return GAIT_OK;
+}
+
 int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s) {
   if (!encoder || !in || !s) return GAIT_E_INVAL;
   if (encoder->kind != GAIT_NET_ENCODER || encoder->latent_n < 1 || encoder->latent_n > GAIT_LATENT_MAX)
@@ -51,11 +70,22 @@ int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, dou
     return GAIT_E_NONFINITE;
   for (int i = 0; i < 4; i++)
     if (!isfinite(in->a_prev[i])) return GAIT_E_NONFINITE;
+  double side, u_prev[4];
+  if ((rc = swing_side(in, &side))) return rc;
+  if ((rc = frame_map(in, in->a_prev, u_prev))) return rc;
   const double c = cos(in->yaw), sn = sin(in->yaw);
   const double ex = in->vbar[0] - in->cmd_v[0], ey = in->vbar[1] - in->cmd_v[1];
-  const double e[2] = {c * ex + sn * ey, -sn * ex + c * ey};
-  const double vd[2] = {c * in->cmd_v[0] + sn * in->cmd_v[1], -sn * in->cmd_v[0] + c * in->cmd_v[1]};
-  return gait_policy_state(n, z, e, vd, in->a_prev, s);
+  const double e[2] = {c * ex + sn * ey, side * (-sn * ex + c * ey)};
+  const double vd[2] = {c * in->cmd_v[0] + sn * in->cmd_v[1], side * (-sn * in->cmd_v[0] + c * in->cmd_v[1])};
+  return gait_policy_state(n, z, e, vd, u_prev, s);
+}
+
+int gait_latent_to_action(const gait_planner_input *in, const double u[4], double a[4]) {
+  return frame_map(in, u, a);
+}
+
+int gait_latent_from_action(const gait_planner_input *in, const double a[4], double u[4]) {
+  return frame_map(in, a, u);
 }
 
 int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double a[4]) {
@@ -64,6 +94,5 @@ int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double
   int rc = gait_latent_state(lp->encoder, in, s);
   if (rc) return rc;
   if ((rc = gait_net_forward_d(lp->policy, s, out))) return rc;
-  for (int i = 0; i < GAIT_ACTION_DIM; i++) a[i] = out[i];
-  return GAIT_OK;
+  return gait_latent_to_action(in, out, a);
 }

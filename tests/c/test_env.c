@@ -178,7 +178,8 @@ static void test_latent_planner(void) {
     gait_model_free(gm);
   }
   CHECK(gait_latent_init(&lp, 2, 1, err, sizeof err) == GAIT_OK, "init N = 2 (allowed): %s", err);
-  /* gait_latent_plan = policy(encoder(x), heading-frame errors, a_prev) */
+  /* gait_latent_plan = policy(encoder(x), heading-frame errors, a_prev), lateral parts mirrored by
+   * the swing side (left stance: the right foot swings, y counts towards -y) */
   gait_planner_input in;
   memset(&in, 0, sizeof in);
   for (int i = 0; i < GAIT_NX; i++) in.x[i] = 0.1 * sin(0.3 * i);
@@ -186,6 +187,7 @@ static void test_latent_planner(void) {
   in.vbar[0] = 0.6; in.vbar[1] = 0.1;
   in.cmd_v[0] = 0.8; in.cmd_v[1] = -0.1;
   for (int i = 0; i < 4; i++) in.a_prev[i] = 0.05 * (i + 1);
+  in.stance = GAIT_LEFT;
   double a[4], s[10], z[2], out[4];
   CHECK(gait_latent_plan(&lp, &in, a) == GAIT_OK, "plan");
   CHECK(gait_net_forward_d(lp.encoder, in.x, z) == GAIT_OK, "encoder");
@@ -193,12 +195,29 @@ static void test_latent_planner(void) {
   CHECK_NEAR(s[0], z[0], 0); CHECK_NEAR(s[1], z[1], 0);
   const double c = cos(0.5), sn = sin(0.5);
   CHECK_NEAR(s[2], c * -0.2 + sn * 0.2, 1e-12);  /* e_vbar in the heading frame */
-  CHECK_NEAR(s[3], -sn * -0.2 + c * 0.2, 1e-12);
+  CHECK_NEAR(s[3], -(-sn * -0.2 + c * 0.2), 1e-12);
   CHECK_NEAR(s[4], c * 0.8 + sn * -0.1, 1e-12);   /* v^d in the heading frame */
-  CHECK_NEAR(s[5], -sn * 0.8 + c * -0.1, 1e-12);
-  for (int i = 0; i < 4; i++) CHECK_NEAR(s[6 + i], in.a_prev[i], 0);
+  CHECK_NEAR(s[5], -(-sn * 0.8 + c * -0.1), 1e-12);
+  const double up[4] = {0.05, -0.10, 0.15, -0.20};
+  for (int i = 0; i < 4; i++) CHECK_NEAR(s[6 + i], up[i], 1e-15);
   CHECK(gait_net_forward_d(lp.policy, s, out) == GAIT_OK, "policy");
-  for (int i = 0; i < 4; i++) CHECK_NEAR(a[i], out[i], 0);
+  CHECK_NEAR(a[0], out[0], 0);
+  CHECK_NEAR(a[1], -out[1], 0);
+  CHECK_NEAR(a[2], out[2], 0);
+  CHECK_NEAR(a[3], -out[3], 0);
+  double u[4], a2[4], s2[10];
+  CHECK(gait_latent_from_action(&in, a, u) == GAIT_OK, "from_action");
+  for (int i = 0; i < 4; i++) CHECK_NEAR(u[i], out[i], 0);
+  in.stance = GAIT_RIGHT;  /* the left foot swings: the heading frame as it is */
+  CHECK(gait_latent_to_action(&in, out, a2) == GAIT_OK, "to_action, right stance");
+  for (int i = 0; i < 4; i++) CHECK_NEAR(a2[i], out[i], 0);
+  CHECK(gait_latent_state(lp.encoder, &in, s2) == GAIT_OK, "state, right stance");
+  CHECK_NEAR(s2[3], -s[3], 1e-15); CHECK_NEAR(s2[5], -s[5], 1e-15);
+  for (int i = 0; i < 4; i++) CHECK_NEAR(s2[6 + i], in.a_prev[i], 0);
+  in.stance = 7;
+  CHECK(gait_latent_to_action(&in, out, a2) == GAIT_E_INVAL, "no such stance");
+  CHECK(gait_latent_state(lp.encoder, &in, s2) == GAIT_E_INVAL, "no such stance (state)");
+  in.stance = GAIT_LEFT;
   in.x[3] = NAN;
   CHECK(gait_latent_plan(&lp, &in, a) == GAIT_E_NONFINITE, "NaN features refused");
 }

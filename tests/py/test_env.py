@@ -80,7 +80,7 @@ def test_actions_are_clipped_and_fall_ends_the_episode():
     # a swing foot thrown far forward every step: clipped to the bound, and the robot falls
     for k in range(400):
         obs, info = env.step([5.0, 0.0, -5.0, 0.0])
-        assert np.allclose(obs[6:], [0.6, 0.0, -0.5, 0.0])
+        assert np.allclose(obs[6:], [0.8, 0.0, -0.5, 0.0])
         if info["done"]:
             break
     assert info["done"] and info["fell"] and info["reward"] == 0

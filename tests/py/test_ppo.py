@@ -27,40 +27,78 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+def header_trained(h):
+    return re.search(r"GAIT_W_POLICY_N2_TRAINED (\d)", h).group(1) == "1"
+
+
+def export(ckpt, wout):
+    r = subprocess.run([sys.executable, "-m", "train", "export", str(ckpt), "--out", str(wout)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return (wout / "policy_n2.h").read_text()
+
+
 @needs_plain_libgait_so
 def test_two_iterations_resume_and_export(tmp_path):
     out = tmp_path / "run"
     common = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
               "--epochs", "2", "--seed", "3", "--out", str(out)]
-    r = ppo(*common, "--iters", "2", "--bc-steps", "8", "--bc-epochs", "2")
+    r = ppo(*common, "--iters", "2")
     assert r.returncode == 0, r.stderr
-    assert "behaviour cloning on 8 ALIP steps" in r.stdout
     log = rows(out / "log.csv")
     assert [int(x["iter"]) for x in log] == [1, 2]
-    assert int(log[1]["samples"]) == 8 + 2 * 2 * 12
+    assert int(log[1]["samples"]) == 2 * 2 * 12
     # max_steps 10 with 12 steps per iteration: every environment finished an episode
     assert int(log[0]["episodes"]) >= 2 and float(log[0]["ep_len"]) <= 10
     for k in ("ep_return", "vel_err", "r_v", "r_L", "r_a", "kl"):
         assert log[1][k] != "", k
     assert (out / "state.pt").exists() and (out / "model.pt").exists() and (out / "last.pt").exists()
-    r = ppo(*common, "--iters", "1", "--resume", "--expert-coef", "0.5", "--dagger", "2")
+    r = ppo(*common, "--iters", "1", "--resume")
     assert r.returncode == 0, r.stderr
     log = rows(out / "log.csv")
     assert [int(x["iter"]) for x in log] == [1, 2, 3]
     assert int(log[2]["samples"]) == int(log[1]["samples"]) + 24
-    assert float(log[2]["im_mse"]) >= 0
     # the checkpoint exports through train/export.py with honest metadata
-    wout = tmp_path / "weights"
-    r = subprocess.run([sys.executable, "-m", "train", "export", str(out / "last.pt"), "--out", str(wout)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    h = (wout / "policy_n2.h").read_text()
+    h = export(out / "last.pt", tmp_path / "weights")
     enc = (ROOT / "weights" / "encoder_n2.h").read_text()
     sha = re.search(r'GAIT_W_ENCODER_N2_SHA256 "([0-9a-f]+)"', enc).group(1)
     assert f"encoder sha256 {sha}" in h  # the latent space it learnt on (gait_latent_init checks it)
-    assert "3 iterations" in h and "80 training samples" in h and "behaviour-cloning warm start on 8" in h
-    assert "mean episode return" in h
-    assert "imitation term toward ALIP (coef 0.5) from iteration 3, DAgger 2 minibatches" in h
+    assert "3 iterations" in h and "72 training samples" in h and "mean episode return" in h
+    assert not header_trained(h)  # 72 samples of PPO from scratch is a smoke run, not a policy
+
+
+def imitate(*args):
+    return subprocess.run([sys.executable, "-m", "train", "imitate", "--lib", LIB, *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+
+
+@needs_plain_libgait_so
+def test_imitation_then_ppo_from_it(tmp_path):
+    im = tmp_path / "im"
+    r = imitate("--latent", "2", "--envs", "2", "--steps", "30", "--rounds", "1", "--epochs", "1", "--seed", "1",
+                "--out", str(im))
+    assert r.returncode == 0, r.stderr
+    log = rows(im / "log.csv")
+    assert [int(x["round"]) for x in log] == [0, 1] and int(log[1]["samples"]) == 120
+    assert float(log[0]["policy_frac"]) == 0 and float(log[1]["policy_frac"]) > 0  # round 1 mixes in the policy
+    h = export(im / "model.pt", tmp_path / "w_im")
+    assert "DAgger imitation of the ALIP planner" in h and not header_trained(h)  # 120 samples: a smoke run
+    out = tmp_path / "ppo"
+    r = ppo("--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
+            "--epochs", "1", "--seed", "3", "--out", str(out), "--iters", "2", "--init", str(im / "model.pt"),
+            "--critic-warmup", "1")
+    assert r.returncode == 0, r.stderr
+    log = rows(out / "log.csv")
+    assert [int(x["critic_only"]) for x in log] == [1, 0]
+    import torch
+    a = torch.load(im / "model.pt", weights_only=False)["state_dict"]
+    b = torch.load(out / "state.pt", weights_only=False)
+    # the imitation's input normalisation is kept; the critic-only iteration left the policy alone
+    assert torch.equal(a["in_mean"], b["policy"]["in_mean"]) and torch.equal(a["in_std"], b["policy"]["in_std"])
+    h = export(out / "last.pt", tmp_path / "w_ppo")
+    assert "started from train/imitate.py" in h and "critic-only warm-up 1" in h
+    r = ppo("--latent", "4", "--out", str(tmp_path / "bad"), "--iters", "1", "--init", str(im / "model.pt"))
+    assert r.returncode == 2 and "not a policy checkpoint for N = 4" in r.stderr
 
 
 @needs_plain_libgait_so

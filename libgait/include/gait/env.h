@@ -13,7 +13,7 @@
  * computes. Reward (the paper's):
  *   r_k = w_v exp(-|vbar - v^d|^2) + w_L exp(-|L_CoM|^2) + w_a exp(-|a_k - a_{k-1}|^2)
  * with vbar, v^d and L_CoM (centroidal angular momentum) as the planner input has them at the
- * step's end, a_{k-1} the action before a_k (a_{-1} = 0). A step that ends in a fall earns 0.
+ * step's end, a_{k-1} the action before a_k (a_{-1} = 0; actions in the policy's frame). A step that ends in a fall earns 0.
  * Episodes end at a fall (torso pitch or roll > 1 rad, base height < 0.8 m: `gaitctl sim`'s test),
  * a controller error, or after max_steps steps (truncated: s is then the state to bootstrap from).
  * Initial state: the stand keyframe with normal noise on the driven joints and the base velocity.
@@ -46,7 +46,8 @@ typedef struct {
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
-  double action_bound[4];   /* actions are clipped to +-bound (0.6, 0.5, 0.5, 0.5: nets.py's scale) */
+  double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
+                               nets.py's scale) */
 } gait_env_config;
 
 void gait_env_config_default(gait_env_config *c);
@@ -63,8 +64,10 @@ typedef struct {
   double vbar[2];           /* the controller's average base velocity, world frame */
   double L_com[3];          /* centroidal angular momentum, kg m^2/s */
   double base[3];           /* base position, m */
-  double expert[4];         /* the ALIP planner's action on this same planner input */
+  double expert[4];         /* the ALIP planner's action on this same planner input, policy frame */
   long fallback_ticks;      /* QP fallback ticks in this episode */
+  int stance;               /* the controller's stance foot (GAIT_LEFT / GAIT_RIGHT) at this step */
+  double step_t;            /* time since that step's touchdown, s (hindsight labels, analysis) */
 } gait_env_info;
 
 typedef struct gait_env gait_env;
@@ -75,7 +78,8 @@ void gait_env_free(gait_env *e);
 int gait_env_obs_dim(const gait_env *e);
 /* Starts an episode. cmd NULL: drawn from the range. obs receives N + 8 values; info may be NULL. */
 int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], double *obs, gait_env_info *info);
-/* One planner step with action a (heading frame, clipped to the bounds). GAIT_E_STATE when no
+/* One planner step with action a in the latent policy's frame (gait/latent.h: landing point relative
+ * to the stance foot, lateral towards the swing side; velocity offsets), clipped to the bounds. GAIT_E_STATE when no
  * episode runs (never reset, or done). */
 int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info);
 /* Overrides the command from the next step on (evaluation profiles). */

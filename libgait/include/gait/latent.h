@@ -1,12 +1,22 @@
 /* The latent-state planner (the paper's gait policy) behind the planner interface of gait/planner.h:
  *   z = encoder(x)                      x = in->x, the 61-D features (gait/features.h)
- *   s = (z, e_vbar, v^d, a_prev)        e_vbar = vbar - v^d; e_vbar and v^d in the heading frame
- *                                       (world axes rotated by the base yaw), like the action;
- *                                       a_prev = in->a_prev, the previous action
- *   a = policy(s)                       tanh times the header's per-output scale
+ *   s = (z, e_vbar, v^d, a_prev)        e_vbar = vbar - v^d, v^d and a_prev = in->a_prev in the
+ *                                       policy's frame (below)
+ *   u = policy(s)                       tanh times the header's per-output scale
+ *   a = gait_latent_to_action(in, u)    the controller's action
  * with the encoder and policy headers of weights/ (gait/mlp.h). The training environment
  * (gait/env.h) builds its observation with gait_latent_state, so training sees exactly what the
- * deployed planner computes. C99, no allocation, no globals. */
+ * deployed planner computes. C99, no allocation, no globals.
+ *
+ * The controller's action a = (p_x, p_y, o_x, o_y) is the swing foot's landing point relative to
+ * the base and the base-velocity offsets, in the heading frame (world axes rotated by the base yaw),
+ * as the paper has it. The policy's frame is that heading frame mirrored by the swing side: every
+ * lateral (y) component of the action, of e_vbar, of v^d and of a_prev is multiplied by +1 while the
+ * left foot swings (right stance) and by -1 while the right one does. Walking is mirror-symmetric, so
+ * the nominal step and its lateral feedback are then one function for either stance, and the policy
+ * need not infer the side from z. Not in the paper (whose policy must read the side from z): it uses
+ * the controller's stance flag. a_prev is mirrored by the current stance, so at a touchdown its
+ * lateral landing component changes sign (a cue of the new step). */
 #ifndef GAIT_LATENT_H
 #define GAIT_LATENT_H
 #include "gait/mlp.h"
@@ -31,7 +41,11 @@ int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int
  * the same shape). GAIT_E_NONFINITE for NaN/inf in what it reads; GAIT_E_INVAL for NULLs. */
 int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s);
 
-/* One planner step: a = policy(s(in)). a[] is untouched on error. */
+/* u (policy frame) -> a (controller frame) at the planner input in, and back (the same mirror). GAIT_E_INVAL for NULLs or a stance that is neither foot, GAIT_E_NONFINITE for NaN/inf. */
+int gait_latent_to_action(const gait_planner_input *in, const double u[4], double a[4]);
+int gait_latent_from_action(const gait_planner_input *in, const double a[4], double u[4]);
+
+/* One planner step: a = gait_latent_to_action(in, policy(s(in))). a[] is untouched on error. */
 int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double a[4]);
 
 #ifdef __cplusplus

@@ -1,0 +1,219 @@
+"""python -m train imitate --latent N: a latent-state policy that imitates the ALIP planner (DAgger).
+
+Not in the paper: a warm start for `python -m train ppo --init`, because this 2-core machine gives a
+few hundred environment steps per second, far too few for PPO from a random policy within a session.
+
+The policy has the paper's inputs only, s = (z, e_vbar, v^d, u_prev) from libgait's environment
+(train/env.py), and learns ALIP's actions in the policy's frame (gait/latent.h: landing point
+relative to the stance foot, lateral towards the swing side; velocity offsets). DAgger (Ross et al.
+2011): round 0 drives the robot with ALIP's actions; in round r the executed action is ALIP's with
+probability beta^r (per step) and the policy's otherwise, all with Gaussian noise (--noise, DART,
+Laskey et al. 2017), every visited state is labelled and added to the aggregate, and the policy is
+refitted on it. So the policy learns to act on the states its own mistakes lead to.
+
+Hindsight landing labels: ALIP re-plans the landing point every planner step from the pendulum
+state, and its early guesses drift by ~0.2 m through a step as the controller's velocity task moves
+the robot; only the target in force when the controller freezes it (at --label-phase of the step)
+is where the foot lands. That drift depends on the phase, which the policy's inputs only hint at,
+so the landing label of every sample of a step is ALIP's landing point at the step's freeze (on
+that step's own states, whoever acted). The velocity offsets keep ALIP's per-sample values (an
+integrator of e_vbar in u_prev, which the inputs hold exactly). Loss: mean squared error in units
+of the action bounds.
+
+Output in --out (default train/runs/imitate_nN, git-ignored): model.pt (policy checkpoint, the
+format `python -m train export` and `ppo --init` read), log.csv (one row per round), data.npz (the
+aggregate, so --rounds can be extended with --resume).
+"""
+import csv
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+LOG_FIELDS = ["round", "samples", "wall_s", "beta", "policy_frac", "falls", "falls_per_1k", "mean_ep_len",
+              "vel_err", "fit_rmse", "fit_rmse_heldout"]
+
+
+def add_args(p):
+    p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
+    p.add_argument("--envs", type=int, default=2, help="parallel environments (C threads, <= 8)")
+    p.add_argument("--steps", type=int, default=2000, help="batch steps per round (samples = steps * envs)")
+    p.add_argument("--rounds", type=int, default=12, help="DAgger rounds after the ALIP round 0")
+    p.add_argument("--beta", type=float, default=0.5, help="ALIP executes with probability beta^round")
+    p.add_argument("--noise", type=float, default=0.02,
+                   help="std of Gaussian noise on every executed action, in action-bound units")
+    p.add_argument("--label-phase", type=float, default=0.32,
+                   help="s after touchdown at which the controller freezes the landing target "
+                        "(retarget_until x step_duration: 0.8 x 0.4 s); the landing label is ALIP's then")
+    p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run folder (default train/runs/imitate_nN)")
+    p.add_argument("--resume", action="store_true", help="continue from --out (more rounds)")
+    p.add_argument("--lib", default=None, help="libgait.so (default $GAIT_BUILD/libgait.so or build/libgait.so)")
+    p.add_argument("--min-trained-samples", type=int, default=20000,
+                   help="samples after which the checkpoint counts as trained (smoke runs do not)")
+    p.add_argument("--quiet", action="store_true")
+
+
+def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256):
+    """Minibatch Adam on the aggregate; returns RMSE (action-bound units) on a 10 % held-out split
+    and on the training part."""
+    n = len(X)
+    idx = rng.permutation(n)
+    ho, tr = idx[: n // 10], idx[n // 10:]
+    Xt, Yt = torch.from_numpy(X), torch.from_numpy(Y)
+    for _ in range(epochs):
+        perm = torch.from_numpy(rng.permutation(tr))
+        for i in range(0, len(perm), minibatch):
+            j = perm[i:i + minibatch]
+            loss = (((pol(Xt[j]) - Yt[j]) / scale) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        e_tr = float((((pol(Xt[tr]) - Yt[tr]) / scale) ** 2).mean().sqrt())
+        e_ho = float((((pol(Xt[ho]) - Yt[ho]) / scale) ** 2).mean().sqrt())
+    return e_tr, e_ho
+
+
+def hindsight_labels(E, stance, step_t, phase):
+    """Per environment sequence (T, 4) of ALIP actions E with the stance and the step time of each
+    sample (stance -1: an episode's first state): the landing label (columns 0, 1) of every sample
+    is E's at the last sample of its step with step_t < phase (the step's last sample if none)."""
+    Y = E.copy()
+    T = len(E)
+    s = 0
+    while s < T:
+        e = s + 1
+        while e < T and stance[e] == stance[s] and stance[s] >= 0 and step_t[e] > step_t[e - 1]:
+            e += 1
+        before = [t for t in range(s, e) if step_t[t] < phase]
+        f = before[-1] if before else e - 1
+        Y[s:e, :2] = E[f, :2]
+        s = e
+    return Y
+
+
+def main(args):
+    import torch
+    from train import env as genv
+    from train import nets
+    from train.ppo import encoder_meta, git_rev
+
+    N = args.latent
+    out = Path(args.out or REPO / "train" / "runs" / f"imitate_n{N}")
+    out.mkdir(parents=True, exist_ok=True)
+    if not 1 <= args.envs <= 8:
+        print("imitate: --envs must be 1..8", file=sys.stderr)
+        return 2
+    if not 0 <= args.beta < 1:
+        print("imitate: --beta must be in [0, 1)", file=sys.stderr)
+        return 2
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(args.seed)
+    pol = nets.Policy(N)
+    opt = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
+    scale = pol.scale.clone()
+    enc_sha, enc_trained = encoder_meta(N)
+    log_path, data_path, model_path = out / "log.csv", out / "data.npz", out / "model.pt"
+    r0, X, Y, wall_done = 0, None, None, 0.0
+    if args.resume:
+        if not (data_path.exists() and model_path.exists()):
+            print(f"imitate: --resume: {data_path} or {model_path} missing", file=sys.stderr)
+            return 2
+        ck = torch.load(model_path, map_location="cpu", weights_only=False)
+        if ck["latent"] != N:
+            print(f"imitate: --resume: {model_path} is for N = {ck['latent']}", file=sys.stderr)
+            return 2
+        pol.load_state_dict(ck["state_dict"])
+        d = np.load(data_path)
+        X, Y = d["X"], d["Y"]
+        r0, wall_done = int(ck["meta"]["rounds_done"]), float(ck["meta"]["wall_s"])
+        rng = np.random.default_rng(args.seed + 7919 * r0)
+    elif log_path.exists():
+        log_path.unlink()
+    new_log = not log_path.exists()
+    logf = open(log_path, "a", newline="")
+    logw = csv.DictWriter(logf, fieldnames=LOG_FIELDS)
+    if new_log:
+        logw.writeheader()
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib)
+    t0 = time.time()
+    status = 0
+    try:
+        for r in range(r0, r0 + args.rounds + (1 if r0 == 0 else 0)):
+            beta = args.beta ** r
+            obs = envs.reset(args.seed * 1000003 + r)
+            Xr, Er = np.zeros((args.steps, args.envs, obs.shape[1])), np.zeros((args.steps, args.envs, 4))
+            ST, TT = np.zeros((args.steps, args.envs), dtype=np.int64), np.zeros((args.steps, args.envs))
+            stance, step_t = np.full(args.envs, -1), np.zeros(args.envs)
+            n_pol, falls, ep_lens, verr, ep_len = 0, 0, [], [], np.zeros(args.envs, dtype=np.int64)
+            for t in range(args.steps):
+                exp = envs.expert.copy()
+                Xr[t], Er[t], ST[t], TT[t] = obs, exp, stance, step_t
+                a = exp.copy()
+                if beta < 1:
+                    with torch.no_grad():
+                        ap = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+                    use_pol = rng.random(args.envs) >= beta
+                    a[use_pol] = ap[use_pol]
+                    n_pol += int(use_pol.sum())
+                a += args.noise * scale.numpy() * rng.standard_normal(a.shape)
+                obs, _, done, _, info = envs.step(a)
+                stance, step_t = info["stance"].copy(), info["step_t"].copy()
+                stance[done] = -1  # obs is a new episode's first state
+                ep_len += 1
+                ok = info["fell"] == 0
+                verr.append(np.hypot(*(info["vbar"] - info["cmd"]).T)[ok])
+                for i in np.nonzero(done)[0]:
+                    falls += int(info["fell"][i] != 0)
+                    ep_lens.append(ep_len[i])
+                    ep_len[i] = 0
+            Yr = np.stack([hindsight_labels(Er[:, i], ST[:, i], TT[:, i], args.label_phase)
+                           for i in range(args.envs)], 1)
+            Xr, Yr = Xr.reshape(-1, obs.shape[1]).astype(np.float32), Yr.reshape(-1, 4).astype(np.float32)
+            X = Xr if X is None else np.concatenate([X, Xr])
+            Y = Yr if Y is None else np.concatenate([Y, Yr])
+            if r == 0:  # the input normalisation is fixed from ALIP's own states (exported with the policy)
+                pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
+                pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
+            e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng)
+            wall = wall_done + time.time() - t0
+            ve = np.concatenate(verr)
+            row = {"round": r, "samples": len(X), "wall_s": round(wall, 1), "beta": round(beta, 4),
+                   "policy_frac": round(n_pol / (args.steps * args.envs), 3), "falls": falls,
+                   "falls_per_1k": round(1000 * falls / (args.steps * args.envs), 3),
+                   "mean_ep_len": round(float(np.mean(ep_lens)), 1) if ep_lens else "",
+                   "vel_err": round(float(ve.mean()), 4) if ve.size else "",
+                   "fit_rmse": round(e_tr, 4), "fit_rmse_heldout": round(e_ho, 4)}
+            logw.writerow(row)
+            logf.flush()
+            meta = {"what": f"train/imitate.py DAgger imitation of the ALIP planner, N={N}",
+                    "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
+                    "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
+                            f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
+                            f"(hindsight landing at {args.label_phase:g} s), noise {args.noise:g}; "
+                            f"{len(X)} samples over {r + 1} rounds",
+                    "encoder_sha256": enc_sha, "samples_train": int(len(X)), "rounds_done": r + 1,
+                    "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
+                    "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
+                    "trained": bool(len(X) >= args.min_trained_samples), "stage": "imitation"}
+            nets.save_policy_checkpoint(model_path, pol, meta)
+            np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y)
+            os.replace(str(data_path) + ".tmp.npz", data_path)
+            if not args.quiet:
+                print(f"imitate round {r:3d}  beta {beta:.3f}  samples {len(X):7d}  wall {wall:6.0f} s  "
+                      f"policy steps {row['policy_frac']:.2f}  falls {falls:3d}  ep len {row['mean_ep_len']!s:>6}  "
+                      f"verr {row['vel_err']!s:>6}  rmse {e_tr:.3f} / held-out {e_ho:.3f}", flush=True)
+    except KeyboardInterrupt:
+        status = 130
+    finally:
+        logf.close()
+        envs.close()
+    return status
