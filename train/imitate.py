@@ -16,12 +16,14 @@ state, and its early guesses drift by ~0.2 m through a step as the controller's 
 the robot; only the target in force when the controller freezes it (at --label-phase of the step)
 is where the foot lands. That drift depends on the phase, which the policy's inputs only hint at,
 so the landing label of every sample of a step is ALIP's landing point at the step's freeze (on
-that step's own states, whoever acted). The velocity offsets keep ALIP's per-sample values (an
-integrator of e_vbar in u_prev, which the inputs hold exactly). Loss: mean squared error in units
+that step's own states, whoever acted). The velocity offsets are labelled 0 by default (--offsets
+zero): ALIP's own offsets are an integral correction whose state is the previous action, and a policy
+that copies it with small errors integrates them into a sideways drift that the slow correction
+cannot hold (measured: the lateral offset ran to 0.3 m/s and the robot fell sideways). Loss: mean squared error in units
 of the action bounds.
 
 Output in --out (default train/runs/imitate_nN, git-ignored): model.pt (policy checkpoint, the
-format `python -m train export` and `ppo --init` read), log.csv (one row per round), data.npz (the
+format `python -m train export` and `ppo --init` read; the latest round) and model_rK.pt (round K), log.csv (one row per round), data.npz (the
 aggregate, so --rounds can be extended with --resume).
 """
 import csv
@@ -34,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-LOG_FIELDS = ["round", "samples", "wall_s", "beta", "policy_frac", "falls", "falls_per_1k", "mean_ep_len",
+LOG_FIELDS = ["round", "samples", "dropped", "wall_s", "beta", "policy_frac", "falls", "falls_per_1k", "mean_ep_len",
               "vel_err", "fit_rmse", "fit_rmse_heldout"]
 
 
@@ -49,6 +51,13 @@ def add_args(p):
     p.add_argument("--label-phase", type=float, default=0.32,
                    help="s after touchdown at which the controller freezes the landing target "
                         "(retarget_until x step_duration: 0.8 x 0.4 s); the landing label is ALIP's then")
+    p.add_argument("--drop-before-fall", type=int, default=25, metavar="K",
+                   help="leave out the last K samples before each fall (states past recovery, whose "
+                        "labels no policy can follow)")
+    p.add_argument("--offsets", choices=("zero", "alip"), default="zero",
+                   help="velocity-offset labels: zero (the base tracks v^d itself; default) or ALIP's "
+                        "integral correction, whose state is the previous action: a policy that copies it "
+                        "with small errors integrates them into a drift")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
@@ -154,6 +163,7 @@ def main(args):
             ST, TT = np.zeros((args.steps, args.envs), dtype=np.int64), np.zeros((args.steps, args.envs))
             stance, step_t = np.full(args.envs, -1), np.zeros(args.envs)
             n_pol, falls, ep_lens, verr, ep_len = 0, 0, [], [], np.zeros(args.envs, dtype=np.int64)
+            keep, ep_start = np.ones((args.steps, args.envs), dtype=bool), np.zeros(args.envs, dtype=np.int64)
             for t in range(args.steps):
                 exp = envs.expert.copy()
                 Xr[t], Er[t], ST[t], TT[t] = obs, exp, stance, step_t
@@ -164,6 +174,8 @@ def main(args):
                     use_pol = rng.random(args.envs) >= beta
                     a[use_pol] = ap[use_pol]
                     n_pol += int(use_pol.sum())
+                if args.offsets == "zero":
+                    a[:, 2:] = 0.0
                 a += args.noise * scale.numpy() * rng.standard_normal(a.shape)
                 obs, _, done, _, info = envs.step(a)
                 stance, step_t = info["stance"].copy(), info["step_t"].copy()
@@ -172,12 +184,16 @@ def main(args):
                 ok = info["fell"] == 0
                 verr.append(np.hypot(*(info["vbar"] - info["cmd"]).T)[ok])
                 for i in np.nonzero(done)[0]:
-                    falls += int(info["fell"][i] != 0)
+                    if info["fell"][i] != 0:
+                        falls += 1
+                        keep[max(ep_start[i], t + 1 - args.drop_before_fall):t + 1, i] = False
                     ep_lens.append(ep_len[i])
-                    ep_len[i] = 0
+                    ep_len[i], ep_start[i] = 0, t + 1
             Yr = np.stack([hindsight_labels(Er[:, i], ST[:, i], TT[:, i], args.label_phase)
                            for i in range(args.envs)], 1)
-            Xr, Yr = Xr.reshape(-1, obs.shape[1]).astype(np.float32), Yr.reshape(-1, 4).astype(np.float32)
+            if args.offsets == "zero":
+                Yr[..., 2:] = 0.0
+            Xr, Yr = Xr[keep].astype(np.float32), Yr[keep].astype(np.float32)
             X = Xr if X is None else np.concatenate([X, Xr])
             Y = Yr if Y is None else np.concatenate([Y, Yr])
             if r == 0:  # the input normalisation is fixed from ALIP's own states (exported with the policy)
@@ -186,7 +202,7 @@ def main(args):
             e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng)
             wall = wall_done + time.time() - t0
             ve = np.concatenate(verr)
-            row = {"round": r, "samples": len(X), "wall_s": round(wall, 1), "beta": round(beta, 4),
+            row = {"round": r, "samples": len(X), "dropped": int((~keep).sum()), "wall_s": round(wall, 1), "beta": round(beta, 4),
                    "policy_frac": round(n_pol / (args.steps * args.envs), 3), "falls": falls,
                    "falls_per_1k": round(1000 * falls / (args.steps * args.envs), 3),
                    "mean_ep_len": round(float(np.mean(ep_lens)), 1) if ep_lens else "",
@@ -198,13 +214,14 @@ def main(args):
                     "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
-                            f"(hindsight landing at {args.label_phase:g} s), noise {args.noise:g}; "
+                            f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}; "
                             f"{len(X)} samples over {r + 1} rounds",
                     "encoder_sha256": enc_sha, "samples_train": int(len(X)), "rounds_done": r + 1,
                     "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
                     "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
                     "trained": bool(len(X) >= args.min_trained_samples), "stage": "imitation"}
             nets.save_policy_checkpoint(model_path, pol, meta)
+            nets.save_policy_checkpoint(out / f"model_r{r}.pt", pol, meta)  # DAgger's best round is not always the last
             np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y)
             os.replace(str(data_path) + ".tmp.npz", data_path)
             if not args.quiet:

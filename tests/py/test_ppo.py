@@ -79,7 +79,8 @@ def test_imitation_then_ppo_from_it(tmp_path):
                 "--out", str(im))
     assert r.returncode == 0, r.stderr
     log = rows(im / "log.csv")
-    assert [int(x["round"]) for x in log] == [0, 1] and int(log[1]["samples"]) == 120
+    assert [int(x["round"]) for x in log] == [0, 1]
+    assert int(log[1]["samples"]) + sum(int(x["dropped"]) for x in log) == 120
     assert float(log[0]["policy_frac"]) == 0 and float(log[1]["policy_frac"]) > 0  # round 1 mixes in the policy
     h = export(im / "model.pt", tmp_path / "w_im")
     assert "DAgger imitation of the ALIP planner" in h and not header_trained(h)  # 120 samples: a smoke run
