@@ -10,7 +10,7 @@
 N ?= 2
 IMITATE_FLAGS ?= --envs 2 --steps 2000 --rounds 8 --seed 0
 PPO_FLAGS ?= --envs 2 --steps 1024 --seed 1 --critic-warmup 3 --std 0.03 0.03 0.02 0.02
-BENCH_ENV_FLAGS ?= --steps 100 --repeats 5
+BENCH_ENV_FLAGS ?= --steps 100 --repeats 5 --threads 1 2 4
 
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
 $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1

@@ -4,7 +4,12 @@ Each command lives in its own module with add_args(parser) and main(args) -> exi
 """
 import argparse
 import importlib
+import os
 import sys
+
+# numpy's OpenBLAS threads spin while the environment's C threads work: on 2 cores that costs ~3 %
+# of the environment's CPU (perf), and nothing here needs a threaded BLAS. Set before numpy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 COMMANDS = {
     "export": ("train.export", "torch checkpoints -> weight headers in weights/"),

@@ -37,7 +37,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 LOG_FIELDS = ["round", "samples", "dropped", "wall_s", "beta", "policy_frac", "falls", "falls_per_1k", "mean_ep_len",
-              "vel_err", "fit_rmse", "fit_rmse_heldout"]
+              "vel_err", "fit_rmse", "fit_rmse_heldout", "takeovers"]
 
 
 def add_args(p):
@@ -58,6 +58,13 @@ def add_args(p):
                    help="velocity-offset labels: zero (the base tracks v^d itself; default) or ALIP's "
                         "integral correction, whose state is the previous action: a policy that copies it "
                         "with small errors integrates them into a drift")
+    p.add_argument("--aprev-noise", type=float, default=0.0, metavar="S",
+                   help="while fitting, add N(0, S) (action-bound units) to the landing components of a_prev "
+                        "in the observation, so that the policy cannot just copy its previous output")
+    p.add_argument("--takeover", type=float, default=0.0, metavar="D",
+                   help="expert takeover (HG-DAgger): when the policy's landing point is more than D "
+                        "(action-bound units) from ALIP's, ALIP acts for --takeover-steps steps (0: off)")
+    p.add_argument("--takeover-steps", type=int, default=25)
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
@@ -69,9 +76,10 @@ def add_args(p):
     p.add_argument("--quiet", action="store_true")
 
 
-def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256):
+def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.0):
     """Minibatch Adam on the aggregate; returns RMSE (action-bound units) on a 10 % held-out split
-    and on the training part."""
+    and on the training part. aprev_noise: std of the noise on a_prev's landing components (the
+    observation's columns -4, -3), in action-bound units."""
     n = len(X)
     idx = rng.permutation(n)
     ho, tr = idx[: n // 10], idx[n // 10:]
@@ -80,7 +88,11 @@ def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256):
         perm = torch.from_numpy(rng.permutation(tr))
         for i in range(0, len(perm), minibatch):
             j = perm[i:i + minibatch]
-            loss = (((pol(Xt[j]) - Yt[j]) / scale) ** 2).mean()
+            xb = Xt[j]
+            if aprev_noise > 0:
+                xb = xb.clone()
+                xb[:, -4:-2] += aprev_noise * scale[:2] * torch.randn(len(j), 2)
+            loss = (((pol(xb) - Yt[j]) / scale) ** 2).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -164,6 +176,7 @@ def main(args):
             stance, step_t = np.full(args.envs, -1), np.zeros(args.envs)
             n_pol, falls, ep_lens, verr, ep_len = 0, 0, [], [], np.zeros(args.envs, dtype=np.int64)
             keep, ep_start = np.ones((args.steps, args.envs), dtype=bool), np.zeros(args.envs, dtype=np.int64)
+            hold, takeovers = np.zeros(args.envs, dtype=np.int64), 0
             for t in range(args.steps):
                 exp = envs.expert.copy()
                 Xr[t], Er[t], ST[t], TT[t] = obs, exp, stance, step_t
@@ -172,6 +185,12 @@ def main(args):
                     with torch.no_grad():
                         ap = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
                     use_pol = rng.random(args.envs) >= beta
+                    if args.takeover > 0:
+                        far = np.abs((ap[:, :2] - exp[:, :2]) / scale.numpy()[:2]).max(1) > args.takeover
+                        hold[far] = args.takeover_steps
+                        use_pol &= hold <= 0
+                        hold -= 1
+                        takeovers += int(far.sum())
                     a[use_pol] = ap[use_pol]
                     n_pol += int(use_pol.sum())
                 if args.offsets == "zero":
@@ -199,7 +218,8 @@ def main(args):
             if r == 0:  # the input normalisation is fixed from ALIP's own states (exported with the policy)
                 pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
                 pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
-            e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng)
+            e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng,
+                             aprev_noise=args.aprev_noise)
             wall = wall_done + time.time() - t0
             ve = np.concatenate(verr)
             row = {"round": r, "samples": len(X), "dropped": int((~keep).sum()), "wall_s": round(wall, 1), "beta": round(beta, 4),
@@ -207,14 +227,16 @@ def main(args):
                    "falls_per_1k": round(1000 * falls / (args.steps * args.envs), 3),
                    "mean_ep_len": round(float(np.mean(ep_lens)), 1) if ep_lens else "",
                    "vel_err": round(float(ve.mean()), 4) if ve.size else "",
-                   "fit_rmse": round(e_tr, 4), "fit_rmse_heldout": round(e_ho, 4)}
+                   "fit_rmse": round(e_tr, 4), "fit_rmse_heldout": round(e_ho, 4), "takeovers": takeovers}
             logw.writerow(row)
             logf.flush()
             meta = {"what": f"train/imitate.py DAgger imitation of the ALIP planner, N={N}",
                     "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
-                            f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}; "
+                            f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}"
+                            f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
+                            f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
                     "encoder_sha256": enc_sha, "samples_train": int(len(X)), "rounds_done": r + 1,
                     "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
@@ -227,7 +249,8 @@ def main(args):
             if not args.quiet:
                 print(f"imitate round {r:3d}  beta {beta:.3f}  samples {len(X):7d}  wall {wall:6.0f} s  "
                       f"policy steps {row['policy_frac']:.2f}  falls {falls:3d}  ep len {row['mean_ep_len']!s:>6}  "
-                      f"verr {row['vel_err']!s:>6}  rmse {e_tr:.3f} / held-out {e_ho:.3f}", flush=True)
+                      f"verr {row['vel_err']!s:>6}  rmse {e_tr:.3f} / held-out {e_ho:.3f}"
+                      f"{f'  takeovers {takeovers}' if args.takeover else ''}", flush=True)
     except KeyboardInterrupt:
         status = 130
     finally:
