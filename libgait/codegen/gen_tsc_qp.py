@@ -76,16 +76,15 @@ def p_mask():
     return np.triu(P)
 
 
-# Fixed rho = 0.5 and alpha = 1.4, residuals checked every 4th iteration. Replaying 1,500 recorded
-# walking QPs (0.8 and -0.6 m/s) warm-started tick by tick, against the former rho = 0.1 adapted every
-# 25 iterations, alpha = 1.6, checks every 2nd: mean iterations 14.2 -> 8.6, instructions per QP -38%,
-# and the answers closer to the exact optimum (eps 1e-7 reference: mean |x - x*| 0.27 -> 0.09, qdd
-# 0.048 -> 0.013), because the adapted rho drifted (to 1.8-33) across ticks and its updates refactor
-# the KKT matrix. Same tolerances. Dropping the fx/fy bound rows of the swing foot (the pyramid and
-# fz = 0 imply them) was measured too and rejected: some QPs then ran to max_iter.
-SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=4, warm_starting=True,
-                polishing=False, scaling=0, adaptive_rho=False, rho=0.5,
-                alpha=1.4, verbose=False)
+# rho = 0.1 adapted every 25 iterations, alpha = 1.6, residuals checked every 2nd iteration. A fixed
+# rho = 0.5, alpha = 1.4, checks every 4th (commit c285372) cut the mean iterations while walking at
+# 0.5-0.8 m/s from 14 to 8, but at 1.2 m/s the QPs then ran to max_iter (mean 87 iterations, 172
+# fallback ticks in 2 s) and ALIP fell at 1.2 m/s and on the tracking profile, which it walks with
+# these settings (0 fallbacks); so it was reverted. Dropping the fx/fy bound rows of the swing foot
+# (the pyramid and fz = 0 imply them) was measured too and rejected: some QPs then ran to max_iter.
+SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=2, warm_starting=True,
+                polishing=False, scaling=0, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
+                alpha=1.6, verbose=False)
 
 
 def pattern_data(mask, rng, psd=False):
