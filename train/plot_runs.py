@@ -53,7 +53,7 @@ def main(argv=None):
     ax1.set_title("imitation of ALIP (train/imitate.py)")
     for n, d in pairs(a.ppo, "ppo"):
         r = [v for v in rows(d) if v["ep_len"]]
-        ax2.plot([int(v["samples"]) for v in r], [float(v["ep_len"]) for v in r], label=f"N = {n}")
+        ax2.plot([int(v["samples"]) for v in r], [float(v["ep_len"]) for v in r], label=f"N = {n} ({Path(d).name})")
     ax2.axhline(600, color="k", lw=0.5, ls=":")
     ax2.set_xlabel("PPO samples")
     ax2.set_ylabel("mean episode length (steps, 600 = 12 s)")

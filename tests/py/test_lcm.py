@@ -9,7 +9,8 @@ import lcm_netns as ns
 
 # The closed loop of test_controller_and_robot_over_multicast, one line each:
 #   WALK_SPEED  None: stand DURATION s; 0.5: "walk 5 s at 0.5 m/s"
-#   PLANNER     "alip" until the latent planner is built, then "latent"
+#   PLANNER     "alip": this test is about the transport and the loop; the robust planner keeps it
+#               about that (the latent policy's own walk is tests/py/test_ppo.py's)
 #   REALTIME    False: the robot steps when the answer came (sim --lockstep), so the result does
 #               not depend on how loaded this shared machine is; True: 1 kHz wall clock, as on hardware
 WALK_SPEED = 0.5
