@@ -133,6 +133,7 @@ def main():
         f.write(f"#define TSC_QP_N {NX}\n#define TSC_QP_M {NC}\n#define TSC_QP_P_NNZ {P.nnz}\n"
                 f"#define TSC_QP_A_NNZ {A.nnz}\n#define TSC_QP_NWORK {args.workspaces}\n")
         f.write(f"#define TSC_QP_MAX_ITER {SETTINGS['max_iter']}\n")
+        f.write(f"#define TSC_QP_RHO {SETTINGS['rho']!r}\n")
         f.write(c_array("tsc_P_p", "int", P.indptr) + c_array("tsc_P_i", "int", P.indices))
         f.write(c_array("tsc_A_p", "int", A.indptr) + c_array("tsc_A_i", "int", A.indices))
         f.write("#endif\n")

@@ -91,7 +91,11 @@ void gait_tsc_free(gait_tsc *t) {
 }
 
 void gait_tsc_cold_start(gait_tsc *t) {
-  if (t) osqp_cold_start(t->solver);
+  if (!t) return;
+  osqp_cold_start(t->solver);
+  // the adapted rho lives in the (static, reused) workspace: back to the setup value, so a reset
+  // controller solves exactly like one on a never-used workspace
+  osqp_update_rho(t->solver, TSC_QP_RHO);
 }
 
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks *ts, gait_tsc_result *res) {

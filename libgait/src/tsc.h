@@ -47,7 +47,7 @@ typedef struct {
 /* Claims one of the generated workspaces; GAIT_E_NOMEM when all are in use. */
 int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen);
 void gait_tsc_free(gait_tsc *t);
-/* Forget the warm start (after a reset). */
+/* Forget the warm start and the adapted rho (after a reset). */
 void gait_tsc_cold_start(gait_tsc *t);
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *terms, const gait_tsc_tasks *tasks,
                    gait_tsc_result *res);

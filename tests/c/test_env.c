@@ -110,11 +110,13 @@ static void test_determinism(void) {
   CHECK(!memcmp(&t1, &t2, sizeof t1), "same seed, same actions: identical trajectory");
   double moved = t1.base[STEPS - 1][0] - t1.base[0][0];
   CHECK(moved > 0.1, "the robot moved forward %.3f m in %d steps", moved, STEPS);
-  /* used environments with the same history again agree (a reset mid-episode included). A used
-   * one need not match a fresh one bit for bit: the QP solver keeps state across gait_reset */
-  static traj t4;
+  /* used environments with the same history again agree (a reset mid-episode included), and a
+   * used one repeats its fresh self: the reset also resets the QP solver's adapted rho */
+  static traj t4, t5;
   CHECK(rollout(e1, 9, &t3, NULL) == GAIT_OK && rollout(e2, 9, &t4, NULL) == GAIT_OK, "rollouts 3, 4");
   CHECK(!memcmp(&t3, &t4, sizeof t3), "same history, same seed: identical trajectory");
+  CHECK(rollout(e1, 7, &t5, NULL) == GAIT_OK, "rollout 7 again on the used environment");
+  CHECK(!memcmp(&t1, &t5, sizeof t1), "a used environment reset to seed 7 repeats the fresh one");
   CHECK(rollout(e2, 8, &t3, NULL) == GAIT_OK, "rollout 5");
   CHECK(memcmp(t1.base, t3.base, sizeof t1.base) != 0, "another seed: another trajectory");
   double s = 0;
