@@ -26,7 +26,6 @@ Output in --out (default train/runs/imitate_nN, git-ignored): model.pt (policy c
 format `python -m train export` and `ppo --init` read; the latest round) and model_rK.pt (round K), log.csv (one row per round), data.npz (the
 aggregate, so --rounds can be extended with --resume).
 """
-import csv
 import math
 import os
 import sys
@@ -125,6 +124,7 @@ def main(args):
     from train import env as genv
     from train import nets
     from train.ppo import encoder_meta, git_rev
+    from train.runfiles import RunError, load_checkpoint, open_log
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"imitate_n{N}")
@@ -145,12 +145,12 @@ def main(args):
     log_path, data_path, model_path = out / "log.csv", out / "data.npz", out / "model.pt"
     r0, X, Y, wall_done = 0, None, None, 0.0
     if args.resume:
-        if not (data_path.exists() and model_path.exists()):
-            print(f"imitate: --resume: {data_path} or {model_path} missing", file=sys.stderr)
-            return 2
-        ck = torch.load(model_path, map_location="cpu", weights_only=False)
-        if ck["latent"] != N:
-            print(f"imitate: --resume: {model_path} is for N = {ck['latent']}", file=sys.stderr)
+        try:
+            ck = load_checkpoint(torch, model_path, N, "imitate: --resume", kind="policy")
+            if not data_path.exists():
+                raise RunError(f"imitate: --resume: {data_path} not found")
+        except RunError as e:
+            print(e, file=sys.stderr)
             return 2
         pol.load_state_dict(ck["state_dict"])
         d = np.load(data_path)
@@ -159,11 +159,7 @@ def main(args):
         rng = np.random.default_rng(args.seed + 7919 * r0)
     elif log_path.exists():
         log_path.unlink()
-    new_log = not log_path.exists()
-    logf = open(log_path, "a", newline="")
-    logw = csv.DictWriter(logf, fieldnames=LOG_FIELDS)
-    if new_log:
-        logw.writeheader()
+    logf, logw = open_log(log_path, LOG_FIELDS)
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib)
     t0 = time.time()
     status = 0

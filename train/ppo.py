@@ -24,7 +24,6 @@ Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything t
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
 reads), last.pt (the latest policy), log.csv (one row per iteration). A progress line per iteration.
 """
-import csv
 import math
 import os
 import re
@@ -129,6 +128,7 @@ def main(args):
     import torch
     from train import env as genv
     from train import nets
+    from train.runfiles import RunError, load_checkpoint, open_log
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
@@ -153,12 +153,10 @@ def main(args):
     norm = RunningNorm(N + nets.POLICY_EXTRA)
     it0, samples, wall_done, best, init_info = 0, 0, 0.0, -math.inf, None
     if args.resume:
-        if not state_path.exists():
-            print(f"ppo: --resume: {state_path} not found", file=sys.stderr)
-            return 2
-        st = torch.load(state_path, map_location="cpu", weights_only=False)
-        if st["latent"] != N:
-            print(f"ppo: --resume: {state_path} is for N = {st['latent']}", file=sys.stderr)
+        try:
+            st = load_checkpoint(torch, state_path, N, "ppo: --resume")
+        except RunError as e:
+            print(e, file=sys.stderr)
             return 2
         pol.load_state_dict(st["policy"])
         critic.load_state_dict(st["critic"])
@@ -173,12 +171,10 @@ def main(args):
         if log_path.exists():
             log_path.unlink()
         if args.init:
-            if not Path(args.init).exists():
-                print(f"ppo: --init: {args.init} not found", file=sys.stderr)
-                return 2
-            ck = torch.load(args.init, map_location="cpu", weights_only=False)
-            if ck.get("kind") != "policy" or ck.get("latent") != N:
-                print(f"ppo: --init: {args.init} is not a policy checkpoint for N = {N}", file=sys.stderr)
+            try:
+                ck = load_checkpoint(torch, args.init, N, "ppo: --init", kind="policy")
+            except RunError as e:
+                print(e, file=sys.stderr)
                 return 2
             pol.load_state_dict(ck["state_dict"])
             im = ck.get("meta", {})
@@ -211,20 +207,7 @@ def main(args):
     # --- PPO ----------------------------------------------------------------------------------
     T, n = args.steps, args.envs
     ep_ret, ep_len = np.zeros(n), np.zeros(n, dtype=np.int64)
-    if log_path.exists():  # an older log with other columns: rewrite it with this version's
-        with open(log_path, newline="") as f:
-            old = list(csv.DictReader(f))
-        if old and list(old[0].keys()) != LOG_FIELDS:
-            with open(log_path, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=LOG_FIELDS, restval="")
-                w.writeheader()
-                for r in old:
-                    w.writerow({k: r.get(k, "") for k in LOG_FIELDS})
-    log_new = not log_path.exists()
-    logf = open(log_path, "a", newline="")
-    logw = csv.DictWriter(logf, fieldnames=LOG_FIELDS)
-    if log_new:
-        logw.writeheader()
+    logf, logw = open_log(log_path, LOG_FIELDS)
     status = 0
     try:
         for it in range(it0, it0 + args.iters):

@@ -132,3 +132,22 @@ def test_untrained_policy_is_refused_by_gaitctl():
                        capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and "untrained" in r.stderr and "--allow-untrained" in r.stderr
+
+
+def test_run_log_appends_and_upgrades_an_older_log(tmp_path):
+    sys.path.insert(0, str(ROOT))
+    from train.runfiles import open_log
+    p = tmp_path / "log.csv"
+    f, w = open_log(p, ["iter", "ret"])
+    w.writerow({"iter": 1, "ret": 5})
+    f.close()
+    f, w = open_log(p, ["iter", "ret", "len"])  # a newer version with one more column, resumed
+    w.writerow({"iter": 2, "ret": 6, "len": 30})
+    f.close()
+    assert rows(p) == [{"iter": "1", "ret": "5", "len": ""}, {"iter": "2", "ret": "6", "len": "30"}]
+
+
+@needs_plain_libgait_so
+def test_init_of_another_latent_size_or_missing_is_refused(tmp_path):
+    r = ppo("--latent", "2", "--out", str(tmp_path / "x"), "--iters", "1", "--init", str(tmp_path / "none.pt"))
+    assert r.returncode == 2 and "none.pt not found" in r.stderr
