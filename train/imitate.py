@@ -26,6 +26,7 @@ Output in --out (default train/runs/imitate_nN, git-ignored): model.pt (policy c
 format `python -m train export` and `ppo --init` read; the latest round) and model_rK.pt (round K), log.csv (one row per round), data.npz (the
 aggregate, so --rounds can be extended with --resume).
 """
+import csv
 import math
 import os
 import sys
@@ -60,25 +61,34 @@ def add_args(p):
     p.add_argument("--aprev-noise", type=float, default=0.0, metavar="S",
                    help="while fitting, add N(0, S) (action-bound units) to the landing components of a_prev "
                         "in the observation, so that the policy cannot just copy its previous output")
+    p.add_argument("--z-noise", type=float, default=0.0, metavar="S",
+                   help="while fitting, add N(0, S) (in units of z's std on ALIP's states) to z in the "
+                        "observation: the policy cannot lean on fine detail of z, which takes values off "
+                        "ALIP's states that an unregularised fit extrapolates into falls")
     p.add_argument("--takeover", type=float, default=0.0, metavar="D",
                    help="expert takeover (HG-DAgger): when the policy's landing point is more than D "
                         "(action-bound units) from ALIP's, ALIP acts for --takeover-steps steps (0: off)")
     p.add_argument("--takeover-steps", type=int, default=25)
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="run folder (default train/runs/imitate_nN)")
     p.add_argument("--resume", action="store_true", help="continue from --out (more rounds)")
+    p.add_argument("--refit", default=None, metavar="DATA",
+                   help="no rollouts: fit a fresh policy on the aggregate DATA (a run's data.npz) for "
+                        "--epochs, its input normalisation from DATA, and write --out/model.pt")
     p.add_argument("--lib", default=None, help="libgait.so (default $GAIT_BUILD/libgait.so or build/libgait.so)")
     p.add_argument("--min-trained-samples", type=int, default=20000,
                    help="samples after which the checkpoint counts as trained (smoke runs do not)")
     p.add_argument("--quiet", action="store_true")
 
 
-def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.0):
+def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.0, z_noise=0.0):
     """Minibatch Adam on the aggregate; returns RMSE (action-bound units) on a 10 % held-out split
     and on the training part. aprev_noise: std of the noise on a_prev's landing components (the
-    observation's columns -4, -3), in action-bound units."""
+    observation's columns -4, -3), in action-bound units. z_noise: std of the noise on z (the first
+    pol.latent columns), in units of the policy's fixed input normalisation."""
     n = len(X)
     idx = rng.permutation(n)
     ho, tr = idx[: n // 10], idx[n // 10:]
@@ -88,9 +98,10 @@ def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.
         for i in range(0, len(perm), minibatch):
             j = perm[i:i + minibatch]
             xb = Xt[j]
-            if aprev_noise > 0:
+            if aprev_noise > 0 or z_noise > 0:
                 xb = xb.clone()
                 xb[:, -4:-2] += aprev_noise * scale[:2] * torch.randn(len(j), 2)
+                xb[:, :pol.latent] += z_noise * pol.in_std[:pol.latent] * torch.randn(len(j), pol.latent)
             loss = (((pol(xb) - Yt[j]) / scale) ** 2).mean()
             opt.zero_grad()
             loss.backward()
@@ -119,6 +130,52 @@ def hindsight_labels(E, stance, step_t, phase):
     return Y
 
 
+def refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trained, git_rev):
+    """--refit: one fit from scratch on a finished DAgger aggregate. A policy refined round by round
+    carries every round's fit; a fresh one sees only the final aggregate, normalised over all of it."""
+    if args.resume:
+        print("imitate: --refit and --resume exclude each other", file=sys.stderr)
+        return 2
+    if not Path(args.refit).exists():
+        print(f"imitate: --refit: {args.refit} not found", file=sys.stderr)
+        return 2
+    d = np.load(args.refit)
+    X, Y = d["X"].astype(np.float32), d["Y"].astype(np.float32)
+    if X.shape[1] != pol.in_mean.numel() or Y.shape[1] != 4:
+        print(f"imitate: --refit: {args.refit} has observations of {X.shape[1]} columns, not N + 8 = "
+              f"{pol.in_mean.numel()}", file=sys.stderr)
+        return 2
+    t0 = time.time()
+    pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
+    pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
+    e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs, rng, aprev_noise=args.aprev_noise,
+                     z_noise=args.z_noise)
+    wall = time.time() - t0
+    src = ""  # what collecting the aggregate took, from the DAgger run's log beside it
+    src_log = Path(args.refit).with_name("log.csv")
+    if src_log.exists():
+        with open(src_log, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if rows and rows[-1].get("wall_s"):
+            src = f", collected by DAgger rounds 0-{rows[-1]['round']} in {float(rows[-1]['wall_s']):.0f} s"
+    meta = {"what": f"train/imitate.py fresh fit on a DAgger aggregate of ALIP labels, N={pol.latent}",
+            "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
+            "data": f"{args.refit}: {len(X)} samples{src} (environment libgait gait_env, encoder sha256 {enc_sha}, "
+                    f"encoder {'trained' if enc_trained else 'UNTRAINED'}); {args.epochs} epochs"
+                    f"{f', a_prev noise {args.aprev_noise:g}' if args.aprev_noise else ''}"
+                    f"{f', z noise {args.z_noise:g}' if args.z_noise else ''}"
+                    f"{f', weight decay {args.weight_decay:g}' if args.weight_decay else ''} in the fit",
+            "encoder_sha256": enc_sha, "samples_train": int(len(X)), "epochs_done": args.epochs,
+            "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
+            "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
+            "trained": bool(len(X) >= args.min_trained_samples), "stage": "imitation"}
+    nets.save_policy_checkpoint(model_path, pol, meta)
+    if not args.quiet:
+        print(f"imitate refit  samples {len(X):7d}  wall {wall:6.0f} s  rmse {e_tr:.3f} / held-out {e_ho:.3f}  "
+              f"-> {model_path}", flush=True)
+    return 0
+
+
 def main(args):
     import torch
     from train import env as genv
@@ -139,10 +196,13 @@ def main(args):
     torch.set_num_threads(1)
     rng = np.random.default_rng(args.seed)
     pol = nets.Policy(N)
-    opt = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
+    opt = (torch.optim.AdamW(pol.net.parameters(), lr=args.lr, weight_decay=args.weight_decay) if args.weight_decay > 0
+           else torch.optim.Adam(pol.net.parameters(), lr=args.lr))
     scale = pol.scale.clone()
     enc_sha, enc_trained = encoder_meta(N)
     log_path, data_path, model_path = out / "log.csv", out / "data.npz", out / "model.pt"
+    if args.refit:
+        return refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trained, git_rev)
     r0, X, Y, wall_done = 0, None, None, 0.0
     if args.resume:
         try:
@@ -215,7 +275,7 @@ def main(args):
                 pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
                 pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
             e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng,
-                             aprev_noise=args.aprev_noise)
+                             aprev_noise=args.aprev_noise, z_noise=args.z_noise)
             wall = wall_done + time.time() - t0
             ve = np.concatenate(verr)
             row = {"round": r, "samples": len(X), "dropped": int((~keep).sum()), "wall_s": round(wall, 1), "beta": round(beta, 4),
@@ -232,6 +292,7 @@ def main(args):
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
                             f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}"
                             f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
+                            f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
                     "encoder_sha256": enc_sha, "samples_train": int(len(X)), "rounds_done": r + 1,

@@ -22,7 +22,8 @@ a trained --init or has seen --min-trained-samples samples of PPO: a smoke run f
 
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
-reads), last.pt (the latest policy), log.csv (one row per iteration). A progress line per iteration.
+reads), last.pt (the latest policy), model_iK.pt every K-th iteration with --snapshot-every K, log.csv
+(one row per iteration). A progress line per iteration.
 """
 import math
 import os
@@ -68,6 +69,8 @@ def add_args(p):
                    help="iterations that train only the value network (with --init)")
     p.add_argument("--min-trained-samples", type=int, default=100000,
                    help="PPO samples after which a run from scratch counts as trained")
+    p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
+                   help="also keep the policy of every K-th iteration as model_iK.pt (0: none), to evaluate later")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -325,6 +328,8 @@ def main(args):
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
                     "stage": "imitation+ppo" if init_info else "ppo", "trained": trained}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
+            if args.snapshot_every and (it + 1) % args.snapshot_every == 0:
+                nets.save_policy_checkpoint(out / f"model_i{it + 1}.pt", pol, meta)
             if score > best:
                 best = score
                 nets.save_policy_checkpoint(out / "model.pt", pol, meta)

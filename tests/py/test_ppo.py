@@ -103,6 +103,32 @@ def test_imitation_then_ppo_from_it(tmp_path):
 
 
 @needs_plain_libgait_so
+def test_refit_on_an_aggregate(tmp_path):
+    im = tmp_path / "im"
+    r = imitate("--latent", "2", "--envs", "2", "--steps", "20", "--rounds", "0", "--epochs", "1", "--seed", "1",
+                "--out", str(im))
+    assert r.returncode == 0, r.stderr
+    import numpy as np
+    import torch
+    d = np.load(im / "data.npz")
+    runs = []
+    for k in (1, 2):
+        o = tmp_path / f"refit{k}"
+        r = imitate("--latent", "2", "--refit", str(im / "data.npz"), "--epochs", "2", "--z-noise", "1",
+                    "--aprev-noise", "0.2", "--weight-decay", "0.1", "--seed", "5", "--out", str(o))
+        assert r.returncode == 0, r.stderr
+        runs.append(torch.load(o / "model.pt", weights_only=False))
+    a, b = runs
+    # normalised over the whole aggregate, and the same seed gives the same policy
+    assert np.allclose(a["state_dict"]["in_mean"].numpy(), d["X"].mean(0), atol=1e-5)
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    h = export(tmp_path / "refit1" / "model.pt", tmp_path / "w_refit")
+    assert "fresh fit on a DAgger aggregate" in h and "z noise 1" in h and not header_trained(h)
+    r = imitate("--latent", "4", "--refit", str(im / "data.npz"), "--out", str(tmp_path / "bad"))
+    assert r.returncode == 2 and "not N + 8 = 12" in r.stderr
+
+
+@needs_plain_libgait_so
 def test_resume_without_state_is_refused(tmp_path):
     r = ppo("--out", str(tmp_path / "none"), "--resume", "--iters", "1")
     assert r.returncode == 2 and "not found" in r.stderr
