@@ -11,6 +11,12 @@ TSC_GEN_SRCS := $(TSC_OSQP_SRC:%=$(TSC_GEN)/osqp/src/%.c) \
   $(shell seq -f '$(TSC_GEN)/osqp/tsc%g_workspace.c' 0 $$(($(TSC_NWORK) - 1)))
 
 LIB_GEN_SRCS += $(TSC_GEN_SRCS)
+# The QP solve is most of a tick: OSQP's generated sources and the QP build at -O3 (no fast-math:
+# bit-identical trajectories) gave tick medians of 119-173 us against 170-206 us at -O2 in three
+# alternating `gaitctl bench tick` pairs on the loaded 2-core machine.
+TSC_OPT ?= -O3
+$(TSC_GEN_SRCS:%.c=%.o): GEN_CFLAGS += $(TSC_OPT)
+$(BUILD)/obj/libgait/src/tsc.o: CXXFLAGS += $(TSC_OPT)
 PRE_BUILD += $(TSC_STAMP)
 TSC_INC := -I$(TSC_GEN) -isystem $(TSC_GEN)/osqp -isystem $(TSC_GEN)/osqp/inc/public -isystem $(TSC_GEN)/osqp/inc/private
 GEN_CFLAGS += $(TSC_INC)
