@@ -3,19 +3,23 @@
 # the environment throughput benchmark.
 #   make bench-env          environment planner steps per second, 1 and 2 threads (median, p99 over repeats)
 #   make imitate-train N=2  DAgger imitation in the background: train/runs/imitate_nN/ (git-ignored)
+#   make imitate-refit N=2 SEED=2   a fresh fit on that aggregate (the deployed policy's last step):
+#                           train/runs/refit_nN_sSEED/model.pt; validate seeds, then make weights POLICY_N2=...
 #   make ppo-train N=2      PPO in the background from train/runs/imitate_nN/model.pt when it exists:
 #                           train/runs/ppo_nN/ (git-ignored), log.csv, state.pt; resumes a run in progress
 #   make ppo-export N=2     train/runs/ppo_nN/model.pt -> weights/policy_nN.h (python -m train export)
 # Training runs use a private copy of libgait.so (a rebuild while they run must not swap it).
 N ?= 2
-IMITATE_FLAGS ?= --envs 2 --steps 2000 --rounds 8 --seed 0
+IMITATE_FLAGS ?= --envs 4 --steps 1500 --rounds 10 --beta 0.75 --aprev-noise 0.2 --z-noise 1 --seed 0
+REFIT_FLAGS ?= --epochs 30 --aprev-noise 0.2 --z-noise 1 --weight-decay 0.1
+SEED ?= 0
 PPO_FLAGS ?= --envs 2 --steps 1024 --seed 1 --critic-warmup 3 --std 0.03 0.03 0.02 0.02
 BENCH_ENV_FLAGS ?= --steps 100 --repeats 5 --threads 1 2 4
 
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
 $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1
 
-.PHONY: bench-env imitate-train ppo-train ppo-export
+.PHONY: bench-env imitate-train imitate-refit ppo-train ppo-export
 BENCH_TARGETS += bench-env
 bench-env: $(LIBSO)
 	GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m train.bench_env $(BENCH_ENV_FLAGS)
@@ -26,6 +30,10 @@ imitate-train: $(LIBSO)
 	OPENBLAS_NUM_THREADS=1 nohup $(PY) -m train imitate --latent $(N) --lib train/runs/imitate_n$(N)/libgait.so \
 	  $(IMITATE_FLAGS) > train/runs/imitate_n$(N)/train.out 2>&1 &
 	@echo "imitate-train: N=$(N) in the background; progress: tail -f train/runs/imitate_n$(N)/train.out"
+
+imitate-refit:
+	OPENBLAS_NUM_THREADS=1 $(PY) -m train imitate --latent $(N) --refit train/runs/imitate_n$(N)/data.npz \
+	  $(REFIT_FLAGS) --seed $(SEED) --out train/runs/refit_n$(N)_s$(SEED)
 
 ppo-train: $(LIBSO)
 	@mkdir -p train/runs/ppo_n$(N)

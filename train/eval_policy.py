@@ -8,6 +8,11 @@ controller's average velocity over the last step; the second after each command 
 and the same per profile segment.
 
     python -m train.eval_policy --ckpt train/runs/ppo_n2/model.pt [--lib build/libgait.so] [--seed 0]
+    python -m train.eval_policy --ckpt CKPT --no-alip --profile docs/profiles/tracking.txt --seed 3
+
+How the deployed N = 2 policy was picked among refit seeds (docs/PPO.md): all of --seed 3, 4, 5 on
+--profile docs/profiles/tracking.txt walked (seeds other than make evaluate's), then the most of
+--seed 0, 1, 2 on the built-in profile, then the lowest tracking RMS.
 """
 import argparse
 import sys
@@ -20,7 +25,26 @@ T_END = 24.0
 SETTLE = 1.0
 
 
+KNOTS = None  # --profile: (time, vx, vy) rows of a gaitctl profile file, linear between rows
+
+
+def load_profile(path):
+    """A gaitctl --profile file (docs/profiles/*.txt): rows "time_s vx vy", '#' comments; the command
+    is linear between rows, and two rows at one time make a step."""
+    k = np.loadtxt(path, comments="#", ndmin=2)
+    if k.shape[1] < 3 or len(k) < 2 or np.any(np.diff(k[:, 0]) < 0):
+        raise ValueError(f"{path}: needs rows of time vx vy with non-decreasing times")
+    return k[:, :3]
+
+
 def cmd_at(t):
+    if KNOTS is not None:
+        i = int(np.searchsorted(KNOTS[:, 0], t, side="right"))
+        if i >= len(KNOTS):
+            return KNOTS[-1, 1:3].copy()
+        t0, t1 = KNOTS[i - 1, 0], KNOTS[i, 0]
+        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+        return (1 - w) * KNOTS[i - 1, 1:3] + w * KNOTS[i, 1:3]
     v = PROFILE[0][1]
     for t0, vx in PROFILE:
         if t >= t0:
@@ -67,10 +91,24 @@ def main(argv=None):
     p.add_argument("--no-alip", action="store_true")
     p.add_argument("--speed", type=float, default=None, help="a constant v_x^d instead of the profile")
     p.add_argument("--duration", type=float, default=None, help="s (with --speed; default 10)")
+    p.add_argument("--profile", default=None, metavar="FILE",
+                   help="a gaitctl profile file (e.g. docs/profiles/tracking.txt) instead of the built-in one; "
+                        "the RMS then leaves out no settling time")
     a = p.parse_args(argv)
-    global PROFILE, T_END
+    global PROFILE, T_END, KNOTS, SETTLE
+    if a.speed is not None and a.profile:
+        p.error("--speed and --profile exclude each other")
     if a.speed is not None:
         PROFILE, T_END = [(0.0, a.speed)], a.duration or 10.0
+    if a.profile:
+        try:
+            KNOTS = load_profile(a.profile)
+        except (OSError, ValueError) as e:
+            p.error(str(e))
+        # one segment per row pair for the per-segment RMS; the file's last time ends the run
+        PROFILE = [(float(KNOTS[i, 0]), float(KNOTS[i, 1])) for i in range(len(KNOTS) - 1)
+                   if KNOTS[i + 1, 0] > KNOTS[i, 0]]
+        T_END, SETTLE = float(KNOTS[-1, 0]), 0.0
     import torch
     from train import nets
     from train.env import Env
