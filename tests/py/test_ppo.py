@@ -177,3 +177,22 @@ def test_run_log_appends_and_upgrades_an_older_log(tmp_path):
 def test_init_of_another_latent_size_or_missing_is_refused(tmp_path):
     r = ppo("--latent", "2", "--out", str(tmp_path / "x"), "--iters", "1", "--init", str(tmp_path / "none.pt"))
     assert r.returncode == 2 and "none.pt not found" in r.stderr
+
+
+def test_eval_policy_profile_file(tmp_path):
+    import numpy as np
+    from train import eval_policy as ep
+    f = tmp_path / "p.txt"
+    f.write_text("# t vx vy\n0 0 0\n2 1 0.2\n2 -0.5 0\n4 -0.5 0\n")
+    k = ep.load_profile(f)
+    old = ep.KNOTS
+    try:
+        ep.KNOTS = k
+        assert np.allclose(ep.cmd_at(1.0), [0.5, 0.1])      # a ramp is linear
+        assert np.allclose(ep.cmd_at(2.0), [-0.5, 0.0])     # two rows at one time: a step
+        assert np.allclose(ep.cmd_at(9.0), [-0.5, 0.0])     # held after the last row
+    finally:
+        ep.KNOTS = old
+    (tmp_path / "bad.txt").write_text("0 0 0\n3 1 0\n2 0 0\n")
+    with pytest.raises(ValueError, match="non-decreasing"):
+        ep.load_profile(tmp_path / "bad.txt")
