@@ -109,18 +109,14 @@ sim: deps-core
 
 bench: all $(BENCH_TARGETS)
 
-PKGCONFIG := $(BUILD)/libgait.pc
-$(PKGCONFIG): Makefile
-	@mkdir -p $(dir $@)
-	@printf 'prefix=%s\nlibdir=$${prefix}/lib\nincludedir=$${prefix}/include\n\nName: libgait\nDescription: latent-space gait policy and task-space controller for Digit\nVersion: 0.1.0\nLibs: -L$${libdir} -lgait\nLibs.private: -lmujoco -lstdc++ -lm -lpthread\nCflags: -I$${includedir}\n' '$(PREFIX)' > $@
-
-install: all $(PKGCONFIG)
+# libgait.pc is written at install time: it names PREFIX, which can differ from one install to the next
+install: all
 	install -d $(DESTDIR)$(PREFIX)/include/gait $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/libgait
 	install -m 644 libgait/include/gait/*.h $(DESTDIR)$(PREFIX)/include/gait/
 	install -m 644 $(LIBA) $(DESTDIR)$(PREFIX)/lib/
 	install -m 755 $(LIBSO) $(DESTDIR)$(PREFIX)/lib/
 	install -m 755 $(GAITCTL) $(DESTDIR)$(PREFIX)/bin/
-	install -m 644 $(PKGCONFIG) $(DESTDIR)$(PREFIX)/lib/pkgconfig/
+	@printf 'prefix=%s\nlibdir=$${prefix}/lib\nincludedir=$${prefix}/include\n\nName: libgait\nDescription: latent-space gait policy and task-space controller for Digit\nVersion: 0.1.0\nLibs: -L$${libdir} -lgait\nLibs.private: -lmujoco -lstdc++ -lm -lpthread\nCflags: -I$${includedir}\n' '$(PREFIX)' > $(DESTDIR)$(PREFIX)/lib/pkgconfig/libgait.pc
 	install -m 644 models/digit.xml $(DESTDIR)$(PREFIX)/share/libgait/
 
 clean:

@@ -38,6 +38,12 @@ def test_install_and_build_against_it(tmp_path):
     for rel in ["include/gait/gait.h", "include/gait/controller.h", "lib/libgait.a", "lib/libgait.so",
                 "bin/gaitctl", "lib/pkgconfig/libgait.pc", "share/libgait/digit.xml"]:
         assert (prefix / rel).exists(), rel
+    # a second install elsewhere names its own prefix (the .pc once came cached from the first)
+    other = tmp_path / "other"
+    r = subprocess.run(["make", "-C", ROOT, "--no-print-directory", *makevars, "install", f"PREFIX={other}"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"prefix={other}\n" in (other / "lib/pkgconfig/libgait.pc").read_text()
 
     env = dict(os.environ, PKG_CONFIG_PATH=str(prefix / "lib/pkgconfig"))
     flags = subprocess.run(["pkg-config", "--cflags", "--libs", "libgait"], env=env, capture_output=True,
