@@ -112,6 +112,13 @@ def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.
     return e_tr, e_ho
 
 
+def set_normalisation(torch, pol, X):
+    """The policy's fixed input normalisation from the observations X (exported with its weights);
+    a column that hardly varies keeps unit scale."""
+    pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
+    pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
+
+
 def hindsight_labels(E, stance, step_t, phase):
     """Per environment sequence (T, 4) of ALIP actions E with the stance and the step time of each
     sample (stance -1: an episode's first state): the landing label (columns 0, 1) of every sample
@@ -146,8 +153,7 @@ def refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trai
               f"{pol.in_mean.numel()}", file=sys.stderr)
         return 2
     t0 = time.time()
-    pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
-    pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
+    set_normalisation(torch, pol, X)
     e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs, rng, aprev_noise=args.aprev_noise,
                      z_noise=args.z_noise)
     wall = time.time() - t0
@@ -272,8 +278,7 @@ def main(args):
             X = Xr if X is None else np.concatenate([X, Xr])
             Y = Yr if Y is None else np.concatenate([Y, Yr])
             if r == 0:  # the input normalisation is fixed from ALIP's own states (exported with the policy)
-                pol.in_mean.copy_(torch.from_numpy(X.mean(0)))
-                pol.in_std.copy_(torch.from_numpy(np.where(X.std(0) > 1e-3, X.std(0), 1.0).astype(np.float32)))
+                set_normalisation(torch, pol, X)
             e_tr, e_ho = fit(torch, pol, opt, X, Y, scale, args.epochs if r else 3 * args.epochs, rng,
                              aprev_noise=args.aprev_noise, z_noise=args.z_noise)
             wall = wall_done + time.time() - t0

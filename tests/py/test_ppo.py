@@ -72,12 +72,17 @@ def imitate(*args):
                           capture_output=True, text=True, timeout=900)
 
 
+def smoke_imitation(out, steps, rounds):
+    """A tiny DAgger run (2 environments, 1 epoch, seed 1) into out; returns out."""
+    r = imitate("--latent", "2", "--envs", "2", "--steps", str(steps), "--rounds", str(rounds), "--epochs", "1",
+                "--seed", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
 @needs_plain_libgait_so
 def test_imitation_then_ppo_from_it(tmp_path):
-    im = tmp_path / "im"
-    r = imitate("--latent", "2", "--envs", "2", "--steps", "30", "--rounds", "1", "--epochs", "1", "--seed", "1",
-                "--out", str(im))
-    assert r.returncode == 0, r.stderr
+    im = smoke_imitation(tmp_path / "im", steps=30, rounds=1)
     log = rows(im / "log.csv")
     assert [int(x["round"]) for x in log] == [0, 1]
     assert int(log[1]["samples"]) + sum(int(x["dropped"]) for x in log) == 120
@@ -104,10 +109,7 @@ def test_imitation_then_ppo_from_it(tmp_path):
 
 @needs_plain_libgait_so
 def test_refit_on_an_aggregate(tmp_path):
-    im = tmp_path / "im"
-    r = imitate("--latent", "2", "--envs", "2", "--steps", "20", "--rounds", "0", "--epochs", "1", "--seed", "1",
-                "--out", str(im))
-    assert r.returncode == 0, r.stderr
+    im = smoke_imitation(tmp_path / "im", steps=20, rounds=0)
     import numpy as np
     import torch
     d = np.load(im / "data.npz")
