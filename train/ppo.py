@@ -38,7 +38,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
-              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps"]
+              "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
+              "epochs"]
 
 
 def add_args(p):
@@ -61,6 +62,9 @@ def add_args(p):
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--lam", type=float, default=0.95)
     p.add_argument("--clip", type=float, default=0.2)
+    p.add_argument("--target-kl", type=float, default=0.0,
+                   help="stop an iteration's epochs once their mean KL to the rollout policy exceeds 1.5x this "
+                        "(0: always run --epochs); keeps a fine-tuned policy near its start between iterations")
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
     p.add_argument("--init", default=None, metavar="CKPT",
                    help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt); its input "
@@ -221,6 +225,7 @@ def main(args):
             warmup = it < args.critic_warmup
             O = np.zeros((T, n, obs.shape[1]))
             A = np.zeros((T, n, 4))
+            MU = np.zeros((T, n, 4))
             LP = np.zeros((T, n))
             R = np.zeros((T, n))
             V = np.zeros((T, n))
@@ -232,7 +237,7 @@ def main(args):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
                 a = mu + std * rng.standard_normal(mu.shape)
-                O[t], A[t] = obs, a
+                O[t], A[t], MU[t] = obs, a, mu
                 LP[t] = -0.5 * (((a - mu) / std) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
                 V[t] = value(obs)
                 obs, rew, done, fin, info = envs.step(a)
@@ -264,11 +269,19 @@ def main(args):
             ob = torch.tensor(O.reshape(T * n, -1), dtype=torch.float32)
             ac = torch.tensor(A.reshape(T * n, 4), dtype=torch.float32)
             lp_old = torch.tensor(LP.reshape(-1), dtype=torch.float32)
+            mu_old = torch.tensor(MU.reshape(T * n, 4), dtype=torch.float32)
             advt = torch.tensor(adv.reshape(-1), dtype=torch.float32)
             advt = (advt - advt.mean()) / (advt.std() + 1e-8)
             rett = torch.tensor(ret.reshape(-1), dtype=torch.float32)
             pis, vls, kls, cfs = [], [], [], []
+            epochs_run = 0
             for _ in range(args.epochs):
+                if args.target_kl > 0 and not warmup and epochs_run:
+                    with torch.no_grad():  # exact: both Gaussians share the fixed covariance
+                        kl_now = float((0.5 * (((pol(ob) - mu_old) / std_t) ** 2).sum(1)).mean())
+                    if kl_now > 1.5 * args.target_kl:
+                        break
+                epochs_run += 1
                 perm = torch.randperm(T * n)
                 for i in range(0, T * n, args.minibatch):
                     j = perm[i:i + args.minibatch]
@@ -309,7 +322,7 @@ def main(args):
                    "pi_loss": round(float(np.mean(pis)), 5), "v_loss": round(float(np.mean(vls)), 5),
                    "kl": round(float(np.mean(kls)), 5), "clip_frac": round(float(np.mean(cfs)), 4),
                    "critic_only": int(warmup),
-                   "sps": round(T * n / (time.time() - t_it), 1)}
+                   "sps": round(T * n / (time.time() - t_it), 1), "epochs": epochs_run}
             logw.writerow(row)
             logf.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the

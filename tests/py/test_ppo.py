@@ -91,11 +91,13 @@ def test_imitation_then_ppo_from_it(tmp_path):
     assert "DAgger imitation of the ALIP planner" in h and not header_trained(h)  # 120 samples: a smoke run
     out = tmp_path / "ppo"
     r = ppo("--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
-            "--epochs", "1", "--seed", "3", "--out", str(out), "--iters", "2", "--init", str(im / "model.pt"),
-            "--critic-warmup", "1")
+            "--epochs", "3", "--seed", "3", "--out", str(out), "--iters", "2", "--init", str(im / "model.pt"),
+            "--critic-warmup", "1", "--target-kl", "1e-9")
     assert r.returncode == 0, r.stderr
     log = rows(out / "log.csv")
     assert [int(x["critic_only"]) for x in log] == [1, 0]
+    # a warm-up iteration runs every epoch; after one policy epoch the KL exceeds a tiny --target-kl
+    assert [int(x["epochs"]) for x in log] == [3, 1]
     import torch
     a = torch.load(im / "model.pt", weights_only=False)["state_dict"]
     b = torch.load(out / "state.pt", weights_only=False)
