@@ -57,6 +57,9 @@ def add_args(p):
     p.add_argument("--std", type=float, nargs="+", default=[0.05],
                    help="fixed action standard deviation (one value, or four: p_sw x, y (m), v x, y (m/s))")
     p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--critic-lr", type=float, default=None,
+                   help="value network learning rate (default 3x --lr; a fine-tune's small --lr would leave a "
+                        "fresh critic far from the returns)")
     p.add_argument("--epochs", type=int, default=4, help="optimisation epochs per iteration")
     p.add_argument("--minibatch", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.99)
@@ -156,7 +159,7 @@ def main(args):
     rng = np.random.default_rng(args.seed)
     pol, critic = make_nets(torch, nets, N)
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
-    opt_v = torch.optim.Adam(critic.parameters(), lr=args.lr * 3)
+    opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or args.lr * 3)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
     it0, samples, wall_done, best, init_info = 0, 0, 0.0, -math.inf, None
     if args.resume:
@@ -274,14 +277,13 @@ def main(args):
             advt = (advt - advt.mean()) / (advt.std() + 1e-8)
             rett = torch.tensor(ret.reshape(-1), dtype=torch.float32)
             pis, vls, kls, cfs = [], [], [], []
-            epochs_run = 0
+            epochs_run, update_pi = 0, not warmup
             for _ in range(args.epochs):
-                if args.target_kl > 0 and not warmup and epochs_run:
+                if args.target_kl > 0 and update_pi and epochs_run:
                     with torch.no_grad():  # exact: both Gaussians share the fixed covariance
                         kl_now = float((0.5 * (((pol(ob) - mu_old) / std_t) ** 2).sum(1)).mean())
-                    if kl_now > 1.5 * args.target_kl:
-                        break
-                epochs_run += 1
+                    update_pi = kl_now <= 1.5 * args.target_kl  # the critic goes on for every epoch
+                epochs_run += update_pi
                 perm = torch.randperm(T * n)
                 for i in range(0, T * n, args.minibatch):
                     j = perm[i:i + args.minibatch]
@@ -291,7 +293,7 @@ def main(args):
                     s1 = ratio * advt[j]
                     s2 = torch.clamp(ratio, 1 - args.clip, 1 + args.clip) * advt[j]
                     pi_loss = -torch.min(s1, s2).mean()
-                    if not warmup:
+                    if update_pi:
                         opt_pi.zero_grad()
                         pi_loss.backward()
                         torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
@@ -302,10 +304,11 @@ def main(args):
                     v_loss.backward()
                     torch.nn.utils.clip_grad_norm_(critic.parameters(), 0.5)
                     opt_v.step()
-                    with torch.no_grad():
-                        kls.append(float((lp_old[j] - lp).mean()))
-                        cfs.append(float(((ratio - 1).abs() > args.clip).float().mean()))
-                    pis.append(float(pi_loss.detach()))
+                    if update_pi:
+                        with torch.no_grad():
+                            kls.append(float((lp_old[j] - lp).mean()))
+                            cfs.append(float(((ratio - 1).abs() > args.clip).float().mean()))
+                        pis.append(float(pi_loss.detach()))
                     vls.append(float(v_loss.detach()))
             wall = wall_done + time.time() - t_start
             ve = np.concatenate(verr) if verr else np.zeros(0)
@@ -319,8 +322,9 @@ def main(args):
                    "r_L": round(float(tm[:, 1].mean()), 4) if len(tm) else "",
                    "r_a": round(float(tm[:, 2].mean()), 4) if len(tm) else "",
                    "fell_frac": round(float(np.mean(fells)), 3) if fells else "",
-                   "pi_loss": round(float(np.mean(pis)), 5), "v_loss": round(float(np.mean(vls)), 5),
-                   "kl": round(float(np.mean(kls)), 5), "clip_frac": round(float(np.mean(cfs)), 4),
+                   "pi_loss": round(float(np.mean(pis)), 5) if pis else 0.0, "v_loss": round(float(np.mean(vls)), 5),
+                   "kl": round(float(np.mean(kls)), 5) if kls else 0.0,
+                   "clip_frac": round(float(np.mean(cfs)), 4) if cfs else 0.0,
                    "critic_only": int(warmup),
                    "sps": round(T * n / (time.time() - t_it), 1), "epochs": epochs_run}
             logw.writerow(row)

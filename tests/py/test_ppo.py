@@ -96,8 +96,8 @@ def test_imitation_then_ppo_from_it(tmp_path):
     assert r.returncode == 0, r.stderr
     log = rows(out / "log.csv")
     assert [int(x["critic_only"]) for x in log] == [1, 0]
-    # a warm-up iteration runs every epoch; after one policy epoch the KL exceeds a tiny --target-kl
-    assert [int(x["epochs"]) for x in log] == [3, 1]
+    # policy epochs: none in the warm-up; after one, the KL exceeds a tiny --target-kl
+    assert [int(x["epochs"]) for x in log] == [0, 1]
     import torch
     a = torch.load(im / "model.pt", weights_only=False)["state_dict"]
     b = torch.load(out / "state.pt", weights_only=False)
