@@ -5,15 +5,20 @@
 #   make imitate-train N=2  DAgger imitation in the background: train/runs/imitate_nN/ (git-ignored)
 #   make imitate-refit N=2 SEED=2   a fresh fit on that aggregate (the deployed policy's last step):
 #                           train/runs/refit_nN_sSEED/model.pt; validate seeds, then make weights POLICY_N2=...
-#   make ppo-train N=2      PPO in the background from train/runs/imitate_nN/model.pt when it exists:
-#                           train/runs/ppo_nN/ (git-ignored), log.csv, state.pt; resumes a run in progress
+#   make ppo-train N=2 SEED=2   PPO in the background, fine-tuning PPO_INIT (default: that refit) when it
+#                           exists: train/runs/ppo_nN/ (git-ignored), log.csv, state.pt, model_iK.pt
+#                           snapshots to validate; resumes a run in progress
 #   make ppo-export N=2     train/runs/ppo_nN/model.pt -> weights/policy_nN.h (python -m train export)
 # Training runs use a private copy of libgait.so (a rebuild while they run must not swap it).
 N ?= 2
 IMITATE_FLAGS ?= --envs 4 --steps 1500 --rounds 10 --beta 0.75 --aprev-noise 0.2 --z-noise 1 --seed 0
 REFIT_FLAGS ?= --epochs 30 --aprev-noise 0.2 --z-noise 1 --weight-decay 0.1
 SEED ?= 0
-PPO_FLAGS ?= --envs 2 --steps 1024 --seed 1 --critic-warmup 3 --std 0.03 0.03 0.02 0.02
+# the session-4 fine-tune (docs/PPO.md): 8192-sample iterations, the policy's epochs stopped at a KL of
+# 0.0045 to the rollout policy, a critic with its own learning rate warmed up for 4 iterations first
+PPO_FLAGS ?= --envs 4 --steps 2048 --lr 3e-5 --critic-lr 1e-3 --epochs 8 --minibatch 1024 --target-kl 0.003 \
+  --std 0.02 0.02 0.01 0.01 --critic-warmup 4 --snapshot-every 5 --seed 0
+PPO_INIT ?= train/runs/refit_n$(N)_s$(SEED)/model.pt
 BENCH_ENV_FLAGS ?= --steps 100 --repeats 5 --threads 1 2 4
 
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
@@ -39,7 +44,7 @@ ppo-train: $(LIBSO)
 	@mkdir -p train/runs/ppo_n$(N)
 	cp $(LIBSO) train/runs/ppo_n$(N)/libgait.so
 	OPENBLAS_NUM_THREADS=1 nohup $(PY) -m train ppo --latent $(N) --lib train/runs/ppo_n$(N)/libgait.so $(PPO_FLAGS) \
-	  $(if $(wildcard train/runs/ppo_n$(N)/state.pt),--resume,$(if $(wildcard train/runs/imitate_n$(N)/model.pt),--init train/runs/imitate_n$(N)/model.pt)) \
+	  $(if $(wildcard train/runs/ppo_n$(N)/state.pt),--resume,$(if $(wildcard $(PPO_INIT)),--init $(PPO_INIT))) \
 	  > train/runs/ppo_n$(N)/train.out 2>&1 &
 	@echo "ppo-train: N=$(N) in the background; progress: tail -f train/runs/ppo_n$(N)/train.out"
 
