@@ -8,11 +8,11 @@ controller's average velocity over the last step; the second after each command 
 and the same per profile segment.
 
     python -m train.eval_policy --ckpt train/runs/ppo_n2/model.pt [--lib build/libgait.so] [--seed 0]
-    python -m train.eval_policy --ckpt CKPT --no-alip --profile docs/profiles/tracking.txt --seed 3
+    python -m train.eval_policy --ckpt CKPT --no-alip --profile docs/profiles/tracking.txt --seed 3,4,5
 
-How the deployed N = 2 policy was picked among refit seeds (docs/PPO.md): all of --seed 3, 4, 5 on
+How the deployed policies were picked among fits and PPO snapshots (docs/PPO.md): all of --seed 3,4,5 on
 --profile docs/profiles/tracking.txt walked (seeds other than make evaluate's), then the most of
---seed 0, 1, 2 on the built-in profile, then the lowest tracking RMS.
+--seed 0,1,2 on the built-in profile, then the lowest tracking RMS.
 """
 import argparse
 import sys
@@ -87,7 +87,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.eval_policy", description=__doc__.splitlines()[0])
     p.add_argument("--ckpt", required=True)
     p.add_argument("--lib", default=None)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", default="0", help="environment seed, or a comma list run one after another (3,4,5)")
     p.add_argument("--no-alip", action="store_true")
     p.add_argument("--speed", type=float, default=None, help="a constant v_x^d instead of the profile")
     p.add_argument("--duration", type=float, default=None, help="s (with --speed; default 10)")
@@ -95,6 +95,10 @@ def main(argv=None):
                    help="a gaitctl profile file (e.g. docs/profiles/tracking.txt) instead of the built-in one; "
                         "the RMS then leaves out no settling time")
     a = p.parse_args(argv)
+    try:
+        seeds = [int(x) for x in a.seed.split(",")]
+    except ValueError:
+        p.error(f"--seed takes an integer or a comma list of integers, got {a.seed!r}")
     global PROFILE, T_END, KNOTS, SETTLE
     if a.speed is not None and a.profile:
         p.error("--speed and --profile exclude each other")
@@ -123,10 +127,11 @@ def main(argv=None):
         with torch.no_grad():
             return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
 
-    print(f"eval: {a.ckpt} (N = {n}), profile {PROFILE}, seed {a.seed}")
-    summary("policy", *run(env, policy, a.seed))
-    if not a.no_alip:
-        summary("ALIP", *run(env, lambda obs, info: info["expert"], a.seed))
+    for seed in seeds:
+        print(f"eval: {a.ckpt} (N = {n}), profile {PROFILE}, seed {seed}")
+        summary("policy", *run(env, policy, seed))
+        if not a.no_alip:
+            summary("ALIP", *run(env, lambda obs, info: info["expert"], seed))
     env.close()
     return 0
 

@@ -3,8 +3,9 @@
     python -m train.plot_runs --imitate N=DIR ... --ppo N=DIR ... --out docs/ppo_training.png
 
 Left: per DAgger round, the share of executed actions that were the policy's and the falls per 1000
-environment steps. Right: per PPO iteration, the mean episode length (steps of 20 ms; 600 = the full
-12 s episode). Reads each run's log.csv (train/imitate.py, train/ppo.py).
+environment steps. Middle: per PPO iteration, the mean episode length (steps of 20 ms; 600 = the full
+12 s episode). Right: per PPO iteration, the mean reward per step of the rollout (with its exploration
+noise), and its running mean over 5 iterations. Reads each run's log.csv (train/imitate.py, train/ppo.py).
 """
 import argparse
 import csv
@@ -36,7 +37,7 @@ def main(argv=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(16, 4))
     ax1b = ax1.twinx()
     for n, d in pairs(a.imitate, "imitate"):
         r = rows(d)
@@ -53,12 +54,22 @@ def main(argv=None):
     ax1.set_title("imitation of ALIP (train/imitate.py)")
     for n, d in pairs(a.ppo, "ppo"):
         r = [v for v in rows(d) if v["ep_len"]]
-        ax2.plot([int(v["samples"]) for v in r], [float(v["ep_len"]) for v in r], label=f"N = {n} ({Path(d).name})")
+        line, = ax2.plot([int(v["samples"]) for v in r], [float(v["ep_len"]) for v in r],
+                         label=f"N = {n} ({Path(d).name})")
+        r = rows(d)
+        x, y = [int(v["samples"]) for v in r], [float(v["step_reward"]) for v in r]
+        ax3.plot(x, y, color=line.get_color(), alpha=0.3, lw=0.8)
+        ax3.plot(x, [sum(y[max(0, i - 4):i + 1]) / len(y[max(0, i - 4):i + 1]) for i in range(len(y))],
+                 color=line.get_color(), label=f"N = {n} ({Path(d).name}), 5-iteration mean")
     ax2.axhline(600, color="k", lw=0.5, ls=":")
     ax2.set_xlabel("PPO samples")
     ax2.set_ylabel("mean episode length (steps, 600 = 12 s)")
     ax2.set_title("PPO from the imitation (train/ppo.py --init)")
     ax2.legend(fontsize=8)
+    ax3.set_xlabel("PPO samples")
+    ax3.set_ylabel("mean reward per step (max 1)")
+    ax3.set_title("PPO rollout reward")
+    ax3.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(a.out, dpi=110)
     print(f"plot_runs: wrote {a.out}")

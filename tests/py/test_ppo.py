@@ -107,6 +107,15 @@ def test_imitation_then_ppo_from_it(tmp_path):
     assert "started from train/imitate.py" in h and "critic-only warm-up 1" in h
     r = ppo("--latent", "4", "--out", str(tmp_path / "bad"), "--iters", "1", "--init", str(im / "model.pt"))
     assert r.returncode == 2 and "not a policy checkpoint for N = 4" in r.stderr
+    # eval_policy runs a comma list of seeds one after another, and refuses a malformed list
+    ev = [sys.executable, "-m", "train.eval_policy", "--ckpt", str(im / "model.pt"), "--lib", LIB, "--no-alip",
+          "--speed", "0.3", "--duration", "0.5"]
+    r = subprocess.run(ev + ["--seed", "1,2"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert [ln.split("seed ")[-1] for ln in r.stdout.splitlines() if ln.startswith("eval:")] == ["1", "2"]
+    assert sum(ln.startswith("policy ") for ln in r.stdout.splitlines()) == 2
+    r = subprocess.run(ev + ["--seed", "1,x"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "comma list" in r.stderr
 
 
 @needs_plain_libgait_so
