@@ -9,6 +9,12 @@ and the same per profile segment.
 
     python -m train.eval_policy --ckpt train/runs/ppo_n2/model.pt [--lib build/libgait.so] [--seed 0]
     python -m train.eval_policy --ckpt CKPT --no-alip --profile docs/profiles/tracking.txt --seed 3,4,5
+    python -m train.eval_policy --ckpt CKPT --train-dist 3600 --seed 4242
+
+--train-dist STEPS scores the checkpoint on PPO's own objective instead of a profile: 4 environments
+(train/env.py Envs) with PPO's command distribution, changes within episodes, initial-state noise and
+resets, STEPS planner steps each, driven by the policy's mean action (no exploration noise). Prints
+the falls, the mean reward per step and the velocity error while walking.
 
 How the deployed policies were picked among fits and PPO snapshots (docs/PPO.md): all of --seed 3,4,5 on
 --profile docs/profiles/tracking.txt walked (seeds other than make evaluate's), then the most of
@@ -83,6 +89,27 @@ def summary(name, t, fell, r):
     return rms
 
 
+def train_dist(pol, torch, n, lib, steps, seed, name):
+    from train.env import Envs
+    envs = Envs(n=4, latent=n, lib=lib)
+    obs = envs.reset(seed)
+    reward, falls, ends, verr = 0.0, 0, 0, []
+    for _ in range(steps):
+        with torch.no_grad():
+            a = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+        obs, rew, done, _, info = envs.step(a)
+        reward += float(rew.sum())
+        falls += int((done & (info["fell"] != 0)).sum())
+        ends += int(done.sum())
+        ok = info["fell"] == 0
+        verr.append(np.hypot(*(info["vbar"] - info["cmd"]).T)[ok])
+    envs.close()
+    ve = np.concatenate(verr)
+    print(f"eval: {name} (N = {n}), training distribution, 4 x {steps} steps, seed {seed}")
+    print(f"policy  falls {falls} of {ends} episode ends; reward per step {reward / (4 * steps):.4f}; "
+          f"|vbar - v^d| mean {ve.mean():.4f}, RMS {np.sqrt(np.mean(ve ** 2)):.4f} m/s")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.eval_policy", description=__doc__.splitlines()[0])
     p.add_argument("--ckpt", required=True)
@@ -91,6 +118,8 @@ def main(argv=None):
     p.add_argument("--no-alip", action="store_true")
     p.add_argument("--speed", type=float, default=None, help="a constant v_x^d instead of the profile")
     p.add_argument("--duration", type=float, default=None, help="s (with --speed; default 10)")
+    p.add_argument("--train-dist", type=int, default=0, metavar="STEPS",
+                   help="score on PPO's training distribution for STEPS steps per environment (4 environments)")
     p.add_argument("--profile", default=None, metavar="FILE",
                    help="a gaitctl profile file (e.g. docs/profiles/tracking.txt) instead of the built-in one; "
                         "the RMS then leaves out no settling time")
@@ -100,8 +129,10 @@ def main(argv=None):
     except ValueError:
         p.error(f"--seed takes an integer or a comma list of integers, got {a.seed!r}")
     global PROFILE, T_END, KNOTS, SETTLE
-    if a.speed is not None and a.profile:
-        p.error("--speed and --profile exclude each other")
+    if sum([a.speed is not None, bool(a.profile), a.train_dist > 0]) > 1:
+        p.error("--speed, --profile and --train-dist exclude each other")
+    if a.train_dist < 0:
+        p.error("--train-dist takes a positive number of steps")
     if a.speed is not None:
         PROFILE, T_END = [(0.0, a.speed)], a.duration or 10.0
     if a.profile:
@@ -121,6 +152,10 @@ def main(argv=None):
     pol = nets.Policy(n)
     pol.load_state_dict(ck["state_dict"])
     pol.eval()
+    if a.train_dist:
+        for seed in seeds:
+            train_dist(pol, torch, n, a.lib, a.train_dist, seed, a.ckpt)
+        return 0
     env = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
 
     def policy(obs, info):

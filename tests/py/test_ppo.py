@@ -116,6 +116,14 @@ def test_imitation_then_ppo_from_it(tmp_path):
     assert sum(ln.startswith("policy ") for ln in r.stdout.splitlines()) == 2
     r = subprocess.run(ev + ["--seed", "1,x"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "comma list" in r.stderr
+    # --train-dist: PPO's objective without exploration noise; the same seed scores the same
+    td = ev[:7] + ["--train-dist", "8", "--seed", "5,5"]
+    r = subprocess.run(td, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    scores = [ln for ln in r.stdout.splitlines() if ln.startswith("policy ")]
+    assert len(scores) == 2 and scores[0] == scores[1] and "reward per step" in scores[0]
+    r = subprocess.run(ev + ["--train-dist", "8"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "exclude each other" in r.stderr
 
 
 @needs_plain_libgait_so
