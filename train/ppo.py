@@ -190,7 +190,7 @@ def main(args):
             im = ck.get("meta", {})
             init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
                          "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),
-                         "encoder_sha256": im.get("encoder_sha256")}
+                         "encoder_sha256": im.get("encoder_sha256"), "data": im.get("data", "")}
 
     enc_sha, enc_trained = encoder_meta(N)
     if init_info and init_info["encoder_sha256"] not in (None, enc_sha):
@@ -338,7 +338,9 @@ def main(args):
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
                             + (f"; started from {init_info['what']} ({init_info['samples']} samples, "
-                               f"{init_info['wall_s']:.0f} s), input normalisation kept" if init_info else "")
+                               f"{init_info['wall_s']:.0f} s of fitting"
+                               + (f"; its data: {init_info['data']}" if init_info.get("data") else "")
+                               + "), input normalisation kept" if init_info else "")
                             + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
                     "wall_s": round(wall, 1), "device": "cpu",
