@@ -62,7 +62,7 @@ def test_controller_and_robot_over_multicast(tmp_path):
     if not REALTIME:
         # every state answered before the next step: the loop over the bus is the in-process loop
         # (`gaitctl sim`, the command applied one tick later in both), so it walks the same way
-        assert sim["motor_answers"] >= sim["states_published"] - 2, sim
+        assert sim["motor_answers"] >= lockstep_states(sim) - 2, sim
         ref_t, ref_fell, ref_dx = ns.sim_reference(DURATION, WALK_SPEED, PLANNER)
         assert not ref_fell and abs(sim["dx"] - ref_dx) < 0.02, (sim["dx"], ref_dx)
 
@@ -106,12 +106,20 @@ def test_fault_injection(tmp_path):
     assert ex["status_after"] and "signal" in ex["status_after"][-1]["fault_names"].split(","), ex["status_after"]
 
 
+def lockstep_states(sim):
+    """States the sim published from its first step on. Before the first command arrives it publishes
+    at 1 kHz in real time, and a controller still starting (slower on a loaded machine) may answer
+    only the newest of those; from then on lockstep waits for each answer."""
+    assert sim["first_step_utime"] > 0, sim
+    return sim["states_published"] - (sim["first_step_utime"] // 1000 - 1)
+
+
 def test_logger_replay_answers_the_same(tmp_path):
     res = driver(tmp_path, "replay", 2.0, tmp_path, timeout=300)
     assert res["up"] and res["rc_a"] == 0 and res["rc_b"] == 0 and res["play_rc"] == 0, res
     sim = res["sim"]
     assert res["sim_rc"] == 0 and sim["lockstep_missed"] == 0, res["sim_stdout"]
-    assert sim["motor_answers"] >= sim["states_published"] - 2, sim  # A ticked every state
+    assert sim["motor_answers"] >= lockstep_states(sim) - 2, sim  # A ticked every state
     assert res["log_states"] >= 0.99 * sim["states_published"], res
     assert res["a_damping"] == 0, res
     # B answers every state it was played, and the answers are A's, bit for bit, as long as B saw
