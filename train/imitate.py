@@ -137,6 +137,16 @@ def hindsight_labels(E, stance, step_t, phase):
     return Y
 
 
+def fit_meta(args, what, data, git, enc_sha, n, wall, e_ho, **progress):
+    """A policy checkpoint's metadata, the same fields for a DAgger round and a refit; progress is
+    rounds_done or epochs_done."""
+    return {"what": what, "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git,
+            "data": data, "encoder_sha256": enc_sha, "samples_train": int(n), **progress,
+            "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
+            "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
+            "trained": bool(n >= args.min_trained_samples), "stage": "imitation"}
+
+
 def refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trained, git_rev):
     """--refit: one fit from scratch on a finished DAgger aggregate. A policy refined round by round
     carries every round's fit; a fresh one sees only the final aggregate, normalised over all of it."""
@@ -164,17 +174,13 @@ def refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trai
             rows = list(csv.DictReader(f))
         if rows and rows[-1].get("wall_s"):
             src = f", collected by DAgger rounds 0-{rows[-1]['round']} in {float(rows[-1]['wall_s']):.0f} s"
-    meta = {"what": f"train/imitate.py fresh fit on a DAgger aggregate of ALIP labels, N={pol.latent}",
-            "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
-            "data": f"{args.refit}: {len(X)} samples{src} (environment libgait gait_env, encoder sha256 {enc_sha}, "
+    meta = fit_meta(args, f"train/imitate.py fresh fit on a DAgger aggregate of ALIP labels, N={pol.latent}",
+                    f"{args.refit}: {len(X)} samples{src} (environment libgait gait_env, encoder sha256 {enc_sha}, "
                     f"encoder {'trained' if enc_trained else 'UNTRAINED'}); {args.epochs} epochs"
                     f"{f', a_prev noise {args.aprev_noise:g}' if args.aprev_noise else ''}"
                     f"{f', z noise {args.z_noise:g}' if args.z_noise else ''}"
                     f"{f', weight decay {args.weight_decay:g}' if args.weight_decay else ''} in the fit",
-            "encoder_sha256": enc_sha, "samples_train": int(len(X)), "epochs_done": args.epochs,
-            "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
-            "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
-            "trained": bool(len(X) >= args.min_trained_samples), "stage": "imitation"}
+                    git_rev(), enc_sha, len(X), wall, e_ho, epochs_done=args.epochs)
     nets.save_policy_checkpoint(model_path, pol, meta)
     if not args.quiet:
         print(f"imitate refit  samples {len(X):7d}  wall {wall:6.0f} s  rmse {e_tr:.3f} / held-out {e_ho:.3f}  "
@@ -291,19 +297,15 @@ def main(args):
                    "fit_rmse": round(e_tr, 4), "fit_rmse_heldout": round(e_ho, 4), "takeovers": takeovers}
             logw.writerow(row)
             logf.flush()
-            meta = {"what": f"train/imitate.py DAgger imitation of the ALIP planner, N={N}",
-                    "command": "python -m train imitate " + " ".join(sys.argv[2:]), "git": git_rev(),
-                    "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
+            meta = fit_meta(args, f"train/imitate.py DAgger imitation of the ALIP planner, N={N}",
+                            f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
                             f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}"
                             f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
                             f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
-                    "encoder_sha256": enc_sha, "samples_train": int(len(X)), "rounds_done": r + 1,
-                    "wall_s": round(wall, 1), "device": "cpu", "lr": args.lr,
-                    "final_loss": f"held-out action RMSE {e_ho:.4g} (bound units)",
-                    "trained": bool(len(X) >= args.min_trained_samples), "stage": "imitation"}
+                            git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)
             nets.save_policy_checkpoint(out / f"model_r{r}.pt", pol, meta)  # DAgger's best round is not always the last
             np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y)
