@@ -1,7 +1,9 @@
 /* gaitctl bench tick: the controller tick (robot terms + QP build + OSQP solve) timed tick by tick
  * along a walking run in MuJoCo (the plant step is not timed), median and p99; then the same QPs
  * replayed through the generated C solver alone and, in the same run, through OSQP's Python
- * interface (libgait/codegen/bench_qp.py) with the same settings and warm starts. */
+ * interface (libgait/codegen/bench_qp.py) with the same settings and warm starts: in both replays each
+ * contact state's solver starts from its own last QP (the controller maps the last solution across a
+ * change of state, which the replays leave out alike). */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -111,11 +113,19 @@ int bench_tick(int argc, char **argv) {
       memcpy(states[w] + GAIT_NQ, s.qvel, sizeof s.qvel);
       if (w >= n_walk - qp_ticks && gait_tsc_last_qp(gait_data_tsc(gd), &qp) == GAIT_OK) {
         if (!rec) {
-          rec_stride = (size_t)(qp.p_nnz + qp.n + qp.a_nnz + 2 * qp.m);
+          /* a record: the contact state's pattern, then that pattern's values (the largest pattern
+           * sets the stride) */
+          for (int k = 0; k < gait_tsc_patterns(); k++) {
+            gait_tsc_qp pk;
+            gait_tsc_pattern(k, &pk);
+            size_t len = 1 + (size_t)(pk.p_nnz + pk.n + pk.a_nnz + 2 * pk.m);
+            if (len > rec_stride) rec_stride = len;
+          }
           rec = malloc(sizeof(double) * rec_stride * (size_t)qp_ticks);
           if (!rec) { fprintf(stderr, "gaitctl bench tick: out of memory\n"); return CLI_FAIL; }
         }
         double *r = rec + rec_stride * (size_t)nrec++;
+        *r++ = qp.pattern;
         memcpy(r, qp.Px, sizeof(double) * (size_t)qp.p_nnz); r += qp.p_nnz;
         memcpy(r, qp.q, sizeof(double) * (size_t)qp.n); r += qp.n;
         memcpy(r, qp.Ax, sizeof(double) * (size_t)qp.a_nnz); r += qp.a_nnz;
@@ -168,20 +178,26 @@ int bench_tick(int argc, char **argv) {
     return CLI_FAIL;
   }
   double *t_qp = malloc(sizeof(double) * (size_t)nrec), *it_qp = malloc(sizeof(double) * (size_t)nrec);
+  int seen[8] = {0}, ntimed = 0;
   for (int k = 0; k < nrec; k++) {
     const double *r = rec + rec_stride * (size_t)k;
-    const double *Px = r, *qv = Px + qp.p_nnz, *Ax = qv + qp.n, *l = Ax + qp.a_nnz, *u = l + qp.m;
+    const int pat = (int)r[0];
+    gait_tsc_qp pk;
+    gait_tsc_pattern(pat, &pk);
+    const double *Px = r + 1, *qv = Px + pk.p_nnz, *Ax = qv + pk.n, *l = Ax + pk.a_nnz, *u = l + pk.m;
     int it = 0, st = 0;
     double t0 = cpu_us();
-    gait_tsc_solve_qp(ts, Px, qv, Ax, l, u, &it, &st);
-    t_qp[k] = cpu_us() - t0;
-    it_qp[k] = it;
+    gait_tsc_solve_qp(ts, pat, Px, qv, Ax, l, u, &it, &st);
+    double dt = cpu_us() - t0;
+    if (!seen[pat]++) continue;   /* each pattern's first QP is a cold start */
+    t_qp[ntimed] = dt;
+    it_qp[ntimed++] = it;
   }
   double cmed, cp99, cmx, cimed, cip99, cimx;
-  quantiles(t_qp + 1, nrec - 1, &cmed, &cp99, &cmx);   /* the first one is a cold start */
-  quantiles(it_qp + 1, nrec - 1, &cimed, &cip99, &cimx);
+  quantiles(t_qp, ntimed, &cmed, &cp99, &cmx);
+  quantiles(it_qp, ntimed, &cimed, &cip99, &cimx);
   printf("  %-44s median %7.1f us  p99 %7.1f us  cpu  iterations median %.0f p99 %.0f  (%d QPs)\n",
-         "QP update + solve, generated C (OSQP 1.1.3)", cmed, cp99, cimed, cip99, nrec - 1);
+         "QP update + solve, generated C (OSQP 1.1.3)", cmed, cp99, cimed, cip99, ntimed);
   gait_tsc_free(ts);
   gait_robot_free(rr);
 
@@ -191,14 +207,22 @@ int bench_tick(int argc, char **argv) {
     snprintf(path, sizeof path, "/tmp/gaitctl-bench-qp-%d.bin", (int)getpid());
     FILE *f = fopen(path, "wb");
     if (!f) { fprintf(stderr, "gaitctl bench tick: cannot write %s\n", path); return CLI_FAIL; }
-    int32_t hdr[5] = {qp.n, qp.m, qp.p_nnz, qp.a_nnz, nrec};
+    /* format (bench_qp.py): npat, nrec, stride; per pattern n, m, p_nnz, a_nnz and its CSC arrays;
+     * then the records */
+    int32_t hdr[3] = {gait_tsc_patterns(), nrec, (int32_t)rec_stride};
     fwrite(hdr, sizeof hdr, 1, f);
     int32_t tmp[2048];
-    const int *arrs[4] = {qp.P_p, qp.P_i, qp.A_p, qp.A_i};
-    int lens[4] = {qp.n + 1, qp.p_nnz, qp.n + 1, qp.a_nnz};
-    for (int a = 0; a < 4; a++) {
-      for (int i = 0; i < lens[a]; i++) tmp[i] = arrs[a][i];
-      fwrite(tmp, sizeof(int32_t), (size_t)lens[a], f);
+    for (int k = 0; k < gait_tsc_patterns(); k++) {
+      gait_tsc_qp pk;
+      gait_tsc_pattern(k, &pk);
+      int32_t dims[4] = {pk.n, pk.m, pk.p_nnz, pk.a_nnz};
+      fwrite(dims, sizeof dims, 1, f);
+      const int *arrs[4] = {pk.P_p, pk.P_i, pk.A_p, pk.A_i};
+      int lens[4] = {pk.n + 1, pk.p_nnz, pk.n + 1, pk.a_nnz};
+      for (int a = 0; a < 4; a++) {
+        for (int i = 0; i < lens[a]; i++) tmp[i] = arrs[a][i];
+        fwrite(tmp, sizeof(int32_t), (size_t)lens[a], f);
+      }
     }
     fwrite(rec, sizeof(double), rec_stride * (size_t)nrec, f);
     fclose(f);

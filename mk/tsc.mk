@@ -1,14 +1,17 @@
 # Task-space controller: the QP solver is generated at build time by OSQP's code generation
 # (PyPI wheel in the venv) into $(BUILD)/gen; OSQP's sources are never committed.
-# TSC_NWORK: controllers that can exist at once in one process (one generated workspace each)
+# TSC_NWORK: controllers that can exist at once in one process (one generated workspace per contact
+# state each)
 TSC_NWORK ?= 8
 TSC_GEN := $(BUILD)/gen/tsc
 # the count is in the stamp's name, so a different count regenerates
 TSC_STAMP := $(TSC_GEN)/.stamp-$(TSC_NWORK)
 TSC_OSQP_SRC := algebra_libs auxil csc_math csc_utils error kkt matrix osqp_api qdldl qdldl_interface \
   scaling util vector
+# one workspace per controller and contact state (both feet, left stance, right stance)
+TSC_PATTERNS := ds ssl ssr
 TSC_GEN_SRCS := $(TSC_OSQP_SRC:%=$(TSC_GEN)/osqp/src/%.c) \
-  $(shell seq -f '$(TSC_GEN)/osqp/tsc%g_workspace.c' 0 $$(($(TSC_NWORK) - 1)))
+  $(foreach p,$(TSC_PATTERNS),$(shell seq -f '$(TSC_GEN)/osqp/tsc%g$(p)_workspace.c' 0 $$(($(TSC_NWORK) - 1))))
 
 LIB_GEN_SRCS += $(TSC_GEN_SRCS)
 # The QP solve is most of a tick: OSQP's generated sources and the QP build at -O3 (no fast-math:

@@ -1,13 +1,18 @@
 #!/usr/bin/env python3
 """Generate the task-space controller's QP solver with OSQP's code generation.
 
-The QP has one fixed sparsity pattern (see libgait/src/tsc.h for the layout of variables and rows).
-This script builds that pattern from Digit's joint layout (libgait/include/gait/layout.h), sets up
-OSQP with pattern-shaped data and the solver settings the controller uses, and writes
+tsc.cpp builds the QP in one full layout (see libgait/src/tsc.h for its variables and rows) and hands
+OSQP the part a contact state needs: one sparsity pattern per state (PATTERNS), without the forces
+of a swing foot and the rows that bound only them. This script builds the
+full pattern from Digit's joint layout (libgait/include/gait/layout.h) and each state's pattern as a
+selection of its columns and rows, sets up OSQP with pattern-shaped data and the solver settings
+the controller uses, and writes
   OUT/osqp/...                 OSQP's C sources (from the wheel, not committed)
-  OUT/osqp/tscK_workspace.[ch] K independent workspaces (prefix tscK_), sharing those sources
-  OUT/tsc_pattern.h            the CSC pattern (P upper triangle, A) and the settings, for tsc.cpp
-  OUT/tsc_workspaces.h         a table of the K solvers
+  OUT/osqp/tscK<st>_workspace.[ch]  for each of K controllers one workspace per contact state
+                               (prefix tscK<st>_), sharing those sources
+  OUT/tsc_pattern.h            the full CSC pattern (P upper triangle, A), each state's pattern with
+                               its column and row selection, and the settings, for tsc.cpp
+  OUT/tsc_workspaces.h         a table of the K x states solvers
 
 usage: gen_tsc_qp.py OUTDIR [--workspaces K]
 """
@@ -76,15 +81,37 @@ def p_mask():
     return np.triu(P)
 
 
-# rho = 0.1 adapted every 25 iterations, alpha = 1.6, residuals checked every 2nd iteration. A fixed
-# rho = 0.5, alpha = 1.4, checks every 4th (commit c285372) cut the mean iterations while walking at
-# 0.5-0.8 m/s from 14 to 8, but at 1.2 m/s the QPs then ran to max_iter (mean 87 iterations, 172
-# fallback ticks in 2 s) and ALIP fell at 1.2 m/s and on the tracking profile, which it walks with
-# these settings (0 fallbacks); so it was reverted. Dropping the fx/fy bound rows of the swing foot
-# (the pyramid and fz = 0 imply them) was measured too and rejected: some QPs then ran to max_iter.
+# rho = 0.1 adapted every 25 iterations, alpha = 1.4, residuals checked every 2nd iteration.
+# alpha (ADMM's relaxation) was OSQP's default 1.6 until session 5: replaying the QPs recorded while
+# walking at -0.5, 0.5 and 1.0 m/s through OSQP's Python interface (warm-started, like the
+# controller), alpha = 1.4 cut the mean iterations from 12.8-15.6 to 7.0-9.0, and the solutions were
+# as close or closer to a 1e-7-tolerance reference (median qdd error 0.010-0.016 against
+# 0.013-0.021); alpha 1.2 and 1.0 cut further but drifted from the reference at 1.0 m/s.
+# A fixed rho = 0.5 with alpha = 1.4 and checks every 4th (commit c285372) had cut the iterations too,
+# but at 1.2 m/s its QPs then ran to max_iter and ALIP fell: rho stays adaptive. Dropping the fx/fy
+# bound rows of the swing foot (the pyramid and fz = 0 imply them) was measured too and rejected:
+# some QPs then ran to max_iter.
 SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=2, warm_starting=True,
                 polishing=False, scaling=0, adaptive_rho=True, adaptive_rho_interval=25, rho=0.1,
-                alpha=1.6, verbose=False)
+                alpha=1.4, verbose=False)
+
+
+# contact states, in tsc.cpp's order: both feet in stance, left stance (right swings), right stance
+PATTERNS = (("ds", (0, 1)), ("ssl", (0,)), ("ssr", (1,)))
+
+
+def select(feet):
+    """Full-layout columns and rows (ascending) of the QP for the feet in stance: a swing foot's force
+    columns and the rows that constrain only them (its friction pyramid and force bounds) are left
+    out. Free rows stay (a swing foot's acceleration, the tangential force bounds): without them the
+    QPs recorded while walking took 7.8 / 11.5 instead of 7.0 / 9.3 iterations on average at 0.5 /
+    1.0 m/s, and their solutions were further from a tight-tolerance reference."""
+    cols = list(range(NV)) + [c for f in feet for c in fcols(f)]
+    swing = [f for f in (0, 1) if f not in feet]
+    drop = {ROW_FRIC + 4 * k + r for f in swing for k in range(4 * f, 4 * f + 4) for r in range(4)}
+    drop |= {ROW_FBOX + 3 * k + a for f in swing for k in range(4 * f, 4 * f + 4) for a in range(3)}
+    rows = [r for r in range(NC) if r not in drop]
+    return np.array(sorted(cols)), np.array(rows)
 
 
 def pattern_data(mask, rng, psd=False):
@@ -111,40 +138,69 @@ def main():
     args = ap.parse_args()
     out = os.path.abspath(args.outdir)
     gen = os.path.join(out, "osqp")  # rewritten in place: make keeps its objects there
+    if os.path.isdir(gen):   # workspaces of an earlier layout must not linger beside the new ones
+        for f in os.listdir(gen):
+            if f.startswith("tsc") and "_workspace." in f:
+                os.remove(os.path.join(gen, f))
     rng = np.random.default_rng(1)
-    P = pattern_data(p_mask(), rng, psd=True)
-    A = pattern_data(a_mask(), rng)
-    q = np.zeros(NX)
-    lo = -np.ones(NC)
-    hi = np.ones(NC)
-    solver = osqp.OSQP()
-    solver.setup(P, q, A, lo, hi, **SETTINGS)
-    for k in range(args.workspaces):
-        solver.codegen(gen, prefix=f"tsc{k}_", parameters="matrices", extension_name=None,
-                       force_rewrite=True, include_codegen_src=(k == 0))
+    pm, am = p_mask(), a_mask()
+    P = pattern_data(pm, rng, psd=True)
+    A = pattern_data(am, rng)
+    pats = []
+    for k_pat, (name, feet) in enumerate(PATTERNS):
+        cols, rows = select(feet)
+        Pk = sp.triu(P[cols][:, cols]).tocsc()
+        Ak = A[rows][:, cols].tocsc()
+        assert Pk.nnz == pm[np.ix_(cols, cols)].sum() and Ak.nnz == am[np.ix_(rows, cols)].sum()
+        solver = osqp.OSQP()
+        solver.setup(Pk, np.zeros(len(cols)), Ak, -np.ones(len(rows)), np.ones(len(rows)), **SETTINGS)
+        for k in range(args.workspaces):
+            solver.codegen(gen, prefix=f"tsc{k}{name}_", parameters="matrices", extension_name=None,
+                           force_rewrite=True, include_codegen_src=(k == 0 and k_pat == 0))
+        pats.append((name, feet, cols, rows, Pk, Ak))
     # the example main is not ours to build
     for f in ("emosqp.c", "Makefile"):
         p = os.path.join(gen, f)
         if os.path.exists(p):
             os.remove(p)
     with open(os.path.join(out, "tsc_pattern.h"), "w") as f:
-        f.write("/* Generated by libgait/codegen/gen_tsc_qp.py: the TSC QP's fixed sparsity pattern. */\n")
+        f.write("/* Generated by libgait/codegen/gen_tsc_qp.py: the TSC QP's sparsity patterns. */\n")
         f.write("#ifndef GAIT_TSC_PATTERN_H\n#define GAIT_TSC_PATTERN_H\n")
         f.write(f"#define TSC_QP_N {NX}\n#define TSC_QP_M {NC}\n#define TSC_QP_P_NNZ {P.nnz}\n"
                 f"#define TSC_QP_A_NNZ {A.nnz}\n#define TSC_QP_NWORK {args.workspaces}\n")
         f.write(f"#define TSC_QP_MAX_ITER {SETTINGS['max_iter']}\n")
         f.write(f"#define TSC_QP_RHO {SETTINGS['rho']!r}\n")
+        f.write("/* the full layout, in which tsc.cpp builds the QP */\n")
         f.write(c_array("tsc_P_p", "int", P.indptr) + c_array("tsc_P_i", "int", P.indices))
         f.write(c_array("tsc_A_p", "int", A.indptr) + c_array("tsc_A_i", "int", A.indices))
-        f.write("#endif\n")
+        f.write(f"/* contact states: {', '.join(n for n, *_ in pats)} */\n#define TSC_NPAT {len(pats)}\n")
+        for d, key in (("N", 2), ("M", 3)):
+            f.write(f"#define TSC_PAT_MAX_{d} {max(len(p[key]) for p in pats)}\n")
+        f.write(f"#define TSC_PAT_MAX_P_NNZ {max(p[4].nnz for p in pats)}\n")
+        f.write(f"#define TSC_PAT_MAX_A_NNZ {max(p[5].nnz for p in pats)}\n")
+        for name, feet, cols, rows, Pk, Ak in pats:
+            for arr, vals in (("P_p", Pk.indptr), ("P_i", Pk.indices), ("A_p", Ak.indptr), ("A_i", Ak.indices),
+                              ("col", cols), ("row", rows)):
+                f.write(c_array(f"tsc_{name}_{arr}", "int", vals))
+        f.write("typedef struct {\n  int stance[2], n, m, p_nnz, a_nnz;\n"
+                "  const int *P_p, *P_i, *A_p, *A_i;\n"
+                "  const int *col, *row;  /* full-layout index of each column and row */\n} tsc_pattern;\n")
+        f.write("static const tsc_pattern tsc_patterns[TSC_NPAT] = {\n")
+        for name, feet, cols, rows, Pk, Ak in pats:
+            f.write(f"  {{{{{int(0 in feet)}, {int(1 in feet)}}}, {len(cols)}, {len(rows)}, {Pk.nnz}, {Ak.nnz}, "
+                    + ", ".join(f"tsc_{name}_{a}" for a in ("P_p", "P_i", "A_p", "A_i", "col", "row")) + "},\n")
+        f.write("};\n#endif\n")
     with open(os.path.join(out, "tsc_workspaces.h"), "w") as f:
         f.write("/* Generated by libgait/codegen/gen_tsc_qp.py: the generated OSQP workspaces. */\n")
         f.write("#ifndef GAIT_TSC_WORKSPACES_H\n#define GAIT_TSC_WORKSPACES_H\n")
         for k in range(args.workspaces):
-            f.write(f'#include "tsc{k}_workspace.h"\n')
-        f.write("static OSQPSolver *const tsc_solvers[%d] = {%s};\n#endif\n" % (
-            args.workspaces, ", ".join(f"&tsc{k}_solver" for k in range(args.workspaces))))
-    print(f"gen_tsc_qp: n={NX} m={NC} nnz(P)={P.nnz} nnz(A)={A.nnz} workspaces={args.workspaces} -> {out}")
+            for name, *_ in pats:
+                f.write(f'#include "tsc{k}{name}_workspace.h"\n')
+        rows_c = ["{" + ", ".join(f"&tsc{k}{name}_solver" for name, *_ in pats) + "}" for k in range(args.workspaces)]
+        f.write("static OSQPSolver *const tsc_solvers[%d][%d] = {%s};\n#endif\n" % (
+            args.workspaces, len(pats), ", ".join(rows_c)))
+    sizes = "; ".join(f"{n}: n={len(c)} m={len(r)} nnz(P)={Pk.nnz} nnz(A)={Ak.nnz}" for n, _, c, r, Pk, Ak in pats)
+    print(f"gen_tsc_qp: full n={NX} m={NC}; {sizes}; workspaces={args.workspaces} x {len(pats)} -> {out}")
     return 0
 
 

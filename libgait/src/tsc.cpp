@@ -1,5 +1,7 @@
-// Task-space QP: build dense blocks with Eigen (fixed sizes, no heap), gather them into OSQP's
-// fixed CSC pattern, update the generated solver and solve warm-started from the last tick.
+// Task-space QP: build dense blocks with Eigen (fixed sizes, no heap) in the full layout, gather the
+// contact state's part into its generated CSC pattern, update that state's generated solver and
+// solve warm-started from the last tick (across a change of state, from the last solution mapped
+// into the new pattern).
 #include <atomic>
 #include <cmath>
 #include <cstdio>
@@ -31,7 +33,8 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 struct gait_tsc {
   const gait_robot *robot;
   int slot;
-  OSQPSolver *solver;
+  OSQPSolver *solver[TSC_NPAT];  // one per contact state (tsc_patterns)
+  int pat;                       // contact state of the last solve, -1 before the first
   int eq_row[GAIT_MAX_EQ];
   int motor_dof[GAIT_NU];
   double tau_max[GAIT_NU];
@@ -39,7 +42,12 @@ struct gait_tsc {
   MatP P;
   Eigen::Matrix<double, NX, 1> q;
   Eigen::Matrix<double, NC, 1> l, u, ls, us;  // bounds as built, and row-scaled for OSQP
-  double Px[TSC_QP_P_NNZ], Ax[TSC_QP_A_NNZ];
+  // the last QP in its state's pattern, as OSQP took it
+  double Px[TSC_PAT_MAX_P_NNZ], Ax[TSC_PAT_MAX_A_NNZ], qr[TSC_PAT_MAX_N], lr[TSC_PAT_MAX_M], ur[TSC_PAT_MAX_M];
+  // the last solution in the full layout (absent variables and rows 0), for a change of state
+  Eigen::Matrix<double, NX, 1> xf;
+  Eigen::Matrix<double, NC, 1> yf;
+  double xw[TSC_PAT_MAX_N], yw[TSC_PAT_MAX_M];
   double t0[GAIT_NU];
   int have_qp;
 };
@@ -63,7 +71,7 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
   if (!t) { g_in_use[slot] = false; return GAIT_E_NOMEM; }
   t->robot = r;
   t->slot = slot;
-  t->solver = tsc_solvers[slot];
+  for (int k = 0; k < TSC_NPAT; k++) t->solver[k] = tsc_solvers[slot][k];
   int per_leg[2] = {0, 0};
   const gait_robot_eq *eq = gait_robot_eqs(r);
   for (int i = 0; i < gait_robot_neq(r); i++) {
@@ -92,14 +100,30 @@ void gait_tsc_free(gait_tsc *t) {
 
 void gait_tsc_cold_start(gait_tsc *t) {
   if (!t) return;
-  osqp_cold_start(t->solver);
-  // the adapted rho lives in the (static, reused) workspace: back to the setup value, so a reset
-  // controller solves exactly like one on a never-used workspace
-  osqp_update_rho(t->solver, TSC_QP_RHO);
+  // the adapted rho lives in the (static, reused) workspaces: back to the setup value, so a reset
+  // controller solves exactly like one on never-used workspaces
+  for (int k = 0; k < TSC_NPAT; k++) {
+    osqp_cold_start(t->solver[k]);
+    osqp_update_rho(t->solver[k], TSC_QP_RHO);
+  }
+  t->pat = -1;
+  t->xf.setZero();
+  t->yf.setZero();
+}
+
+// the generated pattern of a contact state; -1 when no foot is in stance (no pattern: the QP would
+// have no forces at all)
+static int pattern_of(const int contact[2]) {
+  for (int k = 0; k < TSC_NPAT; k++)
+    if (tsc_patterns[k].stance[0] == (contact[0] != 0) && tsc_patterns[k].stance[1] == (contact[1] != 0)) return k;
+  return -1;
 }
 
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks *ts, gait_tsc_result *res) {
   if (!t || !tm || !ts || !res) return GAIT_E_INVAL;
+  const int pk = pattern_of(ts->contact);
+  if (pk < 0) return GAIT_E_INVAL;
+  const tsc_pattern &pt = tsc_patterns[pk];
   using Eigen::Map;
   const double sf = GAIT_TSC_FSCALE;
   Map<const Eigen::Matrix<double, NV, NV, Eigen::RowMajor>> M(tm->M);
@@ -210,24 +234,48 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
     t->ls(r) = l(r) <= -INF ? -INF : l(r) * rs[r];
     t->us(r) = u(r) >= INF ? INF : u(r) * rs[r];
   }
-  // gather into the generated pattern
-  for (int c = 0; c < NX; c++) {
-    for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) t->Px[p] = P(tsc_P_i[p], c);
-    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->Ax[p] = A(tsc_A_i[p], c) * rs[tsc_A_i[p]];
+  // gather the state's columns and rows into its generated pattern (column and row maps ascend, so
+  // P's upper triangle stays upper)
+  for (int c = 0; c < pt.n; c++) {
+    const int fc = pt.col[c];
+    t->qr[c] = q(fc);
+    for (int p = pt.P_p[c]; p < pt.P_p[c + 1]; p++) t->Px[p] = P(pt.col[pt.P_i[p]], fc);
+    for (int p = pt.A_p[c]; p < pt.A_p[c + 1]; p++) {
+      const int fr = pt.row[pt.A_i[p]];
+      t->Ax[p] = A(fr, fc) * rs[fr];
+    }
+  }
+  for (int r = 0; r < pt.m; r++) {
+    t->lr[r] = t->ls(pt.row[r]);
+    t->ur[r] = t->us(pt.row[r]);
   }
   t->have_qp = 1;
-  OSQPSolver *sv = t->solver;
-  OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, TSC_QP_P_NNZ, t->Ax, OSQP_NULL, TSC_QP_A_NNZ);
-  if (!rc) rc = osqp_update_data_vec(sv, q.data(), t->ls.data(), t->us.data());
+  OSQPSolver *sv = t->solver[pk];
+  OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, pt.p_nnz, t->Ax, OSQP_NULL, pt.a_nnz);
+  if (!rc) rc = osqp_update_data_vec(sv, t->qr, t->lr, t->ur);
+  if (!rc && t->pat >= 0 && t->pat != pk) {
+    // a change of contact state: start from the last solution (a lifting foot's forces were ramped
+    // to 0, a landing foot's start at 0), not from this workspace's iterate of a step ago
+    for (int c = 0; c < pt.n; c++) t->xw[c] = t->xf(pt.col[c]);
+    for (int r = 0; r < pt.m; r++) t->yw[r] = t->yf(pt.row[r]);
+    rc = osqp_warm_start(sv, t->xw, t->yw);
+  }
+  t->pat = pk;
   if (!rc) rc = osqp_solve(sv);
   res->iter = (int)sv->info->iter;
   res->status = (int)sv->info->status_val;
   res->ok = !rc && (res->status == OSQP_SOLVED || res->status == OSQP_SOLVED_INACCURATE);
   if (!res->ok) {
     osqp_cold_start(sv);  // the iterates of a failed solve are no warm start for the next tick
+    t->xf.setZero();
+    t->yf.setZero();
     return GAIT_E_QP;
   }
-  Map<const Eigen::Matrix<double, NX, 1>> x(sv->solution->x);
+  t->xf.setZero();
+  t->yf.setZero();
+  for (int c = 0; c < pt.n; c++) t->xf(pt.col[c]) = sv->solution->x[c];
+  for (int r = 0; r < pt.m; r++) t->yf(pt.row[r]) = sv->solution->y[r];
+  const auto &x = t->xf;
   for (int j = 0; j < NV; j++) res->qdd[j] = x(j);
   for (int k = 0; k < GAIT_NPT; k++)
     for (int a = 0; a < 3; a++) res->f[k][a] = sf * x(NV + 3 * k + a);
@@ -241,18 +289,33 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
 
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
   if (!t || !qp) return GAIT_E_INVAL;
-  if (!t->have_qp) return GAIT_E_STATE;
-  qp->n = NX; qp->m = NC; qp->p_nnz = TSC_QP_P_NNZ; qp->a_nnz = TSC_QP_A_NNZ;
-  qp->P_p = tsc_P_p; qp->P_i = tsc_P_i; qp->A_p = tsc_A_p; qp->A_i = tsc_A_i;
-  qp->Px = t->Px; qp->q = t->q.data(); qp->Ax = t->Ax; qp->l = t->ls.data(); qp->u = t->us.data();
+  if (!t->have_qp || t->pat < 0) return GAIT_E_STATE;
+  const tsc_pattern &pt = tsc_patterns[t->pat];
+  qp->pattern = t->pat;
+  qp->n = pt.n; qp->m = pt.m; qp->p_nnz = pt.p_nnz; qp->a_nnz = pt.a_nnz;
+  qp->P_p = pt.P_p; qp->P_i = pt.P_i; qp->A_p = pt.A_p; qp->A_i = pt.A_i;
+  qp->Px = t->Px; qp->q = t->qr; qp->Ax = t->Ax; qp->l = t->lr; qp->u = t->ur;
   return GAIT_OK;
 }
 
-int gait_tsc_solve_qp(gait_tsc *t, const double *Px, const double *q, const double *Ax, const double *l,
-                      const double *u, int *iter, int *status) {
-  if (!t || !Px || !q || !Ax || !l || !u) return GAIT_E_INVAL;
-  OSQPSolver *sv = t->solver;
-  OSQPInt rc = osqp_update_data_mat(sv, Px, OSQP_NULL, TSC_QP_P_NNZ, Ax, OSQP_NULL, TSC_QP_A_NNZ);
+int gait_tsc_patterns(void) { return TSC_NPAT; }
+
+int gait_tsc_pattern(int k, gait_tsc_qp *qp) {
+  if (k < 0 || k >= TSC_NPAT || !qp) return GAIT_E_INVAL;
+  const tsc_pattern &pt = tsc_patterns[k];
+  *qp = gait_tsc_qp{};
+  qp->pattern = k;
+  qp->n = pt.n; qp->m = pt.m; qp->p_nnz = pt.p_nnz; qp->a_nnz = pt.a_nnz;
+  qp->P_p = pt.P_p; qp->P_i = pt.P_i; qp->A_p = pt.A_p; qp->A_i = pt.A_i;
+  return GAIT_OK;
+}
+
+int gait_tsc_solve_qp(gait_tsc *t, int pattern, const double *Px, const double *q, const double *Ax,
+                      const double *l, const double *u, int *iter, int *status) {
+  if (!t || pattern < 0 || pattern >= TSC_NPAT || !Px || !q || !Ax || !l || !u) return GAIT_E_INVAL;
+  const tsc_pattern &pt = tsc_patterns[pattern];
+  OSQPSolver *sv = t->solver[pattern];
+  OSQPInt rc = osqp_update_data_mat(sv, Px, OSQP_NULL, pt.p_nnz, Ax, OSQP_NULL, pt.a_nnz);
   if (!rc) rc = osqp_update_data_vec(sv, q, l, u);
   if (!rc) rc = osqp_solve(sv);
   if (iter) *iter = (int)sv->info->iter;

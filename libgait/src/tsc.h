@@ -9,9 +9,14 @@
  * two per leg); 10-21 6-D sole acceleration (= 0 for a stance foot, free otherwise); 22-53 friction
  * pyramid (4 per point); 54-77 force bounds (normal force >= 0, everything 0 on a swing foot);
  * 78-97 motor torque limits. Cost: weighted task accelerations plus small regularisers.
+ * That is the full layout, in which the QP is built. OSQP gets the part of it that the contact state
+ * needs, in that state's generated pattern: both feet in stance (all of it), left or right stance
+ * (42 variables, 70 rows: without the swing foot's forces, which the full layout pins to 0, and the
+ * 28 rows that bound only them); the solution is the same QP's.
  *
- * OSQP's generated workspace is static data: TSC_QP_NWORK of them are generated (prefixes tsc0_...),
- * and each gait_tsc claims one, so that many controllers run in one process (one thread each). */
+ * OSQP's generated workspaces are static data: TSC_QP_NWORK sets of them are generated (one per
+ * contact state, prefixes tsc0ds_, tsc0ssl_, ...), and each gait_tsc claims one set, so that many
+ * controllers run in one process (one thread each). */
 #ifndef GAIT_TSC_H
 #define GAIT_TSC_H
 #include "robot.h"
@@ -51,21 +56,27 @@ void gait_tsc_free(gait_tsc *t);
 void gait_tsc_cold_start(gait_tsc *t);
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *terms, const gait_tsc_tasks *tasks,
                    gait_tsc_result *res);
-/* The last QP as OSQP takes it (P upper triangle and A values in the generated CSC order). */
+/* The last QP as OSQP took it (P upper triangle and A values in its contact state's generated CSC
+ * order). */
 typedef struct {
+  int pattern;                  /* contact state: 0 both feet, 1 left stance, 2 right stance */
   int n, m, p_nnz, a_nnz;
   const int *P_p, *P_i, *A_p, *A_i;
   const double *Px, *q, *Ax, *l, *u;
 } gait_tsc_qp;
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
-/* Largest |entry| of the last QP's dense P (upper triangle) and A outside the generated pattern:
+/* Largest |entry| of the last QP's dense P (upper triangle) and A outside the full layout's pattern:
  * those entries are dropped when the QP is handed to OSQP, so this must be 0 (tests). */
 double gait_tsc_outside_pattern(const gait_tsc *t);
 /* How many controllers can exist at once (generated workspaces). */
 int gait_tsc_capacity(void);
-/* Update and solve a QP given in the generated pattern's order (benchmark replay); warm-started. */
-int gait_tsc_solve_qp(gait_tsc *t, const double *Px, const double *q, const double *Ax, const double *l,
-                      const double *u, int *iter, int *status);
+/* Number of generated contact-state patterns, and pattern k's sizes and CSC arrays (no values). */
+int gait_tsc_patterns(void);
+int gait_tsc_pattern(int k, gait_tsc_qp *qp);
+/* Update and solve a QP given in pattern's order on that pattern's workspace (benchmark replay);
+ * warm-started from that workspace's last solve (no mapping across patterns). */
+int gait_tsc_solve_qp(gait_tsc *t, int pattern, const double *Px, const double *q, const double *Ax,
+                      const double *l, const double *u, int *iter, int *status);
 
 /* The controller's QP (controller.c), for the tick benchmark and tests. */
 struct gait_data;
