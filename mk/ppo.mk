@@ -2,6 +2,8 @@
 # of ALIP (train/imitate.py, a warm start), PPO (train/ppo.py), the latent planner in gaitctl sim, and
 # the environment throughput benchmark.
 #   make bench-env          environment planner steps per second, 1 and 2 threads (median, p99 over repeats)
+#   make bench-env-instr    instructions per controller tick, by part (callgrind: independent of the
+#                           machine's load and speed; needs valgrind)
 #   make imitate-train N=2  DAgger imitation in the background: train/runs/imitate_nN/ (git-ignored)
 #   make imitate-refit N=2 SEED=2   a fresh fit on that aggregate (the deployed policy's last step):
 #                           train/runs/refit_nN_sSEED/model.pt; validate seeds, then make weights POLICY_N2=...
@@ -24,10 +26,13 @@ BENCH_ENV_FLAGS ?= --steps 100 --repeats 5 --threads 1 2 4
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
 $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1
 
-.PHONY: bench-env imitate-train imitate-refit ppo-train ppo-export
+.PHONY: bench-env bench-env-instr imitate-train imitate-refit ppo-train ppo-export
 BENCH_TARGETS += bench-env
 bench-env: $(LIBSO)
 	GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m train.bench_env $(BENCH_ENV_FLAGS)
+
+bench-env-instr: $(LIBSO)
+	bash scripts/callgrind_env.sh $(BUILD)
 
 imitate-train: $(LIBSO)
 	@mkdir -p train/runs/imitate_n$(N)
