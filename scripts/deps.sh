@@ -43,6 +43,12 @@ if [ -f "$stamp" ] && [ "$stamp" -nt "$req" ] && [ "$stamp" -nt "$top/train/requ
   say "Python packages of $(basename "$req") present in $venv"
 else
   say "installing Python packages from $(basename "$req") into $venv (torch is large: about a minute)"
+  # PyPI's torch brings CUDA libraries: the venv takes about 6 GB, and a full disk is a confusing
+  # OSError halfway through pip
+  free_kb=$(df -Pk "$venv" | awk 'NR == 2 {print $4}')
+  if [ "$level" = all ] && [ -n "$free_kb" ] && [ "$free_kb" -lt $((8 * 1024 * 1024)) ]; then
+    say "warning: $((free_kb / 1024)) MB free where $venv lives; torch and its CUDA libraries need about 6 GB"
+  fi
   "$venv/bin/pip" install -q --disable-pip-version-check -r "$req" || die "pip install -r $req"
   touch "$stamp"
 fi
