@@ -11,6 +11,7 @@
 #include "gait/latent.h"
 #include "gait/minjerk.h"
 #include "gait/planner.h"
+#include "gait/plant.h"
 #include "internal.h"
 #include "robot.h"
 #include "tsc.h"
@@ -88,6 +89,8 @@ struct gait_data {
   gait_planner_input pin;
   gait_planner_fn plan_fn;          /* external planner (gait_set_planner_hook), NULL: none */
   const gait_state *s_now;          /* the state of the tick in progress (features) */
+  unsigned long plant_serial;       /* gait_tick_plant: the plant whose model was compared with ours */
+  int plant_model_same;             /* and whether it is identical */
   void *plan_user;
 };
 
@@ -463,8 +466,9 @@ static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, 
   }
 }
 
-int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
-              gait_output *out) {
+/* staged: a plant's MuJoCo data at state s, stages done (gait_tick_plant), or NULL */
+static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
+                     gait_output *out, mjData *staged) {
   if (!m || !d || !s || !cmd || !out) return GAIT_E_INVAL;
   if (!d->reset_done) return GAIT_E_STATE;
   if (!state_finite(s) || !isfinite(cmd->vx) || !isfinite(cmd->vy) || !isfinite(cmd->height))
@@ -486,7 +490,8 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   out->dt = dt;
   const double T = m->cfg.step_duration;
   double height = cmd->height > 0 ? cmd->height : m->cfg.height;
-  int rc = gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
+  int rc = staged ? gait_robot_update_staged(d->robot, staged, &d->terms)
+                  : gait_robot_update(d->robot, s->qpos, s->qvel, &d->terms);
   if (rc) return rc;
   d->s_now = s;
   d->ticks++;
@@ -584,4 +589,22 @@ int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait
   out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
   return GAIT_OK;
+}
+
+int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,
+              gait_output *out) {
+  return tick_impl(m, d, s, cmd, out, NULL);
+}
+
+int gait_tick_plant(const gait_model *m, gait_data *d, gait_plant *p, const gait_command *cmd,
+                    gait_output *out) {
+  if (!m || !d || !p || !cmd || !out) return GAIT_E_INVAL;
+  gait_state s;
+  gait_plant_state(p, &s);
+  mjData *staged = gait_plant_staged_data(p);
+  if (staged && gait_plant_serial(p) != d->plant_serial) {  /* once per plant: the whole model */
+    d->plant_serial = gait_plant_serial(p);
+    d->plant_model_same = gait_robot_same_model(d->robot, gait_plant_mjmodel(p));
+  }
+  return tick_impl(m, d, &s, cmd, out, staged && d->plant_model_same ? staged : NULL);
 }

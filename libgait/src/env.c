@@ -238,8 +238,8 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
       if (rng_uniform(&e->rng) < c->cmd_change_prob) draw_command(e);
     }
     gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], 0};
-    gait_plant_state(e->plant, &s);
-    rc = gait_tick(e->gm, e->gd, &s, &gc, &out);
+    gait_plant_prepare(e->plant);
+    rc = gait_tick_plant(e->gm, e->gd, e->plant, &gc, &out);
     if (!e->running) return;                      /* truncated at max_steps: published */
     if (rc == GAIT_E_STATE) return;               /* interrupted by a reset or quit */
     if (rc && rc != GAIT_E_QP) { end_episode(e, rc); return; }

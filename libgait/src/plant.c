@@ -12,7 +12,13 @@ struct gait_plant {
   int base_body;
   int pert_body;      /* viewer perturbation (gait_plant_set_perturb), -1: none */
   double pert[6];
+  int staged;         /* position and velocity stages done at the current state (mj_step1) */
+  double qpos_pre[GAIT_NQ];  /* qpos before mj_step1, whose kinematics normalise the base quaternion
+                                in place: the state reported while staged, as without staging */
+  unsigned long serial;  /* unique per plant made in this process (gait_tick_plant's model check) */
 };
+
+static unsigned long plant_serial;
 
 int gait_plant_make(const char *model_path, gait_plant **out, char *err, int errlen) {
   if (!out) return GAIT_E_INVAL;
@@ -38,6 +44,7 @@ int gait_plant_make(const char *model_path, gait_plant **out, char *err, int err
   p->d = mj_makeData(m);
   if (!p->d) { mj_deleteModel(m); free(p); return GAIT_E_NOMEM; }
   p->pert_body = -1;
+  p->serial = __atomic_add_fetch(&plant_serial, 1, __ATOMIC_RELAXED);
   p->base_body = mj_name2id(m, mjOBJ_BODY, "base");
   if (p->base_body < 0) p->base_body = 1;
   int key = mj_name2id(m, mjOBJ_KEY, "stand");
@@ -63,14 +70,28 @@ int gait_plant_reset(gait_plant *p, const double qpos[GAIT_NQ], const double qve
   memcpy(p->d->qpos, qpos, sizeof(double) * GAIT_NQ);
   if (qvel) memcpy(p->d->qvel, qvel, sizeof(double) * GAIT_NV);
   mj_forward(p->m, p->d);
+  p->staged = 0;
   return GAIT_OK;
 }
+
+int gait_plant_prepare(gait_plant *p) {
+  if (!p) return GAIT_E_INVAL;
+  if (!p->staged) {
+    memcpy(p->qpos_pre, p->d->qpos, sizeof p->qpos_pre);
+    mj_step1(p->m, p->d);
+  }
+  p->staged = 1;
+  return GAIT_OK;
+}
+
+struct mjData_ *gait_plant_staged_data(gait_plant *p) { return p && p->staged ? p->d : NULL; }
+unsigned long gait_plant_serial(const gait_plant *p) { return p ? p->serial : 0; }
 
 int gait_plant_state(const gait_plant *p, gait_state *s) {
   if (!p || !s) return GAIT_E_INVAL;
   memset(s, 0, sizeof *s);
   s->utime = (int64_t)llround(p->d->time * 1e6);
-  memcpy(s->qpos, p->d->qpos, sizeof s->qpos);
+  memcpy(s->qpos, p->staged ? p->qpos_pre : p->d->qpos, sizeof s->qpos);
   memcpy(s->qvel, p->d->qvel, sizeof s->qvel);
   return GAIT_OK;
 }
@@ -117,7 +138,11 @@ int gait_plant_step(gait_plant *p, double dt) {
   if (!p || !(dt > 0)) return GAIT_E_INVAL;
   int n = (int)lround(dt / p->m->opt.timestep);
   if (n < 1) n = 1;
-  for (int i = 0; i < n; i++) mj_step(p->m, p->d);
+  for (int i = 0; i < n; i++) {
+    if (i == 0 && p->staged) mj_step2(p->m, p->d);  /* mj_step1 + mj_step2 = mj_step (Euler) */
+    else mj_step(p->m, p->d);
+  }
+  p->staged = 0;
   for (int i = 0; i < GAIT_NQ; i++) if (!isfinite(p->d->qpos[i])) return GAIT_E_NONFINITE;
   for (int i = 0; i < GAIT_NV; i++) if (!isfinite(p->d->qvel[i])) return GAIT_E_NONFINITE;
   return GAIT_OK;

@@ -152,9 +152,8 @@ static inline void cross3(const double a[3], const double b[3], double c[3]) {
 }
 
 // Classical acceleration (linear 0-2, angular 3-5, world) of a point fixed on `body` at qdd = 0.
-static void point_drift(const gait_robot *r, int body, const double p[3], double out[6]) {
+static void point_drift(const gait_robot *r, const mjData *d, int body, const double p[3], double out[6]) {
   const mjModel *m = r->m;
-  const mjData *d = r->d;
   const double *c = d->subtree_com + 3 * m->body_rootid[body];
   const double *acc = r->cacc + 6 * body, *vel = d->cvel + 6 * body;
   double off[3] = {p[0] - c[0], p[1] - c[1], p[2] - c[2]}, t[3], v[3];
@@ -166,19 +165,11 @@ static void point_drift(const gait_robot *r, int body, const double p[3], double
   for (int k = 0; k < 3; k++) { out[k] += t[k]; out[3 + k] = acc[k]; }
 }
 
-int gait_robot_update(gait_robot *r, const double qpos[GAIT_NQ], const double qvel[GAIT_NV],
-                      gait_robot_terms *t) {
-  if (!r || !qpos || !qvel || !t) return GAIT_E_INVAL;
+// The terms from data whose position and velocity stages have run at (qpos, qvel): the robot's own
+// (gait_robot_update) or a plant's on the same model (gait_robot_update_staged).
+static void extract(gait_robot *r, mjData *d, gait_robot_terms *t) {
   const mjModel *m = r->m;
-  mjData *d = r->d;
-  std::memcpy(d->qpos, qpos, sizeof(double) * GAIT_NQ);
-  std::memcpy(d->qvel, qvel, sizeof(double) * GAIT_NV);
-  mj_kinematics(m, d);
-  mj_comPos(m, d);
-  mj_crb(m, d);
-  mj_comVel(m, d);
-  mj_passive(m, d);
-  mj_rne(m, d, 0, d->qfrc_bias);
+  const double *qpos = d->qpos, *qvel = d->qvel;
   mj_subtreeVel(m, d);
   mj_fullM(m, t->M, d->qM);
   for (int i = 0; i < GAIT_NV; i++) t->h[i] = d->qfrc_bias[i] - d->qfrc_passive[i];
@@ -205,7 +196,7 @@ int gait_robot_update(gait_robot *r, const double qpos[GAIT_NQ], const double qv
       for (int j = 0; j < GAIT_NV; j++) v += J[row * GAIT_NV + j] * qvel[j];
       t->foot_vel[s][row] = v;
     }
-    point_drift(r, m->site_bodyid[site], t->foot_pos[s], t->foot_dJdq[s]);
+    point_drift(r, d, m->site_bodyid[site], t->foot_pos[s], t->foot_dJdq[s]);
   }
   for (int k = 0; k < GAIT_NPT; k++) {
     int site = r->pt_site[k];
@@ -246,7 +237,39 @@ int gait_robot_update(gait_robot *r, const double qpos[GAIT_NQ], const double qv
     t->eq_rd[i] = qvel[e.dof1] - dp * xd;
     t->eq_drift[i] = -ddp * xd * xd;
   }
+}
+
+int gait_robot_update(gait_robot *r, const double qpos[GAIT_NQ], const double qvel[GAIT_NV],
+                      gait_robot_terms *t) {
+  if (!r || !qpos || !qvel || !t) return GAIT_E_INVAL;
+  const mjModel *m = r->m;
+  mjData *d = r->d;
+  std::memcpy(d->qpos, qpos, sizeof(double) * GAIT_NQ);
+  std::memcpy(d->qvel, qvel, sizeof(double) * GAIT_NV);
+  mj_kinematics(m, d);
+  mj_comPos(m, d);
+  mj_crb(m, d);
+  mj_comVel(m, d);
+  mj_passive(m, d);
+  mj_rne(m, d, 0, d->qfrc_bias);
+  extract(r, d, t);
   return GAIT_OK;
+}
+
+int gait_robot_update_staged(gait_robot *r, struct mjData_ *staged, gait_robot_terms *t) {
+  if (!r || !staged || !t) return GAIT_E_INVAL;
+  extract(r, staged, t);
+  return GAIT_OK;
+}
+
+int gait_robot_same_model(const gait_robot *r, const struct mjModel_ *m2) {
+  if (!r || !m2) return 0;
+  const mjModel *m = r->m;
+  if (m == m2) return 1;
+  return m->nq == m2->nq && m->nv == m2->nv && m->nu == m2->nu && m->nbody == m2->nbody &&
+         m->njnt == m2->njnt && m->ngeom == m2->ngeom && m->nsite == m2->nsite && m->neq == m2->neq &&
+         m->nbuffer == m2->nbuffer && !std::memcmp(m->buffer, m2->buffer, (size_t)m->nbuffer) &&
+         !std::memcmp(&m->opt, &m2->opt, sizeof m->opt);
 }
 
 void gait_robot_L_about(const gait_robot_terms *t, const double p[3], double L[3]) {

@@ -52,6 +52,13 @@ int gait_robot_make(const struct mjModel_ *m, gait_robot **out, char *err, int e
 void gait_robot_free(gait_robot *r);
 int gait_robot_update(gait_robot *r, const double qpos[GAIT_NQ], const double qvel[GAIT_NV],
                       gait_robot_terms *t);
+/* The same terms from another mjData of the same model (gait_robot_same_model) whose position and
+ * velocity stages have run at its qpos/qvel, e.g. a plant after mj_step1: skips the robot's own pass
+ * over those stages and gives bit-identical terms. Writes the data's subtree velocities. */
+struct mjData_;
+int gait_robot_update_staged(gait_robot *r, struct mjData_ *staged, gait_robot_terms *t);
+/* 1 when m2 is the robot's model or an identical copy (sizes, options and every array). */
+int gait_robot_same_model(const gait_robot *r, const struct mjModel_ *m2);
 /* Angular momentum about a point p (world), from the terms. */
 void gait_robot_L_about(const gait_robot_terms *t, const double p[3], double L[3]);
 int gait_robot_neq(const gait_robot *r);

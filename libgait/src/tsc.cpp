@@ -1,9 +1,11 @@
-// Task-space QP: build dense blocks with Eigen (fixed sizes, no heap) in the full layout, gather the
-// contact state's part into its generated CSC pattern, update that state's generated solver and
-// solve warm-started from the last tick (across a change of state, from the last solution mapped
-// into the new pattern).
+// Task-space QP: built straight into the full layout's CSC values (A, P upper triangle) through
+// position tables made at setup, then gathered into the contact state's generated CSC pattern; that
+// state's generated solver is updated and solved warm-started from the last tick (across a change of
+// state, from the last solution mapped into the new pattern). Nothing dense of the QP's size is
+// touched per tick: the dense 98 x 54 build this replaced cost a fifth of a tick in memory traffic.
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -20,14 +22,13 @@ constexpr int ROW_DYN = 0, ROW_EQ = 6, ROW_FOOT = 10, ROW_FRIC = 22, ROW_FBOX = 
 constexpr int NC = ROW_TAU + GAIT_NU;
 static_assert(TSC_QP_N == NX, "generated QP has the wrong number of variables");
 static_assert(TSC_QP_M == NC, "generated QP has the wrong number of rows");
+static_assert(TSC_QP_A_NNZ < 32768 && TSC_QP_P_NNZ < 32768, "position tables are 16-bit");
 constexpr double INF = OSQP_INFTY;
 
 // one flag per generated workspace (the only mutable global state in libgait)
 std::atomic<bool> g_in_use[TSC_QP_NWORK];
 
-using MatA = Eigen::Matrix<double, NC, NX>;   // column-major, like CSC
-using MatP = Eigen::Matrix<double, NX, NX>;
-using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+inline double amax(double a, double b) { return a > b ? a : b; }  // no NaN rules: vectorisable
 }  // namespace
 
 struct gait_tsc {
@@ -38,8 +39,14 @@ struct gait_tsc {
   int eq_row[GAIT_MAX_EQ];
   int motor_dof[GAIT_NU];
   double tau_max[GAIT_NU];
-  MatA A;
-  MatP P;
+  // full layout: entry (row, col) -> its index in the CSC values, -1 outside the pattern
+  int16_t posA[NC][NX], posP[NX][NX];
+  // each contact state's CSC entries -> full-layout CSC index
+  int16_t amap[TSC_NPAT][TSC_PAT_MAX_A_NNZ], pmap[TSC_NPAT][TSC_PAT_MAX_P_NNZ];
+  // the QP as built, in the full layout (A unscaled, then row-scaled in place)
+  double Af[TSC_QP_A_NNZ], Pf[TSC_QP_P_NNZ];
+  double atau[GAIT_NU][NX];      // torque rows of A, unscaled (torque = atau x + t0)
+  double outside;                // largest |entry| the last build put outside the pattern
   Eigen::Matrix<double, NX, 1> q;
   Eigen::Matrix<double, NC, 1> l, u, ls, us;  // bounds as built, and row-scaled for OSQP
   // the last QP in its state's pattern, as OSQP took it
@@ -87,6 +94,27 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
     t->motor_dof[i] = gait_robot_motor_dof(r, i);
     t->tau_max[i] = gait_robot_tau_max(r, i);
   }
+  std::memset(t->posA, 0xff, sizeof t->posA);
+  std::memset(t->posP, 0xff, sizeof t->posP);
+  for (int c = 0; c < NX; c++) {
+    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->posA[tsc_A_i[p]][c] = (int16_t)p;
+    for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) t->posP[tsc_P_i[p]][c] = (int16_t)p;
+  }
+  bool sub = true;  // each state's pattern must lie inside the full one
+  for (int k = 0; k < TSC_NPAT; k++) {
+    const tsc_pattern &pt = tsc_patterns[k];
+    for (int c = 0; c < pt.n; c++) {
+      for (int p = pt.A_p[c]; p < pt.A_p[c + 1]; p++)
+        sub &= (t->amap[k][p] = t->posA[pt.row[pt.A_i[p]]][pt.col[c]]) >= 0;
+      for (int p = pt.P_p[c]; p < pt.P_p[c + 1]; p++)
+        sub &= (t->pmap[k][p] = t->posP[pt.col[pt.P_i[p]]][pt.col[c]]) >= 0;
+    }
+  }
+  if (!sub) {
+    if (err && errlen > 0) std::snprintf(err, (size_t)errlen, "generated contact-state pattern outside the full QP pattern");
+    gait_tsc_free(t);
+    return GAIT_E_MODEL;
+  }
   gait_tsc_cold_start(t);
   *out = t;
   return GAIT_OK;
@@ -119,6 +147,27 @@ static int pattern_of(const int contact[2]) {
   return -1;
 }
 
+namespace {
+// Writes of the build into the full layout: an entry outside the pattern is not stored, only its
+// size is remembered (it must be 0: gait_tsc_outside_pattern); stored ones feed the row norms.
+struct Builder {
+  gait_tsc *t;
+  double nrm[NC];
+  double outside;
+  void a(int r, int c, double v) {
+    const int k = t->posA[r][c];
+    if (k < 0) { outside = amax(outside, std::fabs(v)); return; }
+    t->Af[k] = v;
+    nrm[r] = amax(nrm[r], std::fabs(v));
+  }
+  void p(int r, int c, double v) {
+    const int k = t->posP[r][c];
+    if (k < 0) { outside = amax(outside, std::fabs(v)); return; }
+    t->Pf[k] = v;
+  }
+};
+}  // namespace
+
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks *ts, gait_tsc_result *res) {
   if (!t || !tm || !ts || !res) return GAIT_E_INVAL;
   const int pk = pattern_of(ts->contact);
@@ -126,36 +175,35 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   const tsc_pattern &pt = tsc_patterns[pk];
   using Eigen::Map;
   const double sf = GAIT_TSC_FSCALE;
-  Map<const Eigen::Matrix<double, NV, NV, Eigen::RowMajor>> M(tm->M);
-  Map<const Eigen::Matrix<double, NV, 1>> h(tm->h);
-  // contact Jacobian of the sole points (24 x 30)
-  Eigen::Matrix<double, NF, NV> Jc;
-  for (int k = 0; k < GAIT_NPT; k++) Jc.middleRows<3>(3 * k) = Map<const Eigen::Matrix<double, 3, NV, Eigen::RowMajor>>(tm->pt_J[k]);
-  // generalised force balance r(x) = M qdd + h - Jc^T f = [M, -sf Jc^T] x + h
-  Eigen::Matrix<double, NV, NX> R;
-  R.leftCols<NV>() = M;
-  R.rightCols<NF>() = -sf * Jc.transpose();
+  const double *M = tm->M;  // row-major NV x NV
+  const double *h = tm->h;
+  // column NV + 3k + a of the force balance r(x) = M qdd + h - sf Jc^T f at generalised row j
+  auto jct = [&](int j, int col) { const int f = col - NV; return -sf * tm->pt_J[f / 3][(f % 3) * NV + j]; };
 
-  MatA &A = t->A;
+  Builder B{t, {0}, 0.0};
+  std::memset(t->Af, 0, sizeof t->Af);
+  std::memset(t->Pf, 0, sizeof t->Pf);
   auto &l = t->l, &u = t->u;
-  A.setZero();
-  A.middleRows<6>(ROW_DYN) = R.topRows<6>();
-  l.segment<6>(ROW_DYN) = -h.head<6>();
-  u.segment<6>(ROW_DYN) = -h.head<6>();
+  // floating-base rows of the force balance
+  for (int r = 0; r < 6; r++) {
+    for (int j = 0; j < NV; j++) B.a(ROW_DYN + r, j, M[r * NV + j]);
+    for (int c = NV; c < NX; c++) B.a(ROW_DYN + r, c, jct(r, c));
+    l(ROW_DYN + r) = u(ROW_DYN + r) = -h[r];
+  }
   // passive joints (rows of an absent equality stay 0 = 0)
   l.segment<4>(ROW_EQ).setZero();
   u.segment<4>(ROW_EQ).setZero();
   for (int i = 0; i < tm->neq; i++) {
     int row = t->eq_row[i];
-    for (int j = 0; j < NV; j++) A(row, j) = tm->eq_G[i][j];
+    for (int j = 0; j < NV; j++) B.a(row, j, tm->eq_G[i][j]);
     double b = -tm->eq_drift[i] - ts->eq_kp * tm->eq_r[i] - ts->eq_kd * tm->eq_rd[i];
     l(row) = b;
     u(row) = b;
   }
   for (int s = 0; s < 2; s++) {
     int row = ROW_FOOT + 6 * s;
-    A.block<6, NV>(row, 0) = Map<const Eigen::Matrix<double, 6, NV, Eigen::RowMajor>>(tm->foot_J[s]);
     for (int k = 0; k < 6; k++) {
+      for (int j = 0; j < NV; j++) B.a(row + k, j, tm->foot_J[s][k * NV + j]);
       l(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : -INF;
       u(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : INF;
     }
@@ -163,15 +211,15 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   for (int k = 0; k < GAIT_NPT; k++) {
     int row = ROW_FRIC + 4 * k, c = NV + 3 * k;
     for (int a = 0; a < 2; a++) {
-      A(row + 2 * a, c + a) = 1.0;  A(row + 2 * a, c + 2) = -ts->mu;     // f_a - mu fz <= 0
-      A(row + 2 * a + 1, c + a) = 1.0;  A(row + 2 * a + 1, c + 2) = ts->mu; // f_a + mu fz >= 0
+      B.a(row + 2 * a, c + a, 1.0);  B.a(row + 2 * a, c + 2, -ts->mu);      // f_a - mu fz <= 0
+      B.a(row + 2 * a + 1, c + a, 1.0);  B.a(row + 2 * a + 1, c + 2, ts->mu); // f_a + mu fz >= 0
       l(row + 2 * a) = -INF;  u(row + 2 * a) = 0.0;
       l(row + 2 * a + 1) = 0.0;  u(row + 2 * a + 1) = INF;
     }
     int s = k / 4;
     for (int a = 0; a < 3; a++) {   // explicit zeros on a swing foot keep ADMM's iterations low
       int row = ROW_FBOX + 3 * k + a;
-      A(row, c + a) = 1.0;
+      B.a(row, c + a, 1.0);
       l(row) = !ts->contact[s] ? 0.0 : a < 2 ? -INF : 0.0;
       u(row) = !ts->contact[s] ? 0.0 : a < 2 ? INF : ts->fz_max[s] / sf;
     }
@@ -180,28 +228,34 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   const gait_robot_eq *eq = gait_robot_eqs(t->robot);
   for (int i = 0; i < GAIT_NU; i++) {
     int dof = t->motor_dof[i], row = ROW_TAU + i;
-    A.row(row) = R.row(dof);
-    double t0 = h(dof);
+    double *ar = t->atau[i];
+    for (int j = 0; j < NV; j++) ar[j] = M[dof * NV + j];
+    for (int c = NV; c < NX; c++) ar[c] = jct(dof, c);
+    double t0 = h[dof];
     for (int e = 0; e < tm->neq; e++) {
       if (eq[e].dof2 != dof) continue;
-      double g = tm->eq_G[e][dof];
-      A.row(row) -= g * R.row(eq[e].dof1);
-      t0 -= g * h(eq[e].dof1);
+      const double g = tm->eq_G[e][dof];
+      const int d1 = eq[e].dof1;
+      for (int j = 0; j < NV; j++) ar[j] -= g * M[d1 * NV + j];
+      for (int c = NV; c < NX; c++) ar[c] -= g * jct(d1, c);
+      t0 -= g * h[d1];
     }
+    for (int c = 0; c < NX; c++) B.a(row, c, ar[c]);
     t->t0[i] = t0;
     l(row) = -t->tau_max[i] - t0;
     u(row) = t->tau_max[i] - t0;
   }
 
-  // cost: sum of w |J qdd + drift - a_des|^2 over the tasks
-  MatP &P = t->P;
+  // cost: sum of w |J qdd + drift - a_des|^2 over the tasks; the qdd block densely (30 x 30), then
+  // its upper triangle into the pattern
+  Eigen::Matrix<double, NV, NV> Pq;
   auto &q = t->q;
-  P.setZero();
+  Pq.setZero();
   q.setZero();
   for (int k = 0; k < 3; k++) {
-    P(k, k) += ts->w_base[k];
+    Pq(k, k) += ts->w_base[k];
     q(k) -= ts->w_base[k] * ts->base_acc[k];
-    P(3 + k, 3 + k) += ts->w_rot[k];
+    Pq(3 + k, 3 + k) += ts->w_rot[k];
     q(3 + k) -= ts->w_rot[k] * ts->rot_acc[k];
   }
   for (int s = 0; s < 2; s++) {
@@ -209,42 +263,33 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
     Map<const Eigen::Matrix<double, 6, NV, Eigen::RowMajor>> J(tm->foot_J[s]);
     Eigen::Matrix<double, 6, 1> w, b;
     for (int k = 0; k < 6; k++) { w(k) = ts->w_foot[s][k]; b(k) = ts->foot_acc[s][k] - tm->foot_dJdq[s][k]; }
-    P.topLeftCorner<NV, NV>().noalias() += J.transpose() * w.asDiagonal() * J;
+    Pq.noalias() += J.transpose() * w.asDiagonal() * J;
     q.head<NV>().noalias() -= J.transpose() * (w.cwiseProduct(b));
   }
   for (int j = 6; j < NV; j++) {
-    P(j, j) += ts->w_q[j];
+    Pq(j, j) += ts->w_q[j];
     q(j) -= ts->w_q[j] * ts->qdd_des[j];
   }
-  for (int j = 0; j < NV; j++) P(j, j) += 1e-6;
-  for (int k = 0; k < NF; k++) P(NV + k, NV + k) += ts->w_force;
+  for (int j = 0; j < NV; j++) Pq(j, j) += 1e-6;
+  for (int c = 0; c < NV; c++)
+    for (int r = 0; r <= c; r++) B.p(r, c, Pq(r, c));
+  for (int k = 0; k < NF; k++) B.p(NV + k, NV + k, ts->w_force);
+  t->outside = B.outside;
 
   // rows to unit infinity norm (OSQP's own equilibration is left light: it is redone on every
   // matrix update, and this is the cheap half of it)
-  // (the norms run over the pattern's entries only, column by column: A is 0 outside the pattern,
-  // which gait_tsc_outside_pattern checks, and a strided scan of every dense row cost more)
-  double nrm[NC] = {0}, rs[NC];
-  for (int c = 0; c < NX; c++)
-    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) {
-      const int r = tsc_A_i[p];
-      nrm[r] = std::fmax(nrm[r], std::fabs(A(r, c)));
-    }
+  double rs[NC];
   for (int r = 0; r < NC; r++) {
-    rs[r] = nrm[r] > 1e-9 ? 1.0 / nrm[r] : 1.0;
+    rs[r] = B.nrm[r] > 1e-9 ? 1.0 / B.nrm[r] : 1.0;
     t->ls(r) = l(r) <= -INF ? -INF : l(r) * rs[r];
     t->us(r) = u(r) >= INF ? INF : u(r) * rs[r];
   }
-  // gather the state's columns and rows into its generated pattern (column and row maps ascend, so
-  // P's upper triangle stays upper)
-  for (int c = 0; c < pt.n; c++) {
-    const int fc = pt.col[c];
-    t->qr[c] = q(fc);
-    for (int p = pt.P_p[c]; p < pt.P_p[c + 1]; p++) t->Px[p] = P(pt.col[pt.P_i[p]], fc);
-    for (int p = pt.A_p[c]; p < pt.A_p[c + 1]; p++) {
-      const int fr = pt.row[pt.A_i[p]];
-      t->Ax[p] = A(fr, fc) * rs[fr];
-    }
-  }
+  for (int p = 0; p < TSC_QP_A_NNZ; p++) t->Af[p] *= rs[tsc_A_i[p]];
+  // gather the state's columns and rows into its generated pattern
+  const int16_t *am = t->amap[pk], *pm = t->pmap[pk];
+  for (int c = 0; c < pt.n; c++) t->qr[c] = q(pt.col[c]);
+  for (int p = 0; p < pt.p_nnz; p++) t->Px[p] = t->Pf[pm[p]];
+  for (int p = 0; p < pt.a_nnz; p++) t->Ax[p] = t->Af[am[p]];
   for (int r = 0; r < pt.m; r++) {
     t->lr[r] = t->ls(pt.row[r]);
     t->ur[r] = t->us(pt.row[r]);
@@ -280,7 +325,8 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   for (int k = 0; k < GAIT_NPT; k++)
     for (int a = 0; a < 3; a++) res->f[k][a] = sf * x(NV + 3 * k + a);
   for (int i = 0; i < GAIT_NU; i++) {
-    double tau = A.row(ROW_TAU + i).dot(x) + t->t0[i];
+    double tau = t->t0[i];
+    for (int c = 0; c < NX; c++) tau += t->atau[i][c] * x(c);
     if (!std::isfinite(tau)) { res->ok = 0; return GAIT_E_QP; }
     res->tau[i] = std::fmin(t->tau_max[i], std::fmax(-t->tau_max[i], tau));
   }
@@ -324,20 +370,5 @@ int gait_tsc_solve_qp(gait_tsc *t, int pattern, const double *Px, const double *
 }
 
 double gait_tsc_outside_pattern(const gait_tsc *t) {
-  if (!t || !t->have_qp) return 0.0;
-  static thread_local bool inA[NC][NX], inP[NX][NX];
-  std::memset(inA, 0, sizeof inA);
-  std::memset(inP, 0, sizeof inP);
-  for (int c = 0; c < NX; c++) {
-    for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) inA[tsc_A_i[p]][c] = true;
-    for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) inP[tsc_P_i[p]][c] = true;
-  }
-  double worst = 0.0;
-  for (int c = 0; c < NX; c++) {
-    for (int r = 0; r < NC; r++)
-      if (!inA[r][c]) worst = std::fmax(worst, std::fabs(t->A(r, c)));
-    for (int r = 0; r <= c; r++)
-      if (!inP[r][c]) worst = std::fmax(worst, std::fabs(t->P(r, c)));
-  }
-  return worst;
+  return (t && t->have_qp) ? t->outside : 0.0;
 }

@@ -65,8 +65,8 @@ typedef struct {
   const double *Px, *q, *Ax, *l, *u;
 } gait_tsc_qp;
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
-/* Largest |entry| of the last QP's dense P (upper triangle) and A outside the full layout's pattern:
- * those entries are dropped when the QP is handed to OSQP, so this must be 0 (tests). */
+/* Largest |entry| that the last QP build put outside the full layout's pattern (P upper triangle and
+ * A): such entries are dropped, not handed to OSQP, so this must be 0 (tests). */
 double gait_tsc_outside_pattern(const gait_tsc *t);
 /* How many controllers can exist at once (generated workspaces). */
 int gait_tsc_capacity(void);

@@ -1,8 +1,12 @@
 /* The training environment (gait/env.h) and the latent planner (gait/latent.h): each reward term,
  * the termination test, same seed -> same trajectory, different seed -> different, truncation, no
- * allocation in step, the refusal of untrained policies, and gait_latent_plan against its parts. */
+ * allocation in step, the refusal of untrained policies, gait_latent_plan against its parts, and
+ * the environment's tick on the plant's MuJoCo stages (gait_tick_plant) against gait_tick. */
 #include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include "gait/env.h"
 #include "gait/gait.h"
 #include "testlib.h"
@@ -224,11 +228,105 @@ static void test_latent_planner(void) {
   CHECK(gait_latent_plan(&lp, &in, a) == GAIT_E_NONFINITE, "NaN features refused");
 }
 
+/* Walks 1.5 s at 0.6 m/s on a plant; per tick the torques and the plant's state after the step.
+ * staged 0: gait_plant_state + gait_tick; 1: gait_plant_prepare + gait_tick_plant; 2:
+ * gait_plant_prepare + gait_plant_state + gait_tick. */
+#define STAGED_TICKS 1500
+typedef struct { double tau[STAGED_TICKS][GAIT_NU], qpos[STAGED_TICKS][GAIT_NQ], qvel[STAGED_TICKS][GAIT_NV]; int iters; } staged_run;
+
+static int walk_plant(const gait_model *gm, const char *plant_model, int staged, staged_run *r) {
+  char err[600] = "";
+  gait_plant *p = NULL;
+  gait_data *gd = NULL;
+  int rc = gait_plant_make(plant_model, &p, err, sizeof err);
+  if (!rc) rc = gait_data_make(gm, &gd);
+  gait_state s;
+  double q0[GAIT_NQ];
+  if (!rc) rc = gait_stand_pose(gm, q0);
+  if (!rc) rc = gait_plant_reset(p, q0, NULL);
+  if (!rc) rc = gait_plant_state(p, &s);
+  if (!rc) rc = gait_reset(gm, gd, &s);
+  memset(r, 0, sizeof *r);
+  const gait_command cmd = {GAIT_MODE_WALK, 0.6, 0.0, 0};
+  gait_output out;
+  for (int k = 0; k < STAGED_TICKS && !rc; k++) {
+    if (staged == 2) {
+      rc = gait_plant_prepare(p);
+      if (!rc) rc = gait_plant_state(p, &s);
+      if (!rc) rc = gait_tick(gm, gd, &s, &cmd, &out);
+    } else if (staged) {
+      rc = gait_plant_prepare(p);
+      if (!rc) rc = gait_tick_plant(gm, gd, p, &cmd, &out);
+    } else {
+      rc = gait_plant_state(p, &s);
+      if (!rc) rc = gait_tick(gm, gd, &s, &cmd, &out);
+    }
+    if (rc == GAIT_E_QP) rc = GAIT_OK;
+    if (rc) break;
+    memcpy(r->tau[k], out.tau, sizeof out.tau);
+    r->iters += out.qp_iter;
+    rc = gait_plant_set_torque(p, out.tau);
+    if (!rc) rc = gait_plant_step(p, gait_model_config(gm)->tick_dt);
+    if (!rc) { gait_plant_state(p, &s); memcpy(r->qpos[k], s.qpos, sizeof s.qpos); memcpy(r->qvel[k], s.qvel, sizeof s.qvel); }
+  }
+  gait_data_free(gd);
+  gait_plant_free(p);
+  return rc;
+}
+
+static void test_staged_tick(void) {
+  gait_config cfg;
+  gait_config_default(&cfg);  /* the deployed N = 2 policy plans (its features read the base quaternion) */
+  char err[600] = "";
+  gait_model *gm = NULL;
+  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_model_load: %s", err);
+  if (rc) return;
+  static staged_run a, b, c;
+  const char *path = gait_model_config(gm)->model_path;
+  CHECK(walk_plant(gm, path, 0, &a) == GAIT_OK, "walk with gait_tick");
+  CHECK(walk_plant(gm, path, 1, &b) == GAIT_OK, "walk with gait_tick_plant");
+  CHECK(a.iters > STAGED_TICKS, "the QP iterated (%d iterations)", a.iters);
+  CHECK(a.qpos[STAGED_TICKS - 1][0] > 0.5, "walked %.2f m", a.qpos[STAGED_TICKS - 1][0]);
+  CHECK(!memcmp(&a, &b, sizeof a), "the plant's stages give gait_tick's torques and trajectory, bit for bit");
+  /* MuJoCo's kinematics normalise the base quaternion in qpos: a prepared plant still reports the
+   * state from before (what gait_tick on an unprepared plant sees) */
+  CHECK(walk_plant(gm, path, 2, &b) == GAIT_OK, "walk with gait_plant_prepare + gait_tick");
+  CHECK(!memcmp(&a, &b, sizeof a), "a prepared plant reports the unprepared plant's state");
+
+  /* a plant whose model differs (one joint's armature): its stages must not stand in for the
+   * controller's own, so gait_tick_plant still equals gait_tick on that plant */
+  FILE *f = fopen(path, "rb");
+  char *xml = NULL;
+  long n = 0;
+  if (f && !fseek(f, 0, SEEK_END) && (n = ftell(f)) > 0 && !fseek(f, 0, SEEK_SET) && (xml = calloc(1, (size_t)n + 1)))
+    n = (long)fread(xml, 1, (size_t)n, f);
+  if (f) fclose(f);
+  char *hit = xml ? strstr(xml, "armature=\"0.1728\"") : NULL;
+  CHECK(hit != NULL, "the model has the hip-roll armature 0.1728 to change");
+  char tmp[] = "/tmp/test_env_model_XXXXXX";
+  int fd = hit ? mkstemp(tmp) : -1;
+  if (fd >= 0) {
+    memcpy(hit, "armature=\"0.3000\"", 17);
+    FILE *g = fdopen(fd, "wb");
+    int ok = g && fwrite(xml, 1, (size_t)n, g) == (size_t)n;
+    if (g) fclose(g);
+    CHECK(ok, "write %s", tmp);
+    CHECK(walk_plant(gm, tmp, 0, &c) == GAIT_OK && walk_plant(gm, tmp, 1, &b) == GAIT_OK, "walks on the other model");
+    CHECK(memcmp(a.tau, c.tau, sizeof a.tau) != 0, "the other model walks differently");
+    CHECK(!memcmp(&c, &b, sizeof c), "another plant model: gait_tick_plant falls back to the controller's own terms");
+    unlink(tmp);
+  }
+  free(xml);
+  gait_model_free(gm);
+}
+
 int main(void) {
   test_reward_terms();
   test_fallen();
   test_latent_planner();
   test_determinism();
   test_truncation_and_batch();
+  test_staged_tick();
   return test_report("env");
 }

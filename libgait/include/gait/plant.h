@@ -27,6 +27,18 @@ int gait_plant_set_push(gait_plant *p, double fx, double fy, double fz);
 int gait_plant_set_perturb(gait_plant *p, int body, const double wrench[6]);
 /* Advance by dt seconds (a whole number of physics steps). GAIT_E_NONFINITE if the state blew up. */
 int gait_plant_step(gait_plant *p, double dt);
+/* Run MuJoCo's position and velocity stages at the current state now (mj_step1): the next
+ * gait_plant_step then only completes its first physics step (mj_step2), with the same result. */
+int gait_plant_prepare(gait_plant *p);
+/* gait_tick on the plant's true state (gait_plant_state), for a controller driving this plant: the
+ * robot-model terms are read from the plant's prepared MuJoCo data instead of the controller's own
+ * pass over the same stages at the same state. Needs the controller's model to be identical to the
+ * plant's (checked, once per plant) and gait_plant_prepare since the last step; otherwise it is a
+ * plain gait_tick. Either way the output is bit-identical to gait_tick's (tests/c/test_env.c). The
+ * training environment ticks this way; `gaitctl sim` keeps gait_tick, whose time it reports as the
+ * robot's controller cost. */
+int gait_tick_plant(const gait_model *m, gait_data *d, gait_plant *p, const gait_command *cmd,
+                    gait_output *out);
 double gait_plant_time(const gait_plant *p);
 double gait_plant_timestep(const gait_plant *p);
 /* For renderers: the plant's own MuJoCo model and data (read-only use). */
