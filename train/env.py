@@ -23,7 +23,7 @@ class EnvConfig(C.Structure):
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("cmd_change_prob", C.c_double), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
-                ("action_bound", C.c_double * 4)]
+                ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double)]
 
 
 class EnvInfo(C.Structure):
@@ -90,9 +90,28 @@ def config(lib=None, **kw):
     return c
 
 
+def _info_dtype():
+    """EnvInfo's layout as a numpy structured dtype (fields at their C offsets)."""
+    names, formats, offsets = [], [], []
+    for f, t in EnvInfo._fields_:
+        names.append(f)
+        offsets.append(getattr(EnvInfo, f).offset)
+        if issubclass(t, C.Array):
+            formats.append((np.dtype(t._type_), (t._length_,)))
+        else:
+            formats.append(np.dtype(t))
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": C.sizeof(EnvInfo)})
+
+
+_INFO_DTYPE = _info_dtype()
+
+
 def info_dict(infos):
-    """Array of EnvInfo -> dict of numpy arrays (one row per environment)."""
-    return {f: np.array([np.array(getattr(i, f)) for i in infos]) for f in INFO_FIELDS}
+    """Array of EnvInfo -> dict of numpy arrays (one row per environment; integers as int64), copied
+    out of the C structs through one structured view (getattr per field and environment cost a batch
+    step ~0.1 ms)."""
+    view = np.frombuffer(infos, dtype=_INFO_DTYPE)
+    return {f: view[f].astype(np.int64) if view.dtype[f].kind == "i" else view[f].copy() for f in INFO_FIELDS}
 
 
 class _Handle:
@@ -133,6 +152,9 @@ class Envs(_Handle):
         self._act = np.zeros((n, 4))
         self._exp = np.zeros((n, 4))
         self.expert = self._exp.copy()
+        # the arrays live as long as self: their pointers are made once, not per step
+        self._step_args = (self.h, _dp(self._act), _dp(self._obs), _dp(self._exp), _dp(self._fin),
+                           _dp(self._rew), self._done.ctypes.data_as(C.POINTER(C.c_int)), self._info)
 
     def reset(self, seed):
         rc = self.L.gait_envs_reset(self.h, C.c_uint64(int(seed)), _dp(self._obs), _dp(self._exp))
@@ -143,9 +165,7 @@ class Envs(_Handle):
 
     def step(self, actions):
         self._act[:] = np.asarray(actions, dtype=np.float64).reshape(self.n, 4)
-        rc = self.L.gait_envs_step(self.h, _dp(self._act), _dp(self._obs), _dp(self._exp), _dp(self._fin),
-                                   _dp(self._rew),
-                                   self._done.ctypes.data_as(C.POINTER(C.c_int)), self._info)
+        rc = self.L.gait_envs_step(*self._step_args)
         if rc:
             raise RuntimeError(f"gait_envs_step: {self.L.gait_strerror(rc).decode()}")
         self.expert = self._exp.copy()

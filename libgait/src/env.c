@@ -5,9 +5,11 @@
  * in parallel. All buffers are allocated in make; mutexes and condition variables never allocate. */
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include "gait/controller.h"
 #include "gait/env.h"
 #include "gait/plant.h"
@@ -34,7 +36,7 @@ struct gait_env {
   int thread_ok;
   pthread_mutex_t mu;
   pthread_cond_t cv_req, cv_resp;
-  int req;                     /* REQ_* waiting for the thread */
+  int req;                     /* REQ_* waiting for the thread (atomic: also polled without mu) */
   uint64_t req_seed;
   int req_has_cmd, req_has_override;
   double req_cmd[2], req_action[4], req_override[2];
@@ -82,6 +84,7 @@ void gait_env_config_default(gait_env_config *c) {
   c->cmd_change_prob = 1.0 / 150.0;
   c->w_v = 0.6; c->w_L = 0.3; c->w_a = 0.1;
   c->action_bound[0] = 0.8; c->action_bound[1] = 0.8; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
+  c->wait_spin_us = 2000;
 }
 
 double gait_env_reward(const gait_env_config *c, const double vbar[2], const double vd[2], const double L_com[3],
@@ -121,11 +124,33 @@ static void publish(gait_env *e, int rc, const double *obs, const gait_env_info 
   pthread_mutex_unlock(&e->mu);
 }
 
+static int req_get(gait_env *e) { return __atomic_load_n(&e->req, __ATOMIC_ACQUIRE); }
+static void req_set(gait_env *e, int r) { __atomic_store_n(&e->req, r, __ATOMIC_RELEASE); }
+
+/* Polls for the next request for up to wait_spin_us before sleeping on the condition variable:
+ * waking a thread whose core has gone idle costs this machine's VM ~0.6 ms (its virtual CPU halts),
+ * a tenth of a planner step. Yields while polling, so the caller's thread and other environments
+ * still get the core. */
+static void spin_for_request(gait_env *e) {
+  const double budget = e->cfg.wait_spin_us * 1e-6;
+  if (!(budget > 0)) return;
+  struct timespec t0, t;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  for (;;) {
+    for (int i = 0; i < 64; i++)
+      if (req_get(e) != REQ_NONE) return;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    if ((double)(t.tv_sec - t0.tv_sec) + 1e-9 * (double)(t.tv_nsec - t0.tv_nsec) > budget) return;
+    sched_yield();
+  }
+}
+
 /* Waits for a request; an action is taken (consumed) here, anything else is left for the loop. */
 static int wait_request(gait_env *e, double a[4]) {
+  spin_for_request(e);
   pthread_mutex_lock(&e->mu);
-  while (e->req == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
-  int r = e->req;
+  while (req_get(e) == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
+  int r = req_get(e);
   if (r == REQ_ACTION) {
     memcpy(a, e->req_action, sizeof e->req_action);
     if (e->req_has_override) {
@@ -133,7 +158,7 @@ static int wait_request(gait_env *e, double a[4]) {
       e->cmd[1] = e->req_override[1];
       e->req_has_override = 0;
     }
-    e->req = REQ_NONE;
+    req_set(e, REQ_NONE);
   }
   pthread_mutex_unlock(&e->mu);
   return r;
@@ -257,12 +282,12 @@ static void *env_thread(void *arg) {
   gait_env *e = arg;
   for (;;) {
     pthread_mutex_lock(&e->mu);
-    while (e->req == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
-    int r = e->req;
+    while (req_get(e) == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
+    int r = req_get(e);
     uint64_t seed = e->req_seed;
     int has_cmd = e->req_has_cmd;
     double cmd[2] = {e->req_cmd[0], e->req_cmd[1]};
-    e->req = REQ_NONE;
+    req_set(e, REQ_NONE);
     pthread_mutex_unlock(&e->mu);
     if (r == REQ_QUIT) break;
     if (r == REQ_ACTION) { publish(e, GAIT_E_STATE, NULL, NULL); continue; }  /* no episode */
@@ -275,7 +300,7 @@ static void *env_thread(void *arg) {
 
 static void post(gait_env *e, int req) {
   pthread_mutex_lock(&e->mu);
-  e->req = req;
+  req_set(e, req);
   e->resp_ready = 0;
   pthread_cond_signal(&e->cv_req);
   pthread_mutex_unlock(&e->mu);
@@ -318,6 +343,7 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
+  bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6);
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
     return GAIT_E_INVAL;

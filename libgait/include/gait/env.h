@@ -48,6 +48,8 @@ typedef struct {
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
                                nets.py's scale) */
+  double wait_spin_us;      /* after publishing a step, poll this long for the next action before
+                               sleeping (2000; 0: sleep at once). Does not change any result. */
 } gait_env_config;
 
 void gait_env_config_default(gait_env_config *c);
