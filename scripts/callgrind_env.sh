@@ -13,7 +13,7 @@ out=$(mktemp /tmp/callgrind_env.XXXXXX)
 trap 'rm -f "$out" "$out.txt"' EXIT
 echo "callgrind_env: $build/libgait.so, $steps batch steps after 10 warm-up steps (one environment), under callgrind..." >&2
 (cd "$top" && GAIT_BUILD="$build" valgrind --tool=callgrind --callgrind-out-file="$out" \
-  "$top/.venv/bin/python" -m train.bench_env --steps "$steps" --repeats 1 --threads 1 --lib "$build/libgait.so" >/dev/null 2>&1)
+  "$top/.venv/bin/python" -m train.bench_env --steps "$steps" --repeats 1 --threads 1 --spin-us 0 --lib "$build/libgait.so" >/dev/null 2>&1)
 # inclusive instruction counts, and the number of controller ticks (calls of gait_tsc_solve)
 callgrind_annotate --inclusive=yes "$out" 2>/dev/null > "$out.txt"
 python3 - "$out.txt" <<'PY'
@@ -30,13 +30,16 @@ for line in open(sys.argv[1]):
     if m: ticks = max(ticks, int(m.group(1)))
 if not ticks:
     sys.exit("callgrind_env: no controller ticks found")
-parts = [("environment step (all)", "run_episode"), ("controller tick", "gait_tick"),
-         ("  robot terms (MuJoCo stages)", "gait_robot_update"), ("  task-space QP (build + OSQP)", "gait_tsc_solve"),
-         ("    OSQP matrix update + factorisation", "osqp_update_data_mat"), ("    OSQP iterations", "osqp_solve"),
-         ("plant (mj_step)", "mj_step")]
+# (the environment ticks with gait_tick_plant: the plant's mj_step1 runs the MuJoCo stages that the
+# controller's robot terms read, and mj_step2 completes the step)
+parts = [("environment step (all)", ["run_episode"]), ("controller tick", ["gait_tick_plant"]),
+         ("  robot terms (from the plant's stages)", ["gait_robot_update_staged"]),
+         ("  task-space QP (build + OSQP)", ["gait_tsc_solve"]),
+         ("    OSQP matrix update + factorisation", ["osqp_update_data_mat"]), ("    OSQP iterations", ["osqp_solve"]),
+         ("plant (mj_step1 + mj_step2)", ["mj_step1", "mj_step2"])]
 print(f"callgrind_env: {ticks} controller ticks; instructions per tick")
-for label, fn in parts:
-    v = inc.get(fn, 0)
+for label, fns in parts:
+    v = sum(inc.get(fn, 0) for fn in fns)
     print(f"  {label:40s} {v / ticks / 1e3:8.1f} k")
 PY
 rm -f "$out.txt"

@@ -27,12 +27,16 @@ def main(argv=None):
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     p.add_argument("--latent", type=int, default=2)
     p.add_argument("--lib", default=None)
+    p.add_argument("--spin-us", type=float, default=None,
+                   help="environment threads poll this long for the next action before sleeping "
+                        "(default: the library's, 2000; 0 under callgrind, where polling only adds noise)")
     a = p.parse_args(argv)
     from train.env import Envs
     print(f"bench-env: {a.repeats} blocks of {a.steps} batch steps per thread count; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     for n in a.threads:
-        envs = Envs(n=n, latent=a.latent, lib=a.lib)
+        extra = {} if a.spin_us is None else {"wait_spin_us": a.spin_us}
+        envs = Envs(n=n, latent=a.latent, lib=a.lib, **extra)
         envs.reset(seed=1)
         for _ in range(10):
             envs.step(envs.expert)
