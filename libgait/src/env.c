@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 #include "gait/controller.h"
 #include "gait/env.h"
 #include "gait/plant.h"
@@ -446,8 +447,14 @@ int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err
   *out = NULL;
   gait_envs *v = calloc(1, sizeof *v);
   if (!v) return GAIT_E_NOMEM;
+  gait_env_config c;
+  if (cfg) c = *cfg; else gait_env_config_default(&c);
+  /* more environments than cores: a polling thread would take a core from one still computing
+   * (measured: 4 threads on 2 cores ran slower with polling, 2 on 2 faster) */
+  long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+  if (ncpu > 0 && n > ncpu) c.wait_spin_us = 0;
   for (int i = 0; i < n; i++) {
-    int rc = gait_env_make(cfg, &v->env[i], err, errlen);
+    int rc = gait_env_make(&c, &v->env[i], err, errlen);
     if (rc) { gait_envs_free(v); return rc; }
     v->n = i + 1;
   }

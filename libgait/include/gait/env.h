@@ -49,7 +49,9 @@ typedef struct {
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
                                nets.py's scale) */
   double wait_spin_us;      /* after publishing a step, poll this long for the next action before
-                               sleeping (2000; 0: sleep at once). Does not change any result. */
+                               sleeping (2000; 0: sleep at once): waking a sleeping thread costs
+                               ~0.6 ms on this VM. gait_envs_make uses 0 when the batch has more
+                               environments than online CPUs. Does not change any result. */
 } gait_env_config;
 
 void gait_env_config_default(gait_env_config *c);
