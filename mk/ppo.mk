@@ -1,7 +1,7 @@
 # The latent-state gait policy (issue 7): training environment (libgait/src/env.c), DAgger imitation
 # of ALIP (train/imitate.py, a warm start), PPO (train/ppo.py), the latent planner in gaitctl sim, and
 # the environment throughput benchmark.
-#   make bench-env          environment planner steps per second, 1 and 2 threads (median, p99 over repeats)
+#   make bench-env          environment planner steps per second, 1, 2 and 4 threads (median, p99 over repeats)
 #   make bench-env-instr    instructions per controller tick, by part (callgrind: independent of the
 #                           machine's load and speed; needs valgrind)
 #   make imitate-train N=2  DAgger imitation in the background: train/runs/imitate_nN/ (git-ignored)
