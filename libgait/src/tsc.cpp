@@ -2,7 +2,8 @@
 // position tables made at setup, then gathered into the contact state's generated CSC pattern; that
 // state's generated solver is updated and solved warm-started from the last tick (across a change of
 // state, from the last solution mapped into the new pattern). Nothing dense of the QP's size is
-// touched per tick: the dense 98 x 54 build this replaced cost a fifth of a tick in memory traffic.
+// touched per tick (10 KB of values instead of 65 KB of dense matrices; the tick time measured the
+// same), and every entry the build drops outside the pattern is checked (gait_tsc_outside_pattern).
 #include <atomic>
 #include <cmath>
 #include <cstdint>
