@@ -129,8 +129,8 @@ static int req_get(gait_env *e) { return __atomic_load_n(&e->req, __ATOMIC_ACQUI
 static void req_set(gait_env *e, int r) { __atomic_store_n(&e->req, r, __ATOMIC_RELEASE); }
 
 /* Polls for the next request for up to wait_spin_us before sleeping on the condition variable:
- * waking a thread whose core has gone idle costs this machine's VM ~0.6 ms (its virtual CPU halts),
- * a tenth of a planner step. Yields while polling, so the caller's thread and other environments
+ * waking a thread whose core has gone idle cost this machine's VM ~0.6 ms (its virtual CPU halts),
+ * about a sixth of a planner step. Yields while polling, so the caller's thread and other environments
  * still get the core. */
 static void spin_for_request(gait_env *e) {
   const double budget = e->cfg.wait_spin_us * 1e-6;
