@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import needs_plain_libgait_so
-from train.env import Env, Envs
+from train.env import INFO_FIELDS, Env, Envs
 
 pytestmark = needs_plain_libgait_so
 
@@ -87,3 +87,21 @@ def test_actions_are_clipped_and_fall_ends_the_episode():
     with pytest.raises(RuntimeError):
         env.step([0, 0, 0, 0])  # no episode after the end: GAIT_E_STATE
     env.close()
+
+
+def test_info_dict_reads_each_struct_field():
+    """Envs.step's infos come through one structured numpy view of the C array: each field must equal
+    what ctypes reads from each struct, with the same dtype (integers as int64)."""
+    envs = Envs(n=3, latent=2, lib=LIB)
+    try:
+        envs.reset(2)
+        for _ in range(3):
+            _, _, _, _, info = envs.step(envs.expert)
+        assert set(info) == set(INFO_FIELDS)
+        for f in INFO_FIELDS:
+            want = np.array([np.array(getattr(s, f)) for s in envs._info])
+            assert info[f].dtype == want.dtype and info[f].shape == want.shape, f
+            assert np.array_equal(info[f], want), f
+        assert np.all(info["steps"] == 3) and np.any(info["reward"] != 0)
+    finally:
+        envs.close()
