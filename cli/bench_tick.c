@@ -1,4 +1,5 @@
-/* gaitctl bench tick: the controller tick (robot terms + QP build + OSQP solve) timed tick by tick
+/* gaitctl bench tick: the controller tick (robot terms + QP build + OSQP solve) timed tick by tick,
+ * beside a controller that solves on the full QP patterns only (no lean torque rows) on the same states,
  * along a walking run in MuJoCo (the plant step is not timed), median and p99; then the same QPs
  * replayed through the generated C solver alone and, in the same run, through OSQP's Python
  * interface (libgait/codegen/bench_qp.py) with the same settings and warm starts: in both replays each
@@ -42,8 +43,9 @@ static inline double cpu_us(void) {
 static const char *USAGE =
   "[--speed VX] [--duration S] [--qp-ticks N] [--no-python] [--python PATH]\n"
   "\nWalks the robot in MuJoCo (0.5 s standing, then --duration s at --speed) and times every\n"
-  "controller tick; replays the last --qp-ticks QPs through the generated solver and through\n"
-  "OSQP's Python interface (same settings, warm-started) for the side-by-side figure.";
+  "controller tick, beside a second controller that solves every QP on the full patterns (all\n"
+  "torque rows) on the same states; replays the last --qp-ticks QPs through the generated solver\n"
+  "and through OSQP's Python interface (same settings, warm-started) for the side-by-side figure.";
 
 int bench_tick(int argc, char **argv) {
   double speed = 0.5, duration = 5.0;
@@ -75,7 +77,10 @@ int bench_tick(int argc, char **argv) {
     gait_model_free(gm);
     return CLI_FAIL;
   }
-  if ((rc = gait_data_make(gm, &gd))) {
+  /* the alternative, in the same run: a second controller that solves every QP on the full pattern
+   * (every torque row) follows the same states tick by tick; its torques are not applied */
+  gait_data *gd_full = NULL;
+  if ((rc = gait_data_make(gm, &gd)) || (rc = gait_data_make(gm, &gd_full))) {
     fprintf(stderr, "gaitctl bench tick: %s\n", gait_strerror(rc));
     return CLI_FAIL;
   }
@@ -83,7 +88,9 @@ int bench_tick(int argc, char **argv) {
   if (qp_ticks > n_walk) qp_ticks = n_walk;
   gait_tsc_qp qp;
   double *t_tick = malloc(sizeof(double) * (size_t)n_walk), *t_terms = malloc(sizeof(double) * (size_t)n_walk);
-  double *c_tick = malloc(sizeof(double) * (size_t)n_walk);
+  double *c_tick = malloc(sizeof(double) * (size_t)n_walk), *c_full = malloc(sizeof(double) * (size_t)n_walk);
+  double *iters_full = malloc(sizeof(double) * (size_t)n_walk);
+  gait_tsc_set_lean(gait_data_tsc(gd_full), 0);
   double *iters = malloc(sizeof(double) * (size_t)n_walk);
   double (*states)[GAIT_NQ + GAIT_NV] = malloc(sizeof *states * (size_t)n_walk);
   double q0[GAIT_NQ];
@@ -93,6 +100,8 @@ int bench_tick(int argc, char **argv) {
   gait_output out;
   gait_plant_state(plant, &s);
   gait_reset(gm, gd, &s);
+  gait_reset(gm, gd_full, &s);
+  gait_output out_full;
   gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
   double *rec = NULL;
   size_t rec_stride = 0;
@@ -104,11 +113,17 @@ int bench_tick(int argc, char **argv) {
     rc = gait_tick(gm, gd, &s, &cmd, &out);
     double t1 = now_us(), c1 = cpu_us();
     if (rc) { fprintf(stderr, "gaitctl bench tick: tick: %s\n", gait_strerror(rc)); fell = 1; break; }
+    double c2 = cpu_us();
+    rc = gait_tick(gm, gd_full, &s, &cmd, &out_full);
+    double c3 = cpu_us();
+    if (rc) { fprintf(stderr, "gaitctl bench tick: full-pattern tick: %s\n", gait_strerror(rc)); fell = 1; break; }
     if (k >= n_stand) {
       int w = k - n_stand;
       t_tick[w] = t1 - t0;
       c_tick[w] = c1 - c0;
+      c_full[w] = c3 - c2;
       iters[w] = out.qp_iter;
+      iters_full[w] = out_full.qp_iter;
       memcpy(states[w], s.qpos, sizeof s.qpos);
       memcpy(states[w] + GAIT_NQ, s.qvel, sizeof s.qvel);
       if (w >= n_walk - qp_ticks && gait_tsc_last_qp(gait_data_tsc(gd), &qp) == GAIT_OK) {
@@ -167,6 +182,17 @@ int bench_tick(int argc, char **argv) {
   printf("  %-44s median %7.1f us  p99 %7.1f us  max %7.1f us  wall\n", "", med, p99, mx);
   printf("  %-44s median %7.1f us  p99 %7.1f us  cpu\n", "  of which robot terms (MuJoCo stages)", tmed, tp99);
   printf("  %-44s mean %.1f  median %.0f  p99 %.0f  max %.0f\n", "QP iterations per tick", isum / n_walk, imed, ip99, imx);
+  printf("  %-44s %ld of %d ticks\n", "lean solves redone on the full pattern", gait_tsc_resolves(gait_data_tsc(gd)), n);
+  {
+    double fmed, fp99, fmx, fimed, fip99, fimx, fsum = 0;
+    for (int w = 0; w < n_walk; w++) fsum += iters_full[w];
+    quantiles(c_full, n_walk, &fmed, &fp99, &fmx);
+    quantiles(iters_full, n_walk, &fimed, &fip99, &fimx);
+    printf("  %-44s median %7.1f us  p99 %7.1f us  max %7.1f us  cpu\n", "the same ticks on the full patterns only", fmed, fp99, fmx);
+    printf("  %-44s mean %.1f  median %.0f  p99 %.0f  max %.0f\n", "  its QP iterations per tick", fsum / n_walk, fimed, fip99, fimx);
+  }
+  gait_data_free(gd_full);
+  gd_full = NULL;
 
   /* the same QPs: generated C solver alone, then OSQP's Python interface */
   gait_data_free(gd);  /* frees its workspace for the replay */

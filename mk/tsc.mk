@@ -8,8 +8,9 @@ TSC_GEN := $(BUILD)/gen/tsc
 TSC_STAMP := $(TSC_GEN)/.stamp-$(TSC_NWORK)
 TSC_OSQP_SRC := algebra_libs auxil csc_math csc_utils error kkt matrix osqp_api qdldl qdldl_interface \
   scaling util vector
-# one workspace per controller and contact state (both feet, left stance, right stance)
-TSC_PATTERNS := ds ssl ssr
+# one workspace per controller and pattern: contact state (both feet, left stance, right stance),
+# with every torque row or the lean ones (gen_tsc_qp.py, PATTERNS)
+TSC_PATTERNS := ds ssl ssr ds_lean ssl_lean ssr_lean
 TSC_GEN_SRCS := $(TSC_OSQP_SRC:%=$(TSC_GEN)/osqp/src/%.c) \
   $(foreach p,$(TSC_PATTERNS),$(shell seq -f '$(TSC_GEN)/osqp/tsc%g$(p)_workspace.c' 0 $$(($(TSC_NWORK) - 1))))
 

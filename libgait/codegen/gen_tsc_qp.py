@@ -96,20 +96,32 @@ SETTINGS = dict(eps_abs=1e-3, eps_rel=1e-3, max_iter=200, check_termination=2, w
                 alpha=1.4, verbose=False)
 
 
-# contact states, in tsc.cpp's order: both feet in stance, left stance (right swings), right stance
-PATTERNS = (("ds", (0, 1)), ("ssl", (0,)), ("ssr", (1,)))
+# Motor-torque rows of the lean patterns: only the toe-A motors' (4 left, 10 right). The torque rows
+# are 39 % of A's entries and their couplings most of the KKT factor's (nnz(L) 1364 -> 888 in double
+# support without the other 18); while walking the toe-A limit was reached in 14 % of the ticks per
+# side, every other motor's in under 2 % together (ALIP, 0.4-1.0 m/s). tsc.cpp solves on the lean
+# pattern and re-solves on the full one when the solution breaks a limit that it left out.
+LEAN_TAU = (4, 10)
+# contact states, in tsc.cpp's order: both feet in stance, left stance (right swings), right stance;
+# each with every torque row (full) and with LEAN_TAU's only
+STATES = (("ds", (0, 1)), ("ssl", (0,)), ("ssr", (1,)))
+PATTERNS = tuple((name, feet, None) for name, feet in STATES) + \
+    tuple((name + "_lean", feet, LEAN_TAU) for name, feet in STATES)
 
 
-def select(feet):
+def select(feet, taus=None):
     """Full-layout columns and rows (ascending) of the QP for the feet in stance: a swing foot's force
     columns and the rows that constrain only them (its friction pyramid and force bounds) are left
     out. Free rows stay (a swing foot's acceleration, the tangential force bounds): without them the
     QPs recorded while walking took 7.8 / 11.5 instead of 7.0 / 9.3 iterations on average at 0.5 /
-    1.0 m/s, and their solutions were further from a tight-tolerance reference."""
+    1.0 m/s, and their solutions were further from a tight-tolerance reference. taus: the motors whose
+    torque rows stay (default all)."""
     cols = list(range(NV)) + [c for f in feet for c in fcols(f)]
     swing = [f for f in (0, 1) if f not in feet]
     drop = {ROW_FRIC + 4 * k + r for f in swing for k in range(4 * f, 4 * f + 4) for r in range(4)}
     drop |= {ROW_FBOX + 3 * k + a for f in swing for k in range(4 * f, 4 * f + 4) for a in range(3)}
+    if taus is not None:
+        drop |= {ROW_TAU + i for i in range(N_TAU) if i not in taus}
     rows = [r for r in range(NC) if r not in drop]
     return np.array(sorted(cols)), np.array(rows)
 
@@ -147,8 +159,8 @@ def main():
     P = pattern_data(pm, rng, psd=True)
     A = pattern_data(am, rng)
     pats = []
-    for k_pat, (name, feet) in enumerate(PATTERNS):
-        cols, rows = select(feet)
+    for k_pat, (name, feet, taus) in enumerate(PATTERNS):
+        cols, rows = select(feet, taus)
         Pk = sp.triu(P[cols][:, cols]).tocsc()
         Ak = A[rows][:, cols].tocsc()
         assert Pk.nnz == pm[np.ix_(cols, cols)].sum() and Ak.nnz == am[np.ix_(rows, cols)].sum()
@@ -170,10 +182,12 @@ def main():
                 f"#define TSC_QP_A_NNZ {A.nnz}\n#define TSC_QP_NWORK {args.workspaces}\n")
         f.write(f"#define TSC_QP_MAX_ITER {SETTINGS['max_iter']}\n")
         f.write(f"#define TSC_QP_RHO {SETTINGS['rho']!r}\n")
+        f.write(f"#define TSC_QP_EPS_ABS {SETTINGS['eps_abs']!r}\n#define TSC_QP_EPS_REL {SETTINGS['eps_rel']!r}\n")
         f.write("/* the full layout, in which tsc.cpp builds the QP */\n")
         f.write(c_array("tsc_P_p", "int", P.indptr) + c_array("tsc_P_i", "int", P.indices))
         f.write(c_array("tsc_A_p", "int", A.indptr) + c_array("tsc_A_i", "int", A.indices))
-        f.write(f"/* contact states: {', '.join(n for n, *_ in pats)} */\n#define TSC_NPAT {len(pats)}\n")
+        f.write(f"/* patterns: {', '.join(n for n, *_ in pats)} (contact state; _lean: only the torque rows of "
+                f"motors {', '.join(map(str, LEAN_TAU))}) */\n#define TSC_NPAT {len(pats)}\n")
         for d, key in (("N", 2), ("M", 3)):
             f.write(f"#define TSC_PAT_MAX_{d} {max(len(p[key]) for p in pats)}\n")
         f.write(f"#define TSC_PAT_MAX_P_NNZ {max(p[4].nnz for p in pats)}\n")
@@ -182,12 +196,12 @@ def main():
             for arr, vals in (("P_p", Pk.indptr), ("P_i", Pk.indices), ("A_p", Ak.indptr), ("A_i", Ak.indices),
                               ("col", cols), ("row", rows)):
                 f.write(c_array(f"tsc_{name}_{arr}", "int", vals))
-        f.write("typedef struct {\n  int stance[2], n, m, p_nnz, a_nnz;\n"
+        f.write("typedef struct {\n  int stance[2], lean, n, m, p_nnz, a_nnz;\n"
                 "  const int *P_p, *P_i, *A_p, *A_i;\n"
                 "  const int *col, *row;  /* full-layout index of each column and row */\n} tsc_pattern;\n")
         f.write("static const tsc_pattern tsc_patterns[TSC_NPAT] = {\n")
         for name, feet, cols, rows, Pk, Ak in pats:
-            f.write(f"  {{{{{int(0 in feet)}, {int(1 in feet)}}}, {len(cols)}, {len(rows)}, {Pk.nnz}, {Ak.nnz}, "
+            f.write(f"  {{{{{int(0 in feet)}, {int(1 in feet)}}}, {int(name.endswith('_lean'))}, {len(cols)}, {len(rows)}, {Pk.nnz}, {Ak.nnz}, "
                     + ", ".join(f"tsc_{name}_{a}" for a in ("P_p", "P_i", "A_p", "A_i", "col", "row")) + "},\n")
         f.write("};\n#endif\n")
     with open(os.path.join(out, "tsc_workspaces.h"), "w") as f:

@@ -35,8 +35,13 @@ inline double amax(double a, double b) { return a > b ? a : b; }  // no NaN rule
 struct gait_tsc {
   const gait_robot *robot;
   int slot;
-  OSQPSolver *solver[TSC_NPAT];  // one per contact state (tsc_patterns)
-  int pat;                       // contact state of the last solve, -1 before the first
+  OSQPSolver *solver[TSC_NPAT];  // one per pattern (tsc_patterns: contact state, full or lean)
+  int pat;                       // pattern of the last solve, -1 before the first
+  bool lean_tau[GAIT_NU];        // the lean patterns bound motor i's torque
+  int full_of[TSC_NPAT];         // the full pattern of k's contact state
+  bool lean;                     // solve on the lean patterns first (default)
+  bool want_full;                // a left-out torque neared its limit: next tick on the full pattern
+  long resolves;                 // lean solves that broke a left-out limit and were solved again
   int eq_row[GAIT_MAX_EQ];
   int motor_dof[GAIT_NU];
   double tau_max[GAIT_NU];
@@ -79,7 +84,9 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
   if (!t) { g_in_use[slot] = false; return GAIT_E_NOMEM; }
   t->robot = r;
   t->slot = slot;
+  t->lean = true;
   for (int k = 0; k < TSC_NPAT; k++) t->solver[k] = tsc_solvers[slot][k];
+  gait_tsc_set_tolerance(t, 0, 0);  // the static workspaces may hold a last owner's tolerance
   int per_leg[2] = {0, 0};
   const gait_robot_eq *eq = gait_robot_eqs(r);
   for (int i = 0; i < gait_robot_neq(r); i++) {
@@ -104,6 +111,13 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
   bool sub = true;  // each state's pattern must lie inside the full one
   for (int k = 0; k < TSC_NPAT; k++) {
     const tsc_pattern &pt = tsc_patterns[k];
+    for (int r = 0; r < pt.m && pt.lean; r++)
+      if (pt.row[r] >= ROW_TAU) t->lean_tau[pt.row[r] - ROW_TAU] = true;
+    t->full_of[k] = -1;
+    for (int j = 0; j < TSC_NPAT; j++)
+      if (!tsc_patterns[j].lean && tsc_patterns[j].stance[0] == pt.stance[0] && tsc_patterns[j].stance[1] == pt.stance[1])
+        t->full_of[k] = j;
+    sub &= t->full_of[k] >= 0;
     for (int c = 0; c < pt.n; c++) {
       for (int p = pt.A_p[c]; p < pt.A_p[c + 1]; p++)
         sub &= (t->amap[k][p] = t->posA[pt.row[pt.A_i[p]]][pt.col[c]]) >= 0;
@@ -136,16 +150,64 @@ void gait_tsc_cold_start(gait_tsc *t) {
     osqp_update_rho(t->solver[k], TSC_QP_RHO);
   }
   t->pat = -1;
+  t->want_full = false;
   t->xf.setZero();
   t->yf.setZero();
 }
 
-// the generated pattern of a contact state; -1 when no foot is in stance (no pattern: the QP would
-// have no forces at all)
-static int pattern_of(const int contact[2]) {
+// the generated pattern of a contact state, full or lean; -1 when no foot is in stance (no pattern:
+// the QP would have no forces at all)
+static int pattern_of(const int contact[2], bool lean) {
   for (int k = 0; k < TSC_NPAT; k++)
-    if (tsc_patterns[k].stance[0] == (contact[0] != 0) && tsc_patterns[k].stance[1] == (contact[1] != 0)) return k;
+    if (tsc_patterns[k].stance[0] == (contact[0] != 0) && tsc_patterns[k].stance[1] == (contact[1] != 0) &&
+        (tsc_patterns[k].lean != 0) == lean)
+      return k;
   return -1;
+}
+
+// A lean pattern's solution that keeps every left-out torque within its limit is the full QP's
+// solution too (the full QP only adds constraints, and they hold); one that breaks a limit is solved
+// again on the full pattern. Near a left-out limit the next tick goes to the full pattern directly.
+constexpr double LEAN_MARGIN = 0.9;
+
+// Gathers the QP (built in the full layout) into pattern pk, solves it warm-started, and keeps the
+// solution in the full layout (xf, yf).
+static OSQPInt solve_on(gait_tsc *t, int pk, int *iter, int *status) {
+  const tsc_pattern &pt = tsc_patterns[pk];
+  const int16_t *am = t->amap[pk], *pm = t->pmap[pk];
+  for (int c = 0; c < pt.n; c++) t->qr[c] = t->q(pt.col[c]);
+  for (int p = 0; p < pt.p_nnz; p++) t->Px[p] = t->Pf[pm[p]];
+  for (int p = 0; p < pt.a_nnz; p++) t->Ax[p] = t->Af[am[p]];
+  for (int r = 0; r < pt.m; r++) {
+    t->lr[r] = t->ls(pt.row[r]);
+    t->ur[r] = t->us(pt.row[r]);
+  }
+  t->have_qp = 1;
+  OSQPSolver *sv = t->solver[pk];
+  OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, pt.p_nnz, t->Ax, OSQP_NULL, pt.a_nnz);
+  if (!rc) rc = osqp_update_data_vec(sv, t->qr, t->lr, t->ur);
+  if (!rc && t->pat >= 0 && t->pat != pk) {
+    // a change of pattern: start from the last solution (a lifting foot's forces were ramped to 0, a
+    // landing foot's start at 0; rows the last pattern lacked start with 0 duals), not from this
+    // workspace's iterate of some ticks ago
+    for (int c = 0; c < pt.n; c++) t->xw[c] = t->xf(pt.col[c]);
+    for (int r = 0; r < pt.m; r++) t->yw[r] = t->yf(pt.row[r]);
+    rc = osqp_warm_start(sv, t->xw, t->yw);
+  }
+  t->pat = pk;
+  if (!rc) rc = osqp_solve(sv);
+  *iter += (int)sv->info->iter;
+  *status = (int)sv->info->status_val;
+  const bool ok = !rc && (*status == OSQP_SOLVED || *status == OSQP_SOLVED_INACCURATE);
+  t->xf.setZero();
+  t->yf.setZero();
+  if (!ok) {
+    osqp_cold_start(sv);  // the iterates of a failed solve are no warm start for the next tick
+    return rc ? rc : 1;
+  }
+  for (int c = 0; c < pt.n; c++) t->xf(pt.col[c]) = sv->solution->x[c];
+  for (int r = 0; r < pt.m; r++) t->yf(pt.row[r]) = sv->solution->y[r];
+  return 0;
 }
 
 namespace {
@@ -171,9 +233,8 @@ struct Builder {
 
 int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks *ts, gait_tsc_result *res) {
   if (!t || !tm || !ts || !res) return GAIT_E_INVAL;
-  const int pk = pattern_of(ts->contact);
+  const int pk = pattern_of(ts->contact, t->lean && !t->want_full);
   if (pk < 0) return GAIT_E_INVAL;
-  const tsc_pattern &pt = tsc_patterns[pk];
   using Eigen::Map;
   const double sf = GAIT_TSC_FSCALE;
   const double *M = tm->M;  // row-major NV x NV
@@ -286,54 +347,47 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
     t->us(r) = u(r) >= INF ? INF : u(r) * rs[r];
   }
   for (int p = 0; p < TSC_QP_A_NNZ; p++) t->Af[p] *= rs[tsc_A_i[p]];
-  // gather the state's columns and rows into its generated pattern
-  const int16_t *am = t->amap[pk], *pm = t->pmap[pk];
-  for (int c = 0; c < pt.n; c++) t->qr[c] = q(pt.col[c]);
-  for (int p = 0; p < pt.p_nnz; p++) t->Px[p] = t->Pf[pm[p]];
-  for (int p = 0; p < pt.a_nnz; p++) t->Ax[p] = t->Af[am[p]];
-  for (int r = 0; r < pt.m; r++) {
-    t->lr[r] = t->ls(pt.row[r]);
-    t->ur[r] = t->us(pt.row[r]);
+  res->iter = 0;
+  res->resolved = 0;
+  int pat = pk;
+  OSQPInt rc = solve_on(t, pat, &res->iter, &res->status);
+  // unclamped torques of the solution; a lean solve that breaks a left-out limit is redone in full
+  double tau[GAIT_NU];
+  auto torques = [&]() {
+    for (int i = 0; i < GAIT_NU; i++) {
+      double v = t->t0[i];
+      for (int c = 0; c < NX; c++) v += t->atau[i][c] * t->xf(c);
+      tau[i] = v;
+    }
+  };
+  auto near_left_out = [&](double frac) {  // a torque the lean patterns leave out, at frac of its limit
+    for (int i = 0; i < GAIT_NU; i++)
+      if (!t->lean_tau[i] && !(std::fabs(tau[i]) < frac * t->tau_max[i])) return true;
+    return false;
+  };
+  if (!rc) {
+    torques();
+    if (tsc_patterns[pat].lean && near_left_out(1.0)) {
+      pat = t->full_of[pat];
+      res->resolved = 1;
+      t->resolves++;
+      rc = solve_on(t, pat, &res->iter, &res->status);
+      if (!rc) torques();
+    }
   }
-  t->have_qp = 1;
-  OSQPSolver *sv = t->solver[pk];
-  OSQPInt rc = osqp_update_data_mat(sv, t->Px, OSQP_NULL, pt.p_nnz, t->Ax, OSQP_NULL, pt.a_nnz);
-  if (!rc) rc = osqp_update_data_vec(sv, t->qr, t->lr, t->ur);
-  if (!rc && t->pat >= 0 && t->pat != pk) {
-    // a change of contact state: start from the last solution (a lifting foot's forces were ramped
-    // to 0, a landing foot's start at 0), not from this workspace's iterate of a step ago
-    for (int c = 0; c < pt.n; c++) t->xw[c] = t->xf(pt.col[c]);
-    for (int r = 0; r < pt.m; r++) t->yw[r] = t->yf(pt.row[r]);
-    rc = osqp_warm_start(sv, t->xw, t->yw);
-  }
-  t->pat = pk;
-  if (!rc) rc = osqp_solve(sv);
-  res->iter = (int)sv->info->iter;
-  res->status = (int)sv->info->status_val;
-  res->ok = !rc && (res->status == OSQP_SOLVED || res->status == OSQP_SOLVED_INACCURATE);
-  if (!res->ok) {
-    osqp_cold_start(sv);  // the iterates of a failed solve are no warm start for the next tick
-    t->xf.setZero();
-    t->yf.setZero();
-    return GAIT_E_QP;
-  }
-  t->xf.setZero();
-  t->yf.setZero();
-  for (int c = 0; c < pt.n; c++) t->xf(pt.col[c]) = sv->solution->x[c];
-  for (int r = 0; r < pt.m; r++) t->yf(pt.row[r]) = sv->solution->y[r];
+  res->ok = !rc;
+  t->want_full = !rc && near_left_out(LEAN_MARGIN);
+  if (rc) return GAIT_E_QP;
   const auto &x = t->xf;
   for (int j = 0; j < NV; j++) res->qdd[j] = x(j);
   for (int k = 0; k < GAIT_NPT; k++)
     for (int a = 0; a < 3; a++) res->f[k][a] = sf * x(NV + 3 * k + a);
   for (int i = 0; i < GAIT_NU; i++) {
-    double tau = t->t0[i];
-    for (int c = 0; c < NX; c++) tau += t->atau[i][c] * x(c);
-    if (!std::isfinite(tau)) { res->ok = 0; return GAIT_E_QP; }
-    res->tau[i] = std::fmin(t->tau_max[i], std::fmax(-t->tau_max[i], tau));
+    if (!std::isfinite(tau[i])) { res->ok = 0; return GAIT_E_QP; }
+    res->tau[i] = std::fmin(t->tau_max[i], std::fmax(-t->tau_max[i], tau[i]));
   }
   return GAIT_OK;
 }
-
 int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
   if (!t || !qp) return GAIT_E_INVAL;
   if (!t->have_qp || t->pat < 0) return GAIT_E_STATE;
@@ -346,6 +400,26 @@ int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp) {
 }
 
 int gait_tsc_patterns(void) { return TSC_NPAT; }
+
+long gait_tsc_resolves(const gait_tsc *t) { return t ? t->resolves : 0; }
+
+int gait_tsc_set_tolerance(gait_tsc *t, double eps, int max_iter) {
+  if (!t) return GAIT_E_INVAL;
+  for (int k = 0; k < TSC_NPAT; k++) {
+    OSQPSettings st = *t->solver[k]->settings;
+    st.eps_abs = eps > 0 ? eps : TSC_QP_EPS_ABS;
+    st.eps_rel = eps > 0 ? eps : TSC_QP_EPS_REL;
+    st.max_iter = max_iter > 0 ? max_iter : TSC_QP_MAX_ITER;
+    if (osqp_update_settings(t->solver[k], &st)) return GAIT_E_INVAL;
+  }
+  return GAIT_OK;
+}
+
+void gait_tsc_set_lean(gait_tsc *t, int on) {
+  if (!t) return;
+  t->lean = on != 0;
+  t->want_full = false;
+}
 
 int gait_tsc_pattern(int k, gait_tsc_qp *qp) {
   if (k < 0 || k >= TSC_NPAT || !qp) return GAIT_E_INVAL;

@@ -13,6 +13,11 @@
  * needs, in that state's generated pattern: both feet in stance (all of it), left or right stance
  * (42 variables, 70 rows: without the swing foot's forces, which the full layout pins to 0, and the
  * 28 rows that bound only them); the solution is the same QP's.
+ * Each state also has a lean pattern that bounds only the toe-A motors' torques (the other 18 torque
+ * rows are most of the KKT factor's cost, and their limits are seldom reached). The QP is solved on
+ * the lean pattern; when its solution breaks a limit that it left out, again on the full one; and
+ * while a left-out torque is near its limit, on the full one directly. Either way the answer is the
+ * full QP's: a relaxation's optimum that meets the constraints it dropped is the optimum.
  *
  * OSQP's generated workspaces are static data: TSC_QP_NWORK sets of them are generated (one per
  * contact state, prefixes tsc0ds_, tsc0ssl_, ...), and each gait_tsc claims one set, so that many
@@ -44,8 +49,10 @@ typedef struct {
   double tau[GAIT_NU];          /* motor torques, Digit's motor order, clamped to the limits */
   double qdd[GAIT_NV];
   double f[GAIT_NPT][3];        /* N, world */
-  int iter;
+  int iter;                     /* OSQP iterations, of both solves when resolved */
   int status;                   /* OSQP status value */
+  int resolved;                 /* the lean pattern's solution broke a left-out torque limit and the
+                                   QP was solved again on the full pattern */
   int ok;                       /* solved (or solved inaccurately) */
 } gait_tsc_result;
 
@@ -59,7 +66,8 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *terms, const gait_tsc_ta
 /* The last QP as OSQP took it (P upper triangle and A values in its contact state's generated CSC
  * order). */
 typedef struct {
-  int pattern;                  /* contact state: 0 both feet, 1 left stance, 2 right stance */
+  int pattern;                  /* contact state: 0 both feet, 1 left stance, 2 right stance; 3-5
+                                   the same with the lean torque rows */
   int n, m, p_nnz, a_nnz;
   const int *P_p, *P_i, *A_p, *A_i;
   const double *Px, *q, *Ax, *l, *u;
@@ -68,6 +76,15 @@ int gait_tsc_last_qp(const gait_tsc *t, gait_tsc_qp *qp);
 /* Largest |entry| that the last QP build put outside the full layout's pattern (P upper triangle and
  * A): such entries are dropped, not handed to OSQP, so this must be 0 (tests). */
 double gait_tsc_outside_pattern(const gait_tsc *t);
+/* OSQP's tolerance (eps_abs = eps_rel = eps) and iteration cap on all of t's workspaces; eps <= 0 or
+ * max_iter <= 0 restore the generated settings (as every gait_tsc_make does). For tests that compare
+ * QP answers tighter than the controller's tolerance. */
+int gait_tsc_set_tolerance(gait_tsc *t, double eps, int max_iter);
+/* Lean patterns first (1, the default) or the full patterns only (0: the alternative, for
+ * benchmarks and tests). */
+void gait_tsc_set_lean(gait_tsc *t, int on);
+/* Lean solves that were solved again on the full pattern since the controller was made. */
+long gait_tsc_resolves(const gait_tsc *t);
 /* How many controllers can exist at once (generated workspaces). */
 int gait_tsc_capacity(void);
 /* Number of generated contact-state patterns, and pattern k's sizes and CSC arrays (no values). */

@@ -2,13 +2,14 @@
  * controllers run side by side on their own generated workspaces (and the next one is refused),
  * and a QP that cannot be solved ends in the counted, bounded fallback command. */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 #include "gait/gait.h"
 #include "robot.h"
 #include "tsc.h"
 #include "testlib.h"
 
-#define NCTL 3
+#define NCTL 5
 
 int main(void) {
   char err[600] = "";
@@ -27,8 +28,14 @@ int main(void) {
   CHECK(rc == GAIT_OK, "setup: %s %s", gait_strerror(rc), err);
   if (rc) return test_report("test_tsc");
 
-  /* three controllers, interleaved tick by tick: 0 and 1 run the same walk and must agree bit for
-   * bit; 2 stands. Every QP's entries lie inside the generated pattern. */
+  /* five controllers, interleaved tick by tick: 0 and 1 run the same walk and must agree bit for
+   * bit; 2 stands. 3 and 4 follow 0's states (their torques are not applied) at a tolerance 1000x
+   * tighter than the controller's: 3 on the full patterns only, 4 lean first, so that the lean
+   * patterns' answers are compared with the full QP's on the same states without OSQP's own
+   * tolerance in the way. Every QP's entries lie inside the generated pattern. */
+  gait_tsc_set_lean(gait_data_tsc(gd[3]), 0);
+  for (int i = 3; i < 5; i++)
+    CHECK(gait_tsc_set_tolerance(gait_data_tsc(gd[i]), 1e-9, 100000) == GAIT_OK, "tolerance of controller %d", i);
   double q0[GAIT_NQ];
   gait_stand_pose(gm, q0);
   gait_state s[NCTL];
@@ -38,10 +45,24 @@ int main(void) {
     gait_plant_state(plant[i], &s[i]);
     gait_reset(gm, gd[i], &s[i]);
   }
-  double outside = 0, diff = 0;
+  double outside = 0, diff = 0, lean_diff = 0, tol_diff = 0;
+  long iter_lean = 0, iter_full = 0;
   for (int k = 0; k < 1500; k++) {
     for (int i = 0; i < NCTL; i++) {
       gait_command cmd = {k < 300 || i == 2 ? GAIT_MODE_STAND : GAIT_MODE_WALK, 0.4, 0.0, 1.0};
+      if (i >= 3) {
+        rc = gait_tick(gm, gd[i], &s[0], &cmd, &out[i]);
+        CHECK(rc == GAIT_OK, "tick %d of controller %d: %s", k, i, gait_strerror(rc));
+        if (i == 4) {
+          for (int j = 0; j < GAIT_NU; j++) {
+            lean_diff = fmax(lean_diff, fabs(out[4].tau[j] - out[3].tau[j]));
+            tol_diff = fmax(tol_diff, fabs(out[0].tau[j] - out[3].tau[j]));
+          }
+          iter_lean += out[4].qp_iter;
+          iter_full += out[3].qp_iter;
+        }
+        continue;
+      }
       gait_plant_state(plant[i], &s[i]);
       rc = gait_tick(gm, gd[i], &s[i], &cmd, &out[i]);
       CHECK(rc == GAIT_OK, "tick %d of controller %d: %s", k, i, gait_strerror(rc));
@@ -54,9 +75,35 @@ int main(void) {
   }
   CHECK(outside == 0.0, "QP entries outside the generated pattern (dropped): %g", outside);
   CHECK(diff == 0.0, "two controllers on the same run differ by %g N m", diff);
+  printf("test_tsc: on one walk's 1500 states at eps 1e-9, lean vs full patterns: torques differ by at most "
+         "%.3g N m (QP iterations %ld vs %ld, lean solves redone in full %ld); the controller's own "
+         "(eps 1e-3) torques vs full at 1e-9: at most %.3g N m\n", lean_diff, iter_lean, iter_full,
+         gait_tsc_resolves(gait_data_tsc(gd[4])), tol_diff);
   CHECK(s[0].qpos[0] > 0.2, "walking controller moved only %.3f m", s[0].qpos[0]);
   CHECK(fabs(s[2].qpos[0] - q0[0]) < 0.05, "standing controller moved %.3f m", s[2].qpos[0] - q0[0]);
-  CHECK(out[0].fallbacks == 0 && out[2].fallbacks == 0, "fallbacks %ld %ld", out[0].fallbacks, out[2].fallbacks);
+  CHECK(lean_diff < 0.05, "lean and full patterns' torques differ by %g N m at eps 1e-9", lean_diff);
+  CHECK(out[0].fallbacks == 0 && out[2].fallbacks == 0 && out[3].fallbacks == 0 && out[4].fallbacks == 0,
+        "fallbacks %ld %ld %ld %ld", out[0].fallbacks, out[2].fallbacks, out[3].fallbacks, out[4].fallbacks);
+
+  /* a limit the lean pattern leaves out: the standing state with the left knee swinging fast asks
+   * more than the knee motor holds; the lean solve breaks that limit, is solved again on the full
+   * pattern, and its torques are the full QP's (same tight tolerance) with the knee at its limit */
+  {
+    gait_state fast = s[2];
+    fast.qvel[GAIT_QVEL_J(GAIT_J_L_KNEE)] = 20.0;
+    gait_command stand = {GAIT_MODE_STAND, 0, 0, 1.0};
+    long before = gait_tsc_resolves(gait_data_tsc(gd[4]));
+    int rc3 = gait_tick(gm, gd[3], &fast, &stand, &out[3]);
+    int rc4 = gait_tick(gm, gd[4], &fast, &stand, &out[4]);
+    CHECK(rc3 == GAIT_OK && rc4 == GAIT_OK && !out[3].fallback && !out[4].fallback, "ticks on the fast-knee state");
+    double d = 0;
+    for (int j = 0; j < GAIT_NU; j++) d = fmax(d, fabs(out[4].tau[j] - out[3].tau[j]));
+    printf("test_tsc: fast knee: knee torque %.2f / %.2f N m, resolves %ld -> %ld, lean vs full %.3g N m\n",
+           out[4].tau[GAIT_M_L_KNEE], out[3].tau[GAIT_M_L_KNEE], before, gait_tsc_resolves(gait_data_tsc(gd[4])), d);
+    CHECK(gait_tsc_resolves(gait_data_tsc(gd[4])) == before + 1, "the lean solve was not redone in full");
+    CHECK(fabs(out[3].tau[GAIT_M_L_KNEE]) > 199.9, "the knee is not at its 200 N m limit: %g", out[3].tau[GAIT_M_L_KNEE]);
+    CHECK(d < 0.05, "resolved lean and full torques differ by %g N m", d);
+  }
 
   /* the workspaces run out: capacity controllers at most, then a clear refusal */
   int cap = gait_tsc_capacity();
