@@ -31,8 +31,12 @@
        mj_step per tick for no visible gain (make bench-model).
        Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),
        pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable
-       minimum), stiff solimp; sole contacts solref 0.004. -->
-  <option timestep="0.001" gravity="0 0 -9.806" solver="Newton" iterations="50" tolerance="1e-10"/>
+       minimum), stiff solimp; sole contacts solref 0.012 (see <contact>).
+       collision="predefined": only the listed floor pairs are checked (no broadphase);
+       jacobian="sparse": 20 of the ~50 constraint rows are single-joint friction losses, and a
+       leg's contact rows touch 14 of the 30 dofs (Newton's Hessian from sparse rows: 4 % fewer
+       instructions per step than dense at nv = 30, where MuJoCo's auto picks dense). -->
+  <option timestep="0.001" gravity="0 0 -9.806" solver="Newton" iterations="50" tolerance="1e-10" collision="predefined" jacobian="sparse"/>
   <size njmax="600" nconmax="100"/>
   <default>
     <joint limited="false"/>
@@ -57,14 +61,15 @@
 
   <worldbody>
     <!-- floor: contype 1 / conaffinity 2; robot geoms contype 2 / conaffinity 0, so they touch the
-         floor but never each other; foot and tarsus geoms are visual only (contype 0) -->
+         floor but never each other; foot and tarsus geoms are visual only (contype 0). The filter
+         matters only if collision is switched back to dynamic: the pairs below are the contacts. -->
     <geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" material="grid"/>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>
     <body name="base" pos="0 0 1.03" euler="0 0 0">
       <inertial pos="0.001637 0.0002 0.259547" mass="15.028392" fullinertia="0.376284 0.342655 0.100648 -8.8e-05 0.008378 6.7e-05"/>
       <freejoint name="base"/>
-      <geom type="box" size="0.0975 0.087 0.245" pos="0.008 0 0.21" euler="0 0 0" class="body"/>
-      <geom type="cylinder" size="0.05 0.0325" pos="0.02 0 0.49" euler="0 0 0" class="body"/>
+      <geom type="box" size="0.0975 0.087 0.245" pos="0.008 0 0.21" euler="0 0 0" name="base-geom-0" class="body"/>
+      <geom type="cylinder" size="0.05 0.0325" pos="0.02 0 0.49" euler="0 0 0" name="base-geom-1" class="body"/>
       <site name="context" pos="0.06425 0 0.38" euler="180 0 0"/>
       <site name="imu" pos="0 0 0" euler="0 -90 0"/>
       <site name="lidar" pos="0.025 0 0.4925" euler="0 0 15"/>
@@ -82,9 +87,9 @@
             <!-- left-achillies-rod: lumped into this body at their qpos0 placement -->
             <inertial pos="0.059792776748 -0.00636393357165 -0.0369952955941" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 -0.0007264887106 0.0005027289568 0.002748709038"/>
             <joint name="left-hip-pitch" axis="0 0 -1" limited="true" range="-60 90" damping="1" frictionloss="0.5" armature="0.120576"/>
-            <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
-            <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
-            <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
+            <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" name="left-hip-pitch-geom-0" class="body"/>
+            <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" name="left-hip-pitch-geom-1" class="body"/>
+            <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" name="left-hip-pitch-geom-2" class="body"/>
             <site name="left-achilles-ball" pos="0 0 0.046" size="0.005"/>
             <body name="left-knee" pos="0.12 0 0.0045" euler="0 0 -90">
               <inertial pos="0.045641 0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 -0.001832 6.6e-05 4.5e-05"/>
@@ -93,8 +98,8 @@
                 <inertial pos="0.174265 0.010265 0.00107" mass="0.895793" fullinertia="0.001128 0.022492 0.022793 0.001098 0.000196 -3e-06"/>
                 <!-- shin spring: held at 0 by the equality left-shin-fixed (stiffness dropped) -->
                 <joint name="left-shin" axis="0 0 1"/>
-                <geom type="cylinder" size="0.03 0.1715" pos="0.23 0 0" euler="0 90 0" class="body"/>
-                <geom type="cylinder" size="0.05 0.1" pos="0.125 0.009 0" euler="90 84 0" class="body"/>
+                <geom type="cylinder" size="0.03 0.1715" pos="0.23 0 0" euler="0 90 0" name="left-shin-geom-0" class="body"/>
+                <geom type="cylinder" size="0.05 0.1" pos="0.125 0.009 0" euler="90 84 0" name="left-shin-geom-1" class="body"/>
                 <body name="left-tarsus" pos="0.434759 0.02 0" euler="0 0 103">
                   <!-- left-heel-spring, left-toe-A, left-toe-A-rod, left-toe-B, left-toe-B-rod: lumped into this body at their qpos0 placement -->
                   <inertial pos="0.0913739971283 -0.0341818753487 0.000630715342834" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 0.00302132242 1.171657951e-05 -2.703454467e-05"/>
@@ -138,17 +143,17 @@
         <body name="left-shoulder-pitch" pos="-0.00317 -0.011055 0.0555" euler="90 -16 -45">
           <inertial pos="-4.2e-05 -0.061882 -0.073788" mass="1.440357" fullinertia="0.006761 0.002087 0.005778 -6e-06 -3e-06 -0.002046"/>
           <joint name="left-shoulder-pitch" axis="0 0 -1" limited="true" range="-145 145" damping="2" frictionloss="2" armature="0.1728"/>
-          <geom type="cylinder" size="0.038 0.07" pos="0 -0.093 -0.1" euler="90 0 0" class="body"/>
+          <geom type="cylinder" size="0.038 0.07" pos="0 -0.093 -0.1" euler="90 0 0" name="left-shoulder-pitch-geom-0" class="body"/>
           <body name="left-shoulder-yaw" pos="0 -0.165 -0.1" euler="90 0 0">
             <inertial pos="-3e-05 0.001937 0.11407" mass="1.065387" fullinertia="0.006967 0.007003 0.000673 -1e-06 -1e-06 -1.5e-05"/>
             <joint name="left-shoulder-yaw" axis="0 0 1" limited="true" range="-100 100" damping="1" frictionloss="2" armature="0.0675"/>
-            <geom type="cylinder" size="0.038 0.0675" pos="0 0 0.092558" euler="0 0 0" class="body"/>
-            <geom type="cylinder" size="0.03 0.04" pos="0 -0.0035 0.185" euler="90 0 22.5" class="body"/>
+            <geom type="cylinder" size="0.038 0.0675" pos="0 0 0.092558" euler="0 0 0" name="left-shoulder-yaw-geom-0" class="body"/>
+            <geom type="cylinder" size="0.03 0.04" pos="0 -0.0035 0.185" euler="90 0 22.5" name="left-shoulder-yaw-geom-1" class="body"/>
             <body name="left-elbow" pos="0 -0.0385 0.185" euler="90 0 22.5">
               <inertial pos="0.107996 0.000521 -0.017765" mass="0.550582" fullinertia="0.000476 0.009564 0.009437 -2.9e-05 0.001403 9e-06"/>
               <joint name="left-elbow" axis="0 0 1" limited="true" range="-77.5 77.5" damping="1" frictionloss="2" armature="0.1728"/>
-              <geom type="cylinder" size="0.013 0.1565" pos="0.184 0.01 -0.026" euler="-190 78 -180" class="body"/>
-              <geom type="sphere" size="0.015" pos="0.37937 0 -0.061912" euler="0 0 0" class="body"/>
+              <geom type="cylinder" size="0.013 0.1565" pos="0.184 0.01 -0.026" euler="-190 78 -180" name="left-elbow-geom-0" class="body"/>
+              <geom type="sphere" size="0.015" pos="0.37937 0 -0.061912" euler="0 0 0" name="left-elbow-geom-1" class="body"/>
               <site name="left-hand" pos="0.369 0 -0.07912" euler="90 0 -10"/>
             </body>
           </body>
@@ -164,9 +169,9 @@
             <!-- right-achillies-rod: lumped into this body at their qpos0 placement -->
             <inertial pos="0.059792776748 0.00636393357165 -0.0369952955941" mass="6.422427" fullinertia="0.02740372785 0.03435682968 0.049232016 0.0007264887106 0.0005027289568 -0.002748709038"/>
             <joint name="right-hip-pitch" axis="0 0 -1" limited="true" range="-90 60" damping="1" frictionloss="0.5" armature="0.120576"/>
-            <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" class="body"/>
-            <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" class="body"/>
-            <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" class="body"/>
+            <geom type="cylinder" size="0.05 0.072" pos="0 0 -0.04" euler="0 0 0" name="right-hip-pitch-geom-0" class="body"/>
+            <geom type="cylinder" size="0.05 0.072" pos="0.12 0 -0.04" euler="0 0 0" name="right-hip-pitch-geom-1" class="body"/>
+            <geom type="box" size="0.06 0.05 0.072" pos="0.06 0 -0.04" euler="0 0 0" name="right-hip-pitch-geom-2" class="body"/>
             <site name="right-achilles-ball" pos="0 0 0.046" size="0.005"/>
             <body name="right-knee" pos="0.12 0 0.0045" euler="0 0 90">
               <inertial pos="0.045641 -0.042154 0.001657" mass="1.227077" fullinertia="0.002643 0.005098 0.007019 0.001832 6.6e-05 -4.5e-05"/>
@@ -175,8 +180,8 @@
                 <inertial pos="0.174265 -0.010265 0.00107" mass="0.895793" fullinertia="0.001128 0.022492 0.022793 -0.001098 0.000196 3e-06"/>
                 <!-- shin spring: held at 0 by the equality right-shin-fixed (stiffness dropped) -->
                 <joint name="right-shin" axis="0 0 1"/>
-                <geom type="cylinder" size="0.03 0.1715" pos="0.23 0 0" euler="0 90 0" class="body"/>
-                <geom type="cylinder" size="0.05 0.1" pos="0.125 -0.009 0" euler="-90 84 0" class="body"/>
+                <geom type="cylinder" size="0.03 0.1715" pos="0.23 0 0" euler="0 90 0" name="right-shin-geom-0" class="body"/>
+                <geom type="cylinder" size="0.05 0.1" pos="0.125 -0.009 0" euler="-90 84 0" name="right-shin-geom-1" class="body"/>
                 <body name="right-tarsus" pos="0.434759 -0.02 0" euler="0 0 -103">
                   <!-- right-heel-spring, right-toe-A, right-toe-A-rod, right-toe-B, right-toe-B-rod: lumped into this body at their qpos0 placement -->
                   <inertial pos="0.0913739971283 0.0341818753487 0.000630715342834" mass="2.002487" fullinertia="0.002187012515 0.02892282589 0.02966451467 -0.00302132242 1.171657951e-05 2.703454467e-05"/>
@@ -220,17 +225,17 @@
         <body name="right-shoulder-pitch" pos="-0.00317 0.011055 0.0555" euler="-90 -16 45">
           <inertial pos="-4.2e-05 0.061882 -0.073788" mass="1.440357" fullinertia="0.006761 0.002087 0.005778 6e-06 -3e-06 0.002046"/>
           <joint name="right-shoulder-pitch" axis="0 0 -1" limited="true" range="-145 145" damping="2" frictionloss="2" armature="0.1728"/>
-          <geom type="cylinder" size="0.038 0.07" pos="0 0.093 -0.1" euler="-90 0 0" class="body"/>
+          <geom type="cylinder" size="0.038 0.07" pos="0 0.093 -0.1" euler="-90 0 0" name="right-shoulder-pitch-geom-0" class="body"/>
           <body name="right-shoulder-yaw" pos="0 0.165 -0.1" euler="-90 0 0">
             <inertial pos="-3e-05 -0.001937 0.11407" mass="1.065387" fullinertia="0.006967 0.007003 0.000673 1e-06 -1e-06 1.5e-05"/>
             <joint name="right-shoulder-yaw" axis="0 0 1" limited="true" range="-100 100" damping="1" frictionloss="2" armature="0.0675"/>
-            <geom type="cylinder" size="0.038 0.0675" pos="0 0 0.092558" euler="0 0 0" class="body"/>
-            <geom type="cylinder" size="0.03 0.04" pos="0 -0.0035 0.185" euler="90 0 22.5" class="body"/>
+            <geom type="cylinder" size="0.038 0.0675" pos="0 0 0.092558" euler="0 0 0" name="right-shoulder-yaw-geom-0" class="body"/>
+            <geom type="cylinder" size="0.03 0.04" pos="0 -0.0035 0.185" euler="90 0 22.5" name="right-shoulder-yaw-geom-1" class="body"/>
             <body name="right-elbow" pos="0 0.0385 0.185" euler="-90 0 -22.5">
               <inertial pos="0.107996 -0.000521 -0.017765" mass="0.550582" fullinertia="0.000476 0.009564 0.009437 2.9e-05 0.001403 -9e-06"/>
               <joint name="right-elbow" axis="0 0 1" limited="true" range="-77.5 77.5" damping="1" frictionloss="2" armature="0.1728"/>
-              <geom type="cylinder" size="0.013 0.1565" pos="0.184 0.01 -0.026" euler="-190 78 -180" class="body"/>
-              <geom type="sphere" size="0.015" pos="0.37937 0 -0.061912" euler="0 0 0" class="body"/>
+              <geom type="cylinder" size="0.013 0.1565" pos="0.184 0.01 -0.026" euler="-190 78 -180" name="right-elbow-geom-0" class="body"/>
+              <geom type="sphere" size="0.015" pos="0.37937 0 -0.061912" euler="0 0 0" name="right-elbow-geom-1" class="body"/>
               <site name="right-hand" pos="0.369 0 -0.07912" euler="-90 0 10"/>
             </body>
           </body>
@@ -238,6 +243,41 @@
       </body>
     </body>
   </worldbody>
+
+  <!-- every robot geom that may touch the floor, with the parameters MuJoCo's mixing gave the
+       dynamic pairs (make_digit.py, PAIR_*) -->
+  <contact>
+    <pair geom1="base-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="base-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-hip-pitch-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-hip-pitch-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-hip-pitch-geom-2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-shin-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-shin-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-sole-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-sole-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-sole-2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-sole-3" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-shoulder-pitch-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-shoulder-yaw-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-shoulder-yaw-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-elbow-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="left-elbow-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-hip-pitch-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-hip-pitch-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-hip-pitch-geom-2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-shin-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-shin-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-sole-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-sole-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-sole-2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-sole-3" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.012 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-shoulder-pitch-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-shoulder-yaw-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-shoulder-yaw-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-elbow-geom-0" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+    <pair geom1="right-elbow-geom-1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001 0.5 2"/>
+  </contact>
 
   <!-- torque limit at the joint = gear x ctrlrange (ctrl is motor-side: ctrl = tau / gear) -->
   <actuator>

@@ -14,7 +14,9 @@ The reduction (also written into the XML's comments):
   motor drives toe pitch and toe-B's drives toe roll directly, with the motors' gear, control
   range, damping, friction loss and armature.
 - Contacts: only four small spheres at the sole corners of each foot touch the floor; the other
-  robot geoms collide with the floor only (for falls), never with each other.
+  robot geoms collide with the floor only (for falls), never with each other. Every such pair is
+  listed (<contact><pair>) and MuJoCo checks only those (collision="predefined"): its broadphase
+  over all bodies cost 54 k of the 426 k instructions of a plant step, for the same contacts.
 - The keyframe "stand" is solved here: base upright at 1.0 m, soles flat on the floor, feet
   0.27 m apart, the whole-body centre of mass above the middle of the feet.
 """
@@ -40,6 +42,14 @@ LUMP = {"achillies-rod": "hip-pitch", "heel-spring": "tarsus", "toe-A": "tarsus"
 TOE_MOTOR_JOINT = {"toe-pitch": "toe-A", "toe-roll": "toe-B"}
 
 SOLE_SPHERE_R = 0.005   # sole contact spheres; the sites sit at their lowest points, on the sole plane
+# Contact parameters of the floor pairs: what MuJoCo's mixing gave the same pairs when they were
+# found dynamically (until session 7): solref the solmix-weighted mean of the geoms' (sole 0.004,
+# floor 0.02 -> 0.012; body geoms 0.02), friction the larger per axis, default solimp. Written out
+# because an explicit pair takes nothing from its geoms.
+PAIR_FRICTION = "1 1 0.005 0.0001 0.0001"
+PAIR_SOLIMP = "0.9 0.95 0.001 0.5 2"
+SOLE_PAIR_SOLREF = "0.012 1"
+BODY_PAIR_SOLREF = "0.02 1"
 BASE_HEIGHT = 1.0        # the paper's (and the controller's default) base height
 FOOT_SPACING = 0.27      # lateral distance between the sole centres
 # nominal arm pose (rad): upper arms down and back, elbows bent, hands in front of the hips
@@ -190,6 +200,7 @@ class Writer:
     def __init__(self):
         self.lines = []
         self.ind = 0
+        self.floor_pairs = []  # (geom, solref) of every robot geom that may touch the floor
 
     def __call__(self, s=""):
         self.lines.append("  " * self.ind + s if s else "")
@@ -246,13 +257,13 @@ def write_body(w, fig, name, coupling):
         else:
             w(joint_xml(fig, j))
     # geoms: everything collides with the floor only (falls), the foot only through its sole spheres
-    for g in b["collision_geoms"]:
-        if sname == "toe-roll":
-            w(geom_xml(g, ' class="visual"'))
-        elif sname in ("tarsus", "toe-pitch"):
+    for i, g in enumerate(b["collision_geoms"]):
+        if sname in ("tarsus", "toe-pitch", "toe-roll"):
             w(geom_xml(g, ' class="visual"'))
         else:
-            w(geom_xml(g, ' class="body"'))
+            gname = "%s-geom-%d" % (name, i)
+            w.floor_pairs.append((gname, BODY_PAIR_SOLREF))
+            w(geom_xml(g, ' name="%s" class="body"' % gname))
     for s in b["sites"]:
         if s["name"].endswith("-foot"):
             continue
@@ -271,6 +282,7 @@ def write_body(w, fig, name, coupling):
                 corner = p + R @ np.array([sx * size[1], sy * size[0], 0.0])
                 w('<site name="%s-sole-%d" pos="%s" quat="%s"/>' % (side, k, fmt(corner, 15), fmt(q, 15)))
                 w('<geom name="%s-sole-%d" class="sole" pos="%s"/>' % (side, k, fmt(corner + R[:, 2] * SOLE_SPHERE_R, 15)))
+                w.floor_pairs.append(("%s-sole-%d" % (side, k), SOLE_PAIR_SOLREF))
                 k += 1
     if sname == "hip-pitch":
         # ends of the removed achilles rod, so a test can check that the coupling keeps its length
@@ -338,9 +350,13 @@ def build(fig, timestep):
     w("     mj_step per tick for no visible gain (make bench-model).")
     w("     Newton solver (converges in ~1 iteration here), Euler integrator (joint damping implicit),")
     w("     pyramidal friction cones. Equalities use solref 0.002 = 2 timesteps (MuJoCo's stable")
-    w("     minimum), stiff solimp; sole contacts solref 0.004. -->")
-    w('<option timestep="%s" gravity="%s" solver="Newton" iterations="50" tolerance="1e-10"/>'
-      % (fnum(timestep), fmt(fig["option"]["gravity"])))
+    w("     minimum), stiff solimp; sole contacts solref 0.012 (see <contact>).")
+    w("     collision=\"predefined\": only the listed floor pairs are checked (no broadphase);")
+    w("     jacobian=\"sparse\": 20 of the ~50 constraint rows are single-joint friction losses, and a")
+    w("     leg's contact rows touch 14 of the 30 dofs (Newton's Hessian from sparse rows: 4 % fewer")
+    w("     instructions per step than dense at nv = 30, where MuJoCo's auto picks dense). -->")
+    w('<option timestep="%s" gravity="%s" solver="Newton" iterations="50" tolerance="1e-10"'
+      ' collision="predefined" jacobian="sparse"/>' % (fnum(timestep), fmt(fig["option"]["gravity"])))
     w('<size njmax="600" nconmax="100"/>')
     w.open("<default>")
     w('<joint limited="false"/>')
@@ -366,11 +382,20 @@ def build(fig, timestep):
     w()
     w.open("<worldbody>")
     w("<!-- floor: contype 1 / conaffinity 2; robot geoms contype 2 / conaffinity 0, so they touch the")
-    w("     floor but never each other; foot and tarsus geoms are visual only (contype 0) -->")
+    w("     floor but never each other; foot and tarsus geoms are visual only (contype 0). The filter")
+    w("     matters only if collision is switched back to dynamic: the pairs below are the contacts. -->")
     w('<geom name="floor" type="plane" size="50 50 0.1" contype="1" conaffinity="2" material="grid"/>')
     w('<light pos="0 0 4" dir="0 0 -1" directional="true"/>')
     write_body(w, fig, "base", coupling)
     w.close("</worldbody>")
+    w()
+    w("<!-- every robot geom that may touch the floor, with the parameters MuJoCo's mixing gave the")
+    w("     dynamic pairs (make_digit.py, PAIR_*) -->")
+    w.open("<contact>")
+    for gname, solref in w.floor_pairs:
+        w('<pair geom1="%s" geom2="floor" condim="3" friction="%s" solref="%s" solimp="%s"/>'
+          % (gname, PAIR_FRICTION, solref, PAIR_SOLIMP))
+    w.close("</contact>")
     w()
     w("<!-- torque limit at the joint = gear x ctrlrange (ctrl is motor-side: ctrl = tau / gear) -->")
     w.open("<actuator>")

@@ -208,6 +208,40 @@ static void test_contact_filter(const mjModel *m) {
   }
   CHECK(pairs == 0, "%d robot geom pairs can collide with each other", pairs);
   CHECK(soles == 8, "%d sole spheres collide with the floor, expected 8", soles);
+
+  /* MuJoCo checks only the listed pairs: each is a robot geom the filter lets touch the floor, and
+   * each such geom is listed once, with the parameters MuJoCo's mixing gives its two geoms (what the
+   * dynamic pairs had): condim and friction the larger, solref and solimp the solmix-weighted mean */
+  CHECK(m->opt.collision == mjCOL_PAIR, "collision mode %d, expected predefined pairs", m->opt.collision);
+  int listed = 0, sole_pairs = 0, touching = 0;
+  for (int g = 0; g < m->ngeom; g++)
+    if (g != floor && ((m->geom_contype[g] & m->geom_conaffinity[floor]) || (m->geom_contype[floor] & m->geom_conaffinity[g])))
+      touching++;
+  for (int p = 0; p < m->npair; p++) {
+    int a = m->pair_geom1[p], b = m->pair_geom2[p];
+    int g = a == floor ? b : a;
+    CHECK((a == floor) != (b == floor), "pair %d is not robot-floor (%d, %d)", p, a, b);
+    CHECK((m->geom_contype[g] & m->geom_conaffinity[floor]) || (m->geom_contype[floor] & m->geom_conaffinity[g]),
+          "pair %d: geom %d is one the filter keeps off the floor", p, g);
+    for (int q = 0; q < p; q++)
+      CHECK(m->pair_geom1[q] != a || m->pair_geom2[q] != b, "pair %d listed twice", p);
+    const char *n = mj_id2name(m, mjOBJ_GEOM, g);
+    sole_pairs += n && strstr(n, "-sole-") != NULL;
+    listed++;
+    double w = m->geom_solmix[g] / (m->geom_solmix[g] + m->geom_solmix[floor]);
+    CHECK(m->pair_dim[p] == (m->geom_condim[g] > m->geom_condim[floor] ? m->geom_condim[g] : m->geom_condim[floor]),
+          "pair %d condim %d", p, m->pair_dim[p]);
+    for (int k = 0; k < 2; k++)
+      CHECK_NEAR(m->pair_solref[mjNREF * p + k], w * m->geom_solref[mjNREF * g + k] + (1 - w) * m->geom_solref[mjNREF * floor + k], 1e-12);
+    for (int k = 0; k < mjNIMP; k++)
+      CHECK_NEAR(m->pair_solimp[mjNIMP * p + k], w * m->geom_solimp[mjNIMP * g + k] + (1 - w) * m->geom_solimp[mjNIMP * floor + k], 1e-12);
+    /* a pair's 5 frictions: tangential twice, torsional, rolling twice (a geom's 3) */
+    const int axis[5] = {0, 0, 1, 2, 2};
+    for (int k = 0; k < 5; k++)
+      CHECK_NEAR(m->pair_friction[5 * p + k], fmax(m->geom_friction[3 * g + axis[k]], m->geom_friction[3 * floor + axis[k]]), 1e-12);
+  }
+  CHECK(listed == touching, "%d floor pairs listed for %d geoms that may touch the floor", listed, touching);
+  CHECK(sole_pairs == 8, "%d sole pairs, expected 8", sole_pairs);
 }
 
 /* ---------------------------------------------------------------- simulation under a joint PD */
