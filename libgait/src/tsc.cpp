@@ -47,6 +47,9 @@ struct gait_tsc {
   double tau_max[GAIT_NU];
   // full layout: entry (row, col) -> its index in the CSC values, -1 outside the pattern
   int16_t posA[NC][NX], posP[NX][NX];
+  // each full-layout row's pattern entries: columns and CSC indices (ascending columns)
+  int16_t rcol[NC][NX], rpos[NC][NX], rn[NC];
+  double jcf[NF][NV];            // -sf Jc^T by force column: the force balance's force block
   // each contact state's CSC entries -> full-layout CSC index
   int16_t amap[TSC_NPAT][TSC_PAT_MAX_A_NNZ], pmap[TSC_NPAT][TSC_PAT_MAX_P_NNZ];
   // the QP as built, in the full layout (A unscaled, then row-scaled in place)
@@ -107,6 +110,14 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
   for (int c = 0; c < NX; c++) {
     for (int p = tsc_A_p[c]; p < tsc_A_p[c + 1]; p++) t->posA[tsc_A_i[p]][c] = (int16_t)p;
     for (int p = tsc_P_p[c]; p < tsc_P_p[c + 1]; p++) t->posP[tsc_P_i[p]][c] = (int16_t)p;
+  }
+  for (int r = 0; r < NC; r++) {
+    t->rn[r] = 0;
+    for (int c = 0; c < NX; c++)
+      if (t->posA[r][c] >= 0) {
+        t->rcol[r][t->rn[r]] = (int16_t)c;
+        t->rpos[r][t->rn[r]++] = t->posA[r][c];
+      }
   }
   bool sub = true;  // each state's pattern must lie inside the full one
   for (int k = 0; k < TSC_NPAT; k++) {
@@ -223,6 +234,21 @@ struct Builder {
     t->Af[k] = v;
     nrm[r] = amax(nrm[r], std::fabs(v));
   }
+  // a whole row from its values for columns 0..n-1 (later columns 0): the pattern's entries are
+  // stored, the rest only measured (branch-free: most of the torque rows is outside the pattern)
+  void row(int r, const double *v, int n) {
+    double m = nrm[r];
+    for (int i = 0; i < t->rn[r]; i++) {
+      const int c = t->rcol[r][i];
+      if (c >= n) break;
+      t->Af[t->rpos[r][i]] = v[c];
+      m = amax(m, std::fabs(v[c]));
+    }
+    nrm[r] = m;
+    double o = outside;
+    for (int c = 0; c < n; c++) o = amax(o, t->posA[r][c] < 0 ? std::fabs(v[c]) : 0.0);
+    outside = o;
+  }
   void p(int r, int c, double v) {
     const int k = t->posP[r][c];
     if (k < 0) { outside = amax(outside, std::fabs(v)); return; }
@@ -240,7 +266,11 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   const double *M = tm->M;  // row-major NV x NV
   const double *h = tm->h;
   // column NV + 3k + a of the force balance r(x) = M qdd + h - sf Jc^T f at generalised row j
-  auto jct = [&](int j, int col) { const int f = col - NV; return -sf * tm->pt_J[f / 3][(f % 3) * NV + j]; };
+  for (int f = 0; f < NF; f++) {
+    const double *J = tm->pt_J[f / 3] + (f % 3) * NV;
+    for (int j = 0; j < NV; j++) t->jcf[f][j] = -sf * J[j];
+  }
+  auto jct = [&](int j, int col) { return t->jcf[col - NV][j]; };
 
   Builder B{t, {0}, 0.0};
   std::memset(t->Af, 0, sizeof t->Af);
@@ -248,8 +278,10 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   auto &l = t->l, &u = t->u;
   // floating-base rows of the force balance
   for (int r = 0; r < 6; r++) {
-    for (int j = 0; j < NV; j++) B.a(ROW_DYN + r, j, M[r * NV + j]);
-    for (int c = NV; c < NX; c++) B.a(ROW_DYN + r, c, jct(r, c));
+    double v[NX];
+    for (int j = 0; j < NV; j++) v[j] = M[r * NV + j];
+    for (int c = NV; c < NX; c++) v[c] = jct(r, c);
+    B.row(ROW_DYN + r, v, NX);
     l(ROW_DYN + r) = u(ROW_DYN + r) = -h[r];
   }
   // passive joints (rows of an absent equality stay 0 = 0)
@@ -257,7 +289,7 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   u.segment<4>(ROW_EQ).setZero();
   for (int i = 0; i < tm->neq; i++) {
     int row = t->eq_row[i];
-    for (int j = 0; j < NV; j++) B.a(row, j, tm->eq_G[i][j]);
+    B.row(row, tm->eq_G[i], NV);
     double b = -tm->eq_drift[i] - ts->eq_kp * tm->eq_r[i] - ts->eq_kd * tm->eq_rd[i];
     l(row) = b;
     u(row) = b;
@@ -265,7 +297,7 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
   for (int s = 0; s < 2; s++) {
     int row = ROW_FOOT + 6 * s;
     for (int k = 0; k < 6; k++) {
-      for (int j = 0; j < NV; j++) B.a(row + k, j, tm->foot_J[s][k * NV + j]);
+      B.row(row + k, tm->foot_J[s] + k * NV, NV);
       l(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : -INF;
       u(row + k) = ts->contact[s] ? -tm->foot_dJdq[s][k] : INF;
     }
@@ -302,7 +334,7 @@ int gait_tsc_solve(gait_tsc *t, const gait_robot_terms *tm, const gait_tsc_tasks
       for (int c = NV; c < NX; c++) ar[c] -= g * jct(d1, c);
       t0 -= g * h[d1];
     }
-    for (int c = 0; c < NX; c++) B.a(row, c, ar[c]);
+    B.row(row, ar, NX);
     t->t0[i] = t0;
     l(row) = -t->tau_max[i] - t0;
     u(row) = t->tau_max[i] - t0;
