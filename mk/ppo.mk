@@ -21,7 +21,7 @@ SEED ?= 0
 PPO_FLAGS ?= --envs 4 --steps 2048 --lr 3e-5 --critic-lr 1e-3 --epochs 8 --minibatch 1024 --target-kl 0.003 \
   --std 0.02 0.02 0.01 0.01 --critic-warmup 4 --snapshot-every 5 --seed 0
 PPO_INIT ?= train/runs/refit_n$(N)_s$(SEED)/model.pt
-BENCH_ENV_FLAGS ?= --steps 100 --repeats 5 --threads 1 2 4
+BENCH_ENV_FLAGS ?= --steps 400 --repeats 5
 
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
 $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1

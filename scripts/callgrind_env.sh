@@ -13,7 +13,7 @@ out=$(mktemp /tmp/callgrind_env.XXXXXX)
 trap 'rm -f "$out" "$out.txt"' EXIT
 echo "callgrind_env: $build/libgait.so, $steps batch steps after 10 warm-up steps (one environment), under callgrind..." >&2
 (cd "$top" && GAIT_BUILD="$build" valgrind --tool=callgrind --callgrind-out-file="$out" \
-  "$top/.venv/bin/python" -m train.bench_env --steps "$steps" --repeats 1 --threads 1 --spin-us 0 --lib "$build/libgait.so" >/dev/null 2>&1)
+  "$top/.venv/bin/python" -m train.bench_env --steps "$steps" --repeats 1 --configs 1:1 --spin-us 0 --lib "$build/libgait.so" >/dev/null 2>&1)
 # inclusive instruction counts, and the number of controller ticks (calls of gait_tsc_solve)
 callgrind_annotate --inclusive=yes "$out" 2>/dev/null > "$out.txt"
 python3 - "$out.txt" <<'PY'

@@ -1,11 +1,14 @@
 """python -m train.bench_env: throughput of libgait's training environment (make bench-env).
 
-Environment planner steps per second through the batch API (train/env.py -> gait_envs_step), with
-1 and 2 environments (one C thread each), ALIP's actions driving (a walking workload: episodes end
-by falls rarely, so resets do not dominate). Per thread count: --repeats timed blocks of --steps
-batch steps; prints the median and the worst block's steps/s, the median and p99 latency of one
-batch step, and the CPU seconds per planner step (all threads), beside the load average: the
-machine is shared, so steps/s depends on what else runs.
+Environment planner steps per second through the batch API (train/env.py -> gait_envs_step), ALIP's
+actions driving (a walking workload: episodes end by falls rarely, so resets do not dominate). Each
+configuration is a number of environments and a number of threads (the caller's included; 0: one
+per CPU, at most the environments): 1 environment on 1 thread is what a loop over single
+environments gives, the baseline beside the batches. Per configuration: --repeats timed blocks of
+about --steps planner steps; prints the median and the worst block's steps/s, the median and p99
+latency of one batch step, the CPU seconds per planner step (all threads, polling included), and
+the share of the machine's CPU time that was idle or stolen by the host during the blocks (from
+/proc/stat): the machine is shared, so steps/s depends on what else runs.
 """
 import argparse
 import os
@@ -20,42 +23,75 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 
+def cpu_times():
+    """The machine's aggregate CPU times (/proc/stat's first line; None where there is none)."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def parse_config(s):
+    envs, _, threads = s.partition(":")
+    try:
+        e, t = int(envs), int(threads) if threads else 0
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r}: expected ENVS or ENVS:THREADS") from None
+    if not 1 <= e <= 8 or t < 0:
+        raise argparse.ArgumentTypeError(f"{s!r}: 1..8 environments (the TSC's QP workspaces), threads >= 0")
+    return e, t
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.bench_env", description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=100, help="batch steps per timed block")
+    p.add_argument("--steps", type=int, default=400, help="planner steps per timed block (all environments)")
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--configs", type=parse_config, nargs="+", default=[(1, 1), (2, 0), (4, 0), (8, 0)],
+                   metavar="ENVS[:THREADS]",
+                   help="environments and threads per run (threads 0 or left out: one per CPU, at most "
+                        "the environments); default 1:1 2 4 8")
     p.add_argument("--latent", type=int, default=2)
     p.add_argument("--lib", default=None)
     p.add_argument("--spin-us", type=float, default=None,
-                   help="environment threads poll this long for the next action before sleeping "
-                        "(default: the library's, 2000; 0 under callgrind, where polling only adds noise)")
+                   help="pool threads poll this long for the next batch before sleeping (default: the "
+                        "library's, 2000; 0 under callgrind, where polling only adds noise)")
     a = p.parse_args(argv)
     from train.env import Envs
-    print(f"bench-env: {a.repeats} blocks of {a.steps} batch steps per thread count; "
+    print(f"bench-env: {a.repeats} blocks of about {a.steps} planner steps per configuration; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    for n in a.threads:
-        extra = {} if a.spin_us is None else {"wait_spin_us": a.spin_us}
+    for n, threads in a.configs:
+        extra = {"threads": threads}
+        if a.spin_us is not None:
+            extra["wait_spin_us"] = a.spin_us
         envs = Envs(n=n, latent=a.latent, lib=a.lib, **extra)
         envs.reset(seed=1)
-        for _ in range(10):
+        for _ in range(max(1, 10 // n)):
             envs.step(envs.expert)
+        batches = max(1, a.steps // n)
         sps, lat = [], []
-        cpu0, wall0 = time.process_time(), time.perf_counter()
+        st0, cpu0 = cpu_times(), time.process_time()
         for _ in range(a.repeats):
             t0 = time.perf_counter()
-            for _ in range(a.steps):
+            for _ in range(batches):
                 t1 = time.perf_counter()
                 envs.step(envs.expert)
                 lat.append(time.perf_counter() - t1)
-            sps.append(n * a.steps / (time.perf_counter() - t0))
-        cpu = (time.process_time() - cpu0) / (n * a.steps * a.repeats)
+            sps.append(n * batches / (time.perf_counter() - t0))
+        cpu = (time.process_time() - cpu0) / (n * batches * a.repeats)
+        st1 = cpu_times()
+        used = envs.threads
         envs.close()
+        machine = ""
+        if st0 and st1 and len(st0) >= 8:
+            d = [y - x for x, y in zip(st0, st1)]
+            tot = sum(d[:8]) or 1
+            machine = f"; machine idle {100 * d[3] / tot:4.1f} %, stolen {100 * d[7] / tot:4.1f} %"
         lat_ms = np.array(lat) * 1e3
-        print(f"  {n} env thread{'s' if n > 1 else ' '}: {np.median(sps):7.1f} planner steps/s median "
-              f"(worst block {min(sps):6.1f}); batch step {np.median(lat_ms):6.2f} ms median, "
-              f"p99 {np.percentile(lat_ms, 99):6.2f} ms; {cpu * 1e3:5.2f} ms CPU per planner step "
-              f"({1.0 / cpu:6.1f} steps/s per core)")
+        label = f"{n} env{'s' if n > 1 else ' '} on {used} thread{'s' if used > 1 else ' '}"
+        print(f"  {label}: {np.median(sps):7.1f} planner steps/s median (worst block {min(sps):6.1f}); "
+              f"batch step {np.median(lat_ms):6.2f} ms median, p99 {np.percentile(lat_ms, 99):6.2f} ms; "
+              f"{cpu * 1e3:5.2f} ms CPU per planner step{machine}")
     print(f"  load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -23,7 +23,7 @@ class EnvConfig(C.Structure):
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("cmd_change_prob", C.c_double), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
-                ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double)]
+                ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double), ("threads", C.c_int)]
 
 
 class EnvInfo(C.Structure):
@@ -57,6 +57,7 @@ def load(lib=None):
     L.gait_env_config_default.argtypes = [P(EnvConfig)]
     L.gait_envs_make.argtypes = [P(EnvConfig), C.c_int, P(C.c_void_p), C.c_char_p, C.c_int]
     L.gait_envs_free.argtypes = [C.c_void_p]
+    L.gait_envs_threads.argtypes = [C.c_void_p]
     L.gait_envs_reset.argtypes = [C.c_void_p, C.c_uint64, D, D]
     L.gait_envs_step.argtypes = [C.c_void_p, D, D, D, D, D, I, P(EnvInfo)]
     L.gait_env_make.argtypes = [P(EnvConfig), P(C.c_void_p), C.c_char_p, C.c_int]
@@ -131,7 +132,8 @@ class _Handle:
 
 
 class Envs(_Handle):
-    """A batch of n environments stepped in parallel in C. Episodes restart by themselves."""
+    """A batch of n environments stepped in parallel in C, on `threads` threads (the config field; 0: one
+    per CPU, at most n). Episodes restart by themselves."""
     _FREE = "gait_envs_free"
 
     def __init__(self, n=2, latent=2, lib=None, **cfg):
@@ -144,6 +146,7 @@ class Envs(_Handle):
         rc = self.L.gait_envs_make(C.byref(self.cfg), n, C.byref(self.h), err, 600)
         if rc:
             raise RuntimeError(f"gait_envs_make: {self.L.gait_strerror(rc).decode()}: {err.value.decode()}")
+        self.threads = self.L.gait_envs_threads(self.h)
         self._obs = np.zeros((n, self.obs_dim))
         self._fin = np.zeros((n, self.obs_dim))
         self._rew = np.zeros(n)

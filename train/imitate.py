@@ -42,7 +42,7 @@ LOG_FIELDS = ["round", "samples", "dropped", "wall_s", "beta", "policy_frac", "f
 
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
-    p.add_argument("--envs", type=int, default=2, help="parallel environments (C threads, <= 8)")
+    p.add_argument("--envs", type=int, default=2, help="parallel environments (<= 8), stepped on one C thread per CPU")
     p.add_argument("--steps", type=int, default=2000, help="batch steps per round (samples = steps * envs)")
     p.add_argument("--rounds", type=int, default=12, help="DAgger rounds after the ALIP round 0")
     p.add_argument("--beta", type=float, default=0.5, help="ALIP executes with probability beta^round")

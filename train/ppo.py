@@ -44,7 +44,7 @@ LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "v
 
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
-    p.add_argument("--envs", type=int, default=2, help="parallel environments (C threads, <= 8)")
+    p.add_argument("--envs", type=int, default=2, help="parallel environments (<= 8), stepped on one C thread per CPU")
     p.add_argument("--steps", type=int, default=1024, help="environment steps per environment per iteration")
     p.add_argument("--iters", type=int, default=1000000, help="iterations to run (stop with Ctrl-C / kill: "
                                                              "state.pt is written after every iteration)")

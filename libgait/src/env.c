@@ -1,21 +1,36 @@
-/* The training environment (gait/env.h). Each environment runs its simulation loop in its own
- * thread: gait_tick calls the planner hook at each planner step, the hook publishes the observation
- * and waits for the caller's next request (an action, a reset or quit). The caller's side posts a
- * request and waits for the answer, so a batch posts all its actions first and the simulations run
- * in parallel. All buffers are allocated in make; mutexes and condition variables never allocate. */
+/* The training environment (gait/env.h). Each environment's simulation loop is a coroutine on its
+ * own stack (ucontext): gait_tick calls the planner hook at each planner step, and the hook publishes
+ * the observation and switches back to whoever resumed the environment; the next resume brings the
+ * next request (an action or a reset). gait_env_step resumes it on the calling thread. A batch
+ * (gait_envs) hands its environments to a pool of threads, the caller's among them, that each take
+ * the next environment not yet stepped: a thread that the host stalls delays one environment step,
+ * not the batch, and there are no more threads than cores. All buffers and stacks are allocated in
+ * make; mutexes and condition variables never allocate. */
+#define _GNU_SOURCE  /* ucontext: dropped from POSIX.1-2008, still in glibc */
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
+#include <ucontext.h>
 #include <unistd.h>
 #include "gait/controller.h"
 #include "gait/env.h"
 #include "gait/plant.h"
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/common_interface_defs.h>  /* ASan must be told when the stack changes */
+#define ENV_ASAN 1
+#endif
 
-enum { REQ_NONE = 0, REQ_RESET, REQ_ACTION, REQ_QUIT };
+enum { REQ_NONE = 0, REQ_RESET, REQ_ACTION };
+
+/* The coroutine's stack: an episode used 29 KiB of it (39 KiB under ASan), measured with a filled
+ * stack; mapped at make, so only touched pages cost memory. */
+#define ENV_STACK (1u << 20)
 
 /* the 20 motor-driven joints: the initial-state noise goes there, not into the passive ones */
 static const int DRIVEN[GAIT_NU] = {
@@ -32,16 +47,18 @@ struct gait_env {
   const gait_net *encoder;
   gait_alip_params alip;
   int obs_dim;
-  /* handoff between the caller and the environment's thread (all under mu) */
-  pthread_t thread;
-  int thread_ok;
-  pthread_mutex_t mu;
-  pthread_cond_t cv_req, cv_resp;
-  int req;                     /* REQ_* waiting for the thread (atomic: also polled without mu) */
+  /* the coroutine, and the request/response it is handed (owned by whoever resumed it) */
+  ucontext_t ctx;
+  ucontext_t *back;            /* the context that resumed it: where the hook switches to */
+  void *stack;                 /* ENV_STACK bytes above a guard page */
+#ifdef ENV_ASAN
+  const void *back_bottom;
+  size_t back_size;
+#endif
+  int req;                     /* REQ_* for the coroutine to take */
   uint64_t req_seed;
   int req_has_cmd, req_has_override;
   double req_cmd[2], req_action[4], req_override[2];
-  int resp_ready;
   int resp_rc;
   double resp_obs[GAIT_ENV_OBS_MAX];
   gait_env_info resp_info;
@@ -113,45 +130,27 @@ static void draw_command(gait_env *e) {
   e->cmd[1] = c->vy_min + (c->vy_max - c->vy_min) * rng_uniform(&e->rng);
 }
 
-/* --- the thread's side ------------------------------------------------------------------------------ */
+/* --- the coroutine's side ------------------------------------------------------------------------- */
 
+/* Hands the response to the context that resumed the environment and waits to be resumed with the
+ * next request (then in e->req). */
 static void publish(gait_env *e, int rc, const double *obs, const gait_env_info *info) {
-  pthread_mutex_lock(&e->mu);
   e->resp_rc = rc;
   if (obs) memcpy(e->resp_obs, obs, sizeof(double) * (size_t)e->obs_dim);
   if (info) e->resp_info = *info;
-  e->resp_ready = 1;
-  pthread_cond_signal(&e->cv_resp);
-  pthread_mutex_unlock(&e->mu);
+#ifdef ENV_ASAN
+  void *fake = NULL;
+  __sanitizer_start_switch_fiber(&fake, e->back_bottom, e->back_size);
+  swapcontext(&e->ctx, e->back);
+  __sanitizer_finish_switch_fiber(fake, &e->back_bottom, &e->back_size);
+#else
+  swapcontext(&e->ctx, e->back);
+#endif
 }
 
-static int req_get(gait_env *e) { return __atomic_load_n(&e->req, __ATOMIC_ACQUIRE); }
-static void req_set(gait_env *e, int r) { __atomic_store_n(&e->req, r, __ATOMIC_RELEASE); }
-
-/* Polls for the next request for up to wait_spin_us before sleeping on the condition variable:
- * waking a thread whose core has gone idle cost this machine's VM ~0.6 ms (its virtual CPU halts),
- * about a sixth of a planner step. Yields while polling, so the caller's thread and other environments
- * still get the core. */
-static void spin_for_request(gait_env *e) {
-  const double budget = e->cfg.wait_spin_us * 1e-6;
-  if (!(budget > 0)) return;
-  struct timespec t0, t;
-  clock_gettime(CLOCK_MONOTONIC, &t0);
-  for (;;) {
-    for (int i = 0; i < 64; i++)
-      if (req_get(e) != REQ_NONE) return;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    if ((double)(t.tv_sec - t0.tv_sec) + 1e-9 * (double)(t.tv_nsec - t0.tv_nsec) > budget) return;
-    sched_yield();
-  }
-}
-
-/* Waits for a request; an action is taken (consumed) here, anything else is left for the loop. */
-static int wait_request(gait_env *e, double a[4]) {
-  spin_for_request(e);
-  pthread_mutex_lock(&e->mu);
-  while (req_get(e) == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
-  int r = req_get(e);
+/* Takes the pending request; an action is consumed here, anything else is left for the loop. */
+static int take_request(gait_env *e, double a[4]) {
+  int r = e->req;
   if (r == REQ_ACTION) {
     memcpy(a, e->req_action, sizeof e->req_action);
     if (e->req_has_override) {
@@ -159,9 +158,8 @@ static int wait_request(gait_env *e, double a[4]) {
       e->cmd[1] = e->req_override[1];
       e->req_has_override = 0;
     }
-    req_set(e, REQ_NONE);
+    e->req = REQ_NONE;
   }
-  pthread_mutex_unlock(&e->mu);
   return r;
 }
 
@@ -198,7 +196,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   }
   publish(e, GAIT_OK, obs, info);
   double act[4];
-  if (wait_request(e, act) != REQ_ACTION) return GAIT_E_STATE;  /* a reset or quit interrupts */
+  if (take_request(e, act) != REQ_ACTION) return GAIT_E_STATE;  /* a reset interrupts */
   memset(info, 0, sizeof *info);
   double u[4];  /* the caller's action, in the policy's frame (gait/latent.h), clipped */
   for (int k = 0; k < 4; k++) {
@@ -279,61 +277,54 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
   }
 }
 
-static void *env_thread(void *arg) {
-  gait_env *e = arg;
+/* The coroutine's body: serves requests until the environment is freed (its stack is then unmapped
+ * with it, suspended; nothing on it owns anything). */
+static void env_main(unsigned lo, unsigned hi) {
+  gait_env *e = (gait_env *)(((uintptr_t)hi << 32) | (uintptr_t)lo);
+#ifdef ENV_ASAN
+  __sanitizer_finish_switch_fiber(NULL, &e->back_bottom, &e->back_size);
+#endif
   for (;;) {
-    pthread_mutex_lock(&e->mu);
-    while (req_get(e) == REQ_NONE) pthread_cond_wait(&e->cv_req, &e->mu);
-    int r = req_get(e);
-    uint64_t seed = e->req_seed;
-    int has_cmd = e->req_has_cmd;
-    double cmd[2] = {e->req_cmd[0], e->req_cmd[1]};
-    req_set(e, REQ_NONE);
-    pthread_mutex_unlock(&e->mu);
-    if (r == REQ_QUIT) break;
-    if (r == REQ_ACTION) { publish(e, GAIT_E_STATE, NULL, NULL); continue; }  /* no episode */
-    run_episode(e, seed, has_cmd, cmd);
+    int r = e->req;
+    e->req = REQ_NONE;
+    if (r == REQ_RESET) run_episode(e, e->req_seed, e->req_has_cmd, e->req_cmd);  /* publishes */
+    else publish(e, GAIT_E_STATE, NULL, NULL);                                    /* no episode */
   }
-  return NULL;
 }
 
 /* --- the caller's side ------------------------------------------------------------------------------ */
 
-static void post(gait_env *e, int req) {
-  pthread_mutex_lock(&e->mu);
-  req_set(e, req);
-  e->resp_ready = 0;
-  pthread_cond_signal(&e->cv_req);
-  pthread_mutex_unlock(&e->mu);
+/* Runs the environment on this thread until it publishes its response to the pending request. One
+ * thread at a time per environment; any thread may resume it. */
+static void resume(gait_env *e) {
+  ucontext_t here;
+  memset(&here, 0, sizeof here);  /* no uc_stack: ASan's swapcontext clears the shadow of the target's */
+  e->back = &here;
+#ifdef ENV_ASAN
+  void *fake = NULL;
+  __sanitizer_start_switch_fiber(&fake, (char *)e->stack, ENV_STACK);
+  swapcontext(&here, &e->ctx);
+  __sanitizer_finish_switch_fiber(fake, NULL, NULL);
+#else
+  swapcontext(&here, &e->ctx);
+#endif
 }
 
-static int wait_response(gait_env *e, double *obs, gait_env_info *info) {
-  pthread_mutex_lock(&e->mu);
-  while (!e->resp_ready) pthread_cond_wait(&e->cv_resp, &e->mu);
-  e->resp_ready = 0;
-  int rc = e->resp_rc;
-  if (!rc && obs) memcpy(obs, e->resp_obs, sizeof(double) * (size_t)e->obs_dim);
-  if (!rc && info) *info = e->resp_info;
-  pthread_mutex_unlock(&e->mu);
-  return rc;
-}
-
-static int env_post_reset(gait_env *e, uint64_t seed, const double cmd[2]) {
+static int env_reset_here(gait_env *e, uint64_t seed, const double cmd[2]) {
   if (cmd && (!isfinite(cmd[0]) || !isfinite(cmd[1]))) return GAIT_E_NONFINITE;
-  pthread_mutex_lock(&e->mu);
   e->req_seed = seed;
   e->req_has_cmd = cmd != NULL;
   if (cmd) { e->req_cmd[0] = cmd[0]; e->req_cmd[1] = cmd[1]; }
-  pthread_mutex_unlock(&e->mu);
-  post(e, REQ_RESET);
-  return GAIT_OK;
+  e->req = REQ_RESET;
+  resume(e);
+  return e->resp_rc;
 }
 
-static void env_post_action(gait_env *e, const double a[4]) {
-  pthread_mutex_lock(&e->mu);
+static int env_step_here(gait_env *e, const double a[4]) {
   memcpy(e->req_action, a, sizeof e->req_action);
-  pthread_mutex_unlock(&e->mu);
-  post(e, REQ_ACTION);
+  e->req = REQ_ACTION;
+  resume(e);
+  return e->resp_rc;
 }
 
 int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int errlen) {
@@ -344,7 +335,7 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
-  bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6);
+  bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
     return GAIT_E_INVAL;
@@ -377,27 +368,31 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   gait_set_planner_hook(e->gd, env_plan, e);
   gait_alip_params_default(&e->alip);
   e->alip.step_width = gait_model_config(e->gm)->step_width;
-  pthread_mutex_init(&e->mu, NULL);
-  pthread_cond_init(&e->cv_req, NULL);
-  pthread_cond_init(&e->cv_resp, NULL);
-  if (pthread_create(&e->thread, NULL, env_thread, e)) {
-    if (err && errlen > 0) snprintf(err, (size_t)errlen, "cannot start the environment's thread");
+  /* the coroutine's stack, with an unmapped page below it: an overflow faults instead of
+   * overwriting the heap */
+  const size_t page = (size_t)sysconf(_SC_PAGESIZE);
+  void *map = mmap(NULL, ENV_STACK + page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_STACK, -1, 0);
+  if (map == MAP_FAILED || mprotect(map, page, PROT_NONE) || getcontext(&e->ctx)) {
+    if (map != MAP_FAILED) munmap(map, ENV_STACK + page);
+    if (err && errlen > 0) snprintf(err, (size_t)errlen, "cannot make the environment's stack");
     gait_env_free(e);
     return GAIT_E_NOMEM;
   }
-  e->thread_ok = 1;
+  e->stack = (char *)map + page;
+  e->ctx.uc_stack.ss_sp = e->stack;
+  e->ctx.uc_stack.ss_size = ENV_STACK;
+  e->ctx.uc_link = NULL;  /* env_main never returns */
+  const uintptr_t ep = (uintptr_t)e;
+  makecontext(&e->ctx, (void (*)(void))env_main, 2, (unsigned)(ep & 0xffffffffu), (unsigned)(ep >> 32));
   *out = e;
   return GAIT_OK;
 }
 
 void gait_env_free(gait_env *e) {
   if (!e) return;
-  if (e->thread_ok) {
-    post(e, REQ_QUIT);
-    pthread_join(e->thread, NULL);
-    pthread_cond_destroy(&e->cv_req);
-    pthread_cond_destroy(&e->cv_resp);
-    pthread_mutex_destroy(&e->mu);
+  if (e->stack) {
+    const size_t page = (size_t)sysconf(_SC_PAGESIZE);
+    munmap((char *)e->stack - page, ENV_STACK + page);
   }
   gait_data_free(e->gd);
   gait_plant_free(e->plant);
@@ -409,112 +404,220 @@ int gait_env_obs_dim(const gait_env *e) { return e ? e->obs_dim : 0; }
 
 int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], double *obs, gait_env_info *info) {
   if (!e || !obs) return GAIT_E_INVAL;
-  int rc = env_post_reset(e, seed, cmd);
+  int rc = env_reset_here(e, seed, cmd);
   if (rc) return rc;
-  gait_env_info tmp;
-  return wait_response(e, obs, info ? info : &tmp);
+  memcpy(obs, e->resp_obs, sizeof(double) * (size_t)e->obs_dim);
+  if (info) *info = e->resp_info;
+  return GAIT_OK;
 }
 
 int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info) {
   if (!e || !a || !obs) return GAIT_E_INVAL;
-  env_post_action(e, a);
-  gait_env_info tmp;
-  return wait_response(e, obs, info ? info : &tmp);
+  int rc = env_step_here(e, a);
+  if (rc) return rc;
+  memcpy(obs, e->resp_obs, sizeof(double) * (size_t)e->obs_dim);
+  if (info) *info = e->resp_info;
+  return GAIT_OK;
 }
 
 int gait_env_set_command(gait_env *e, const double cmd[2]) {
   if (!e || !cmd) return GAIT_E_INVAL;
   if (!isfinite(cmd[0]) || !isfinite(cmd[1])) return GAIT_E_NONFINITE;
-  pthread_mutex_lock(&e->mu);
   e->req_override[0] = cmd[0];
   e->req_override[1] = cmd[1];
   e->req_has_override = 1;
-  pthread_mutex_unlock(&e->mu);
   return GAIT_OK;
 }
 
 /* --- batches -------------------------------------------------------------------------------------- */
 
-#define ENVS_MAX 64
+enum { JOB_RESET = 1, JOB_STEP };
+
 struct gait_envs {
   int n, obs_dim;
-  gait_env *env[ENVS_MAX];
-  uint64_t next_seed[ENVS_MAX];
+  gait_env *env[GAIT_ENVS_MAX];
+  uint64_t next_seed[GAIT_ENVS_MAX];
+  /* the batch in progress: what each environment's job reads and writes (its own rows only) */
+  int job;
+  const double *actions;
+  double *obs, *expert, *final_obs, *reward;
+  int *done;
+  gait_env_info *info;
+  int rc[GAIT_ENVS_MAX];
+  int next;                    /* atomic: the next environment to take */
+  int left;                    /* atomic: environments not finished */
+  /* the pool: nthreads - 1 helpers beside the caller */
+  int nthreads, nhelpers;
+  double spin_us;
+  pthread_t helper[GAIT_ENVS_MAX];
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  unsigned gen;                /* atomic: batches started (a helper waits for it to change) */
+  int quit;
 };
 
+static void job_reset(gait_envs *v, int i) {
+  gait_env *e = v->env[i];
+  int rc = env_reset_here(e, v->next_seed[i], NULL);
+  v->next_seed[i] += (uint64_t)v->n;
+  v->rc[i] = rc;
+  if (rc) return;
+  memcpy(v->obs + (size_t)i * v->obs_dim, e->resp_obs, sizeof(double) * (size_t)v->obs_dim);
+  if (v->expert) memcpy(v->expert + 4 * i, e->resp_info.expert, sizeof e->resp_info.expert);
+}
+
+/* One step of environment i and, when its episode ends, the reset that starts the next. */
+static void job_step(gait_envs *v, int i) {
+  gait_env *e = v->env[i];
+  const int d = v->obs_dim;
+  double *o = v->obs + (size_t)i * d;
+  int rc = env_step_here(e, v->actions + 4 * i);
+  gait_env_info inf = e->resp_info;
+  if (rc) { memset(&inf, 0, sizeof inf); inf.done = inf.fell = 1; inf.error = rc; }
+  else memcpy(o, e->resp_obs, sizeof(double) * (size_t)d);
+  v->reward[i] = inf.reward;
+  v->done[i] = inf.done;
+  if (v->final_obs) memcpy(v->final_obs + (size_t)i * d, o, sizeof(double) * (size_t)d);
+  if (v->info) v->info[i] = inf;
+  if (v->expert) memcpy(v->expert + 4 * i, inf.expert, sizeof inf.expert);
+  if (inf.done) {
+    int r = env_reset_here(e, v->next_seed[i], NULL);
+    v->next_seed[i] += (uint64_t)v->n;
+    if (!r) {
+      memcpy(o, e->resp_obs, sizeof(double) * (size_t)d);
+      if (v->expert) memcpy(v->expert + 4 * i, e->resp_info.expert, sizeof e->resp_info.expert);
+    }
+    if (!rc) rc = r;
+  }
+  v->rc[i] = rc;
+}
+
+/* Takes environments of the batch until none is left (the caller and each helper). */
+static void run_jobs(gait_envs *v) {
+  for (;;) {
+    int i = __atomic_fetch_add(&v->next, 1, __ATOMIC_ACQ_REL);
+    if (i >= v->n) return;
+    if (v->job == JOB_RESET) job_reset(v, i);
+    else job_step(v, i);
+    __atomic_fetch_sub(&v->left, 1, __ATOMIC_RELEASE);
+  }
+}
+
+static double since(const struct timespec *t0) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)(t.tv_sec - t0->tv_sec) + 1e-9 * (double)(t.tv_nsec - t0->tv_nsec);
+}
+
+/* A helper polls for the next batch for spin_us before sleeping: waking a thread whose virtual CPU
+ * has gone idle cost this VM ~0.6 ms, a sixth of a planner step. It yields while polling, so the
+ * caller's thread still gets the core. */
+static void *helper_main(void *arg) {
+  gait_envs *v = arg;
+  unsigned seen = 0;
+  for (;;) {
+    struct timespec t0;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    while (__atomic_load_n(&v->gen, __ATOMIC_ACQUIRE) == seen && since(&t0) < 1e-6 * v->spin_us) sched_yield();
+    pthread_mutex_lock(&v->mu);
+    while (__atomic_load_n(&v->gen, __ATOMIC_ACQUIRE) == seen && !v->quit) pthread_cond_wait(&v->cv, &v->mu);
+    int quit = v->quit;
+    seen = __atomic_load_n(&v->gen, __ATOMIC_ACQUIRE);
+    pthread_mutex_unlock(&v->mu);
+    if (quit) return NULL;
+    run_jobs(v);
+  }
+}
+
+/* Runs the batch set up in v on the pool and waits for it; the first failing environment's status. */
+static int run_batch(gait_envs *v, int job) {
+  v->job = job;
+  __atomic_store_n(&v->left, v->n, __ATOMIC_RELAXED);
+  __atomic_store_n(&v->next, 0, __ATOMIC_RELEASE);
+  if (v->nhelpers) {
+    pthread_mutex_lock(&v->mu);
+    __atomic_fetch_add(&v->gen, 1, __ATOMIC_RELEASE);
+    pthread_cond_broadcast(&v->cv);
+    pthread_mutex_unlock(&v->mu);
+  }
+  run_jobs(v);
+  while (__atomic_load_n(&v->left, __ATOMIC_ACQUIRE) > 0) sched_yield();
+  for (int i = 0; i < v->n; i++)
+    if (v->rc[i]) return v->rc[i];
+  return GAIT_OK;
+}
+
+static int online_cpus(void) {
+  long n = sysconf(_SC_NPROCESSORS_ONLN);
+  return n > 0 ? (int)n : 1;
+}
+
 int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err, int errlen) {
-  if (!out || n < 1 || n > ENVS_MAX) return GAIT_E_INVAL;
+  if (!out || n < 1 || n > GAIT_ENVS_MAX) return GAIT_E_INVAL;
   *out = NULL;
   gait_envs *v = calloc(1, sizeof *v);
   if (!v) return GAIT_E_NOMEM;
   gait_env_config c;
   if (cfg) c = *cfg; else gait_env_config_default(&c);
-  /* more environments than cores: a polling thread would take a core from one still computing
-   * (measured: 4 threads on 2 cores ran slower with polling, 2 on 2 faster) */
-  long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
-  if (ncpu > 0 && n > ncpu) c.wait_spin_us = 0;
   for (int i = 0; i < n; i++) {
     int rc = gait_env_make(&c, &v->env[i], err, errlen);
     if (rc) { gait_envs_free(v); return rc; }
     v->n = i + 1;
   }
   v->obs_dim = v->env[0]->obs_dim;
+  v->nthreads = c.threads > 0 ? c.threads : online_cpus();
+  if (v->nthreads > n) v->nthreads = n;
+  v->spin_us = c.wait_spin_us;
+  pthread_mutex_init(&v->mu, NULL);
+  pthread_cond_init(&v->cv, NULL);
+  for (int k = 0; k < v->nthreads - 1; k++) {
+    if (pthread_create(&v->helper[k], NULL, helper_main, v)) {
+      if (err && errlen > 0) snprintf(err, (size_t)errlen, "cannot start the batch's threads");
+      gait_envs_free(v);
+      return GAIT_E_NOMEM;
+    }
+    v->nhelpers = k + 1;
+  }
   *out = v;
   return GAIT_OK;
 }
 
 void gait_envs_free(gait_envs *v) {
   if (!v) return;
+  if (v->nthreads) {
+    pthread_mutex_lock(&v->mu);
+    v->quit = 1;
+    pthread_cond_broadcast(&v->cv);
+    pthread_mutex_unlock(&v->mu);
+    for (int k = 0; k < v->nhelpers; k++) pthread_join(v->helper[k], NULL);
+    pthread_cond_destroy(&v->cv);
+    pthread_mutex_destroy(&v->mu);
+  }
   for (int i = 0; i < v->n; i++) gait_env_free(v->env[i]);
   free(v);
 }
 
 int gait_envs_count(const gait_envs *v) { return v ? v->n : 0; }
 
+int gait_envs_threads(const gait_envs *v) { return v ? v->nthreads : 0; }
+
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert) {
   if (!v || !obs) return GAIT_E_INVAL;
-  for (int i = 0; i < v->n; i++) {
-    v->next_seed[i] = seed + (uint64_t)i;
-    env_post_reset(v->env[i], v->next_seed[i], NULL);
-  }
-  int rc = GAIT_OK;
-  gait_env_info tmp;
-  for (int i = 0; i < v->n; i++) {
-    int r = wait_response(v->env[i], obs + (size_t)i * v->obs_dim, &tmp);
-    if (r && !rc) rc = r;
-    if (expert) memcpy(expert + 4 * i, tmp.expert, sizeof tmp.expert);
-    v->next_seed[i] += (uint64_t)v->n;
-  }
-  return rc;
+  for (int i = 0; i < v->n; i++) v->next_seed[i] = seed + (uint64_t)i;
+  v->obs = obs;
+  v->expert = expert;
+  return run_batch(v, JOB_RESET);
 }
 
 int gait_envs_step(gait_envs *v, const double *actions, double *obs, double *expert, double *final_obs,
                    double *reward, int *done, gait_env_info *info) {
   if (!v || !actions || !obs || !reward || !done) return GAIT_E_INVAL;
-  const int d = v->obs_dim;
-  for (int i = 0; i < v->n; i++) env_post_action(v->env[i], actions + 4 * i);
-  int rc = GAIT_OK;
-  for (int i = 0; i < v->n; i++) {
-    gait_env_info inf;
-    double *o = obs + (size_t)i * d;
-    int r = wait_response(v->env[i], o, &inf);
-    if (r) { memset(&inf, 0, sizeof inf); inf.done = inf.fell = 1; inf.error = r; if (!rc) rc = r; }
-    reward[i] = inf.reward;
-    done[i] = inf.done;
-    if (final_obs) memcpy(final_obs + (size_t)i * d, o, sizeof(double) * (size_t)d);
-    if (info) info[i] = inf;
-    if (expert) memcpy(expert + 4 * i, inf.expert, sizeof inf.expert);
-    if (inf.done) {
-      env_post_reset(v->env[i], v->next_seed[i], NULL);
-      v->next_seed[i] += (uint64_t)v->n;
-    }
-  }
-  gait_env_info tmp;
-  for (int i = 0; i < v->n; i++)
-    if (done[i]) {
-      int r = wait_response(v->env[i], obs + (size_t)i * d, &tmp);
-      if (r && !rc) rc = r;
-      if (expert) memcpy(expert + 4 * i, tmp.expert, sizeof tmp.expert);
-    }
-  return rc;
+  v->actions = actions;
+  v->obs = obs;
+  v->expert = expert;
+  v->final_obs = final_obs;
+  v->reward = reward;
+  v->done = done;
+  v->info = info;
+  return run_batch(v, JOB_STEP);
 }

@@ -321,12 +321,54 @@ static void test_staged_tick(void) {
   gait_model_free(gm);
 }
 
+/* A batch's results do not depend on how many threads step it: 3 environments on 1 thread and on 3
+ * threads (more than this machine's 2 CPUs), through episode ends (max_steps 7) and restarts. */
+static void test_batch_threads(void) {
+  enum { NE = 3, K = 20 };
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.max_steps = 7;
+  c.cmd_change_prob = 0.2;
+  char err[600] = "";
+  gait_envs *v[2] = {NULL, NULL};
+  const int threads[2] = {1, NE};
+  for (int j = 0; j < 2; j++) {
+    c.threads = threads[j];
+    int rc = gait_envs_make(&c, NE, &v[j], err, sizeof err);
+    CHECK(rc == GAIT_OK, "gait_envs_make (%d threads): %s", threads[j], err);
+    if (rc) { gait_envs_free(v[0]); return; }
+    CHECK(gait_envs_threads(v[j]) == threads[j], "%d threads asked, %d used", threads[j], gait_envs_threads(v[j]));
+  }
+  static double obs[2][K][NE * GAIT_ENV_OBS_MAX], fin[2][K][NE * GAIT_ENV_OBS_MAX], rew[2][K][NE];
+  static int done[2][K][NE];
+  double ex[2][NE * 4], a[NE * 4];
+  for (int j = 0; j < 2; j++) CHECK(gait_envs_reset(v[j], 11, obs[j][0], ex[j]) == GAIT_OK, "reset %d", j);
+  int ends = 0;
+  for (int k = 1; k < K; k++)
+    for (int j = 0; j < 2; j++) {
+      for (int i = 0; i < NE * 4; i++) a[i] = ex[j][i] + 0.05 * sin(0.7 * k + i);
+      CHECK(gait_envs_step(v[j], a, obs[j][k], ex[j], fin[j][k], rew[j][k], done[j][k], NULL) == GAIT_OK,
+            "step %d on %d threads", k, threads[j]);
+      if (j == 0) for (int i = 0; i < NE; i++) ends += done[0][k][i];
+    }
+  CHECK(ends == 2 * NE, "each environment's 7-step episode ended twice in 19 steps (%d ends)", ends);
+  CHECK(!memcmp(obs[0], obs[1], sizeof obs[0]) && !memcmp(fin[0], fin[1], sizeof fin[0]) &&
+        !memcmp(rew[0], rew[1], sizeof rew[0]) && !memcmp(done[0], done[1], sizeof done[0]),
+        "1 thread and %d threads: identical observations, rewards and episode ends", NE);
+  c.threads = -1;
+  gait_envs *bad = NULL;
+  CHECK(gait_envs_make(&c, 1, &bad, err, sizeof err) == GAIT_E_INVAL && !bad, "negative thread count refused");
+  gait_envs_free(v[0]);
+  gait_envs_free(v[1]);
+}
+
 int main(void) {
   test_reward_terms();
   test_fallen();
   test_latent_planner();
   test_determinism();
   test_truncation_and_batch();
+  test_batch_threads();
   test_staged_tick();
   return test_report("env");
 }

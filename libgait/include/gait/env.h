@@ -20,12 +20,14 @@
  * The command is uniform over [vx_min, vx_max] x [vy_min, vy_max] (unless given at reset) and is
  * redrawn with probability cmd_change_prob at each step.
  *
- * Each environment owns its gait_model, gait_data and plant, and runs in its own thread (the
- * controller calls the planner from inside gait_tick, so the environment's simulation waits in the
- * hook for the next action); a batch of environments steps in parallel in one call. Each
- * environment claims one of the TSC's generated QP workspaces (gait_tsc_capacity(), 8 by default).
- * Nothing allocates after make. Results depend only on the seed and the actions, never on thread
- * timing. */
+ * Each environment owns its gait_model, gait_data and plant. Its simulation runs as a coroutine on
+ * a stack of its own (the controller calls the planner from inside gait_tick, so the simulation
+ * pauses in the hook until the next action): gait_env_step runs it on the calling thread, and a
+ * batch (gait_envs) steps its environments on a pool of threads, the caller's among them, each
+ * taking the next environment not yet stepped. Each environment claims one of the TSC's generated
+ * QP workspaces (gait_tsc_capacity(), 8 by default). Nothing allocates after make. Results depend
+ * only on the seed and the actions, never on thread timing or on which thread ran a step. One
+ * environment or batch must not be used from two threads at once. */
 #ifndef GAIT_ENV_H
 #define GAIT_ENV_H
 #include <stdint.h>
@@ -35,6 +37,7 @@ extern "C" {
 #endif
 
 #define GAIT_ENV_OBS_MAX GAIT_POLICY_IN(GAIT_LATENT_MAX)
+#define GAIT_ENVS_MAX 64  /* environments in one batch */
 
 typedef struct {
   const char *model_path;   /* NULL: gait_default_model_path() */
@@ -48,10 +51,11 @@ typedef struct {
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
                                nets.py's scale) */
-  double wait_spin_us;      /* after publishing a step, poll this long for the next action before
+  double wait_spin_us;      /* a batch's pool threads poll this long for the next batch before
                                sleeping (2000; 0: sleep at once): waking a sleeping thread costs
-                               ~0.6 ms on this VM. gait_envs_make uses 0 when the batch has more
-                               environments than online CPUs. Does not change any result. */
+                               ~0.6 ms on this VM. Does not change any result. */
+  int threads;              /* a batch's threads, the caller's included (0: one per online CPU);
+                               never more than its environments. Does not change any result. */
 } gait_env_config;
 
 void gait_env_config_default(gait_env_config *c);
@@ -89,7 +93,7 @@ int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *in
 /* Overrides the command from the next step on (evaluation profiles). */
 int gait_env_set_command(gait_env *e, const double cmd[2]);
 
-/* A batch of environments stepped in parallel (one thread each). A finished episode restarts at
+/* A batch of environments stepped in parallel (config.threads threads). A finished episode restarts at
  * once with the next seed of its environment (seed_i, seed_i + n, seed_i + 2n, ...); its step
  * returns the new episode's first observation in obs, and the finished episode's last observation
  * in final_obs (the bootstrap state when truncated). */
@@ -97,6 +101,8 @@ typedef struct gait_envs gait_envs;
 int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err, int errlen);
 void gait_envs_free(gait_envs *v);
 int gait_envs_count(const gait_envs *v);
+/* The threads that step the batch, the caller's included. */
+int gait_envs_threads(const gait_envs *v);
 /* obs: n x (N+8). seed: environment i starts from seed + i. expert (n x 4, may be NULL): the ALIP
  * planner's action for each returned observation (imitation data, baselines). */
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert);
