@@ -49,6 +49,7 @@ struct gait_tsc {
   int16_t posA[NC][NX], posP[NX][NX];
   // each full-layout row's pattern entries: columns and CSC indices (ascending columns)
   int16_t rcol[NC][NX], rpos[NC][NX], rn[NC];
+  uint64_t outmask[NC][NX];      // all ones where (row, col) is outside the pattern, else 0
   double jcf[NF][NV];            // -sf Jc^T by force column: the force balance's force block
   // each contact state's CSC entries -> full-layout CSC index
   int16_t amap[TSC_NPAT][TSC_PAT_MAX_A_NNZ], pmap[TSC_NPAT][TSC_PAT_MAX_P_NNZ];
@@ -113,6 +114,7 @@ int gait_tsc_make(const gait_robot *r, gait_tsc **out, char *err, int errlen) {
   }
   for (int r = 0; r < NC; r++) {
     t->rn[r] = 0;
+    for (int c = 0; c < NX; c++) t->outmask[r][c] = t->posA[r][c] < 0 ? ~uint64_t(0) : 0;
     for (int c = 0; c < NX; c++)
       if (t->posA[r][c] >= 0) {
         t->rcol[r][t->rn[r]] = (int16_t)c;
@@ -245,9 +247,19 @@ struct Builder {
       m = amax(m, std::fabs(v[c]));
     }
     nrm[r] = m;
-    double o = outside;
-    for (int c = 0; c < n; c++) o = amax(o, t->posA[r][c] < 0 ? std::fabs(v[c]) : 0.0);
-    outside = o;
+    // whether any entry outside the pattern is nonzero: an OR of masked bit patterns, which the
+    // compiler vectorises (a max reduction it may not, for NaN's sake); the size only then
+    uint64_t any = 0;
+    for (int c = 0; c < n; c++) {
+      uint64_t b;
+      std::memcpy(&b, &v[c], sizeof b);
+      any |= b & t->outmask[r][c];
+    }
+    if (any & ~(uint64_t(1) << 63)) {  // (-0.0 counts as 0)
+      double o = outside;
+      for (int c = 0; c < n; c++) o = amax(o, t->posA[r][c] < 0 ? std::fabs(v[c]) : 0.0);
+      outside = o;
+    }
   }
   void p(int r, int c, double v) {
     const int k = t->posP[r][c];
