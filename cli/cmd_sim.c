@@ -15,7 +15,8 @@ static const char *USAGE =
   "       [--push T,FX,FY,DUR]... [--height H] [--log FILE.csv] [--seed N] [--stand] ...\n"
   "\nRuns the controller (gait_tick, 1 kHz, planner at 50 Hz) against MuJoCo, headless. A live status\n"
   "line goes to stderr when it is a terminal; a summary goes to stdout at the end (distance, velocity\n"
-  "error, falls, QP fallbacks, tick time median/p99, real-time factor).\n"
+  "error, falls, QP fallbacks, landing targets clamped so the feet do not cross, tick time median/p99,\n"
+  "real-time factor).\n"
   "\nPlanners: --planner alip (ALIP foot placement, walks) or latent (the default: encoder + PPO\n"
   "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
   "marked untrained (one-line message, exit 2) unless --allow-untrained. Without --planner, untrained\n"
@@ -509,8 +510,8 @@ int cmd_sim(int argc, char **argv) {
   } else {
     printf("velocity error: n/a (the run ended before t = %.2f s)\n", err_from);
   }
-  printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean\n", fell, fallbacks,
-         ticks ? (double)qp_iter_sum / ticks : 0.0);
+  printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean  landing targets clamped: %ld\n", fell,
+         fallbacks, ticks ? (double)qp_iter_sum / ticks : 0.0, out.target_clamps);
   if (ticks > 0) {
     qsort(tick_us, (size_t)ticks, sizeof *tick_us, cmp_float);
     long i99 = (long)ceil(0.99 * ticks) - 1;

@@ -31,7 +31,8 @@ class EnvInfo(C.Structure):
                 ("done", C.c_int), ("fell", C.c_int), ("truncated", C.c_int), ("error", C.c_int),
                 ("steps", C.c_long), ("t", C.c_double), ("cmd", C.c_double * 2), ("vbar", C.c_double * 2),
                 ("L_com", C.c_double * 3), ("base", C.c_double * 3), ("expert", C.c_double * 4),
-                ("fallback_ticks", C.c_long), ("stance", C.c_int), ("step_t", C.c_double)]
+                ("fallback_ticks", C.c_long), ("stance", C.c_int), ("step_t", C.c_double),
+                ("target_clamps", C.c_long)]
 
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
@@ -69,6 +70,12 @@ def load(lib=None):
     L.gait_env_reward.restype = C.c_double
     L.gait_env_fallen.argtypes = [D]
     L.gait_strerror.restype = C.c_char_p
+    L.gait_env_config_size.restype = L.gait_env_info_size.restype = C.c_size_t
+    for name, py in (("config", EnvConfig), ("info", EnvInfo)):
+        n = getattr(L, f"gait_env_{name}_size")()
+        if n != C.sizeof(py):
+            raise RuntimeError(f"{path}: gait_env_{name} is {n} bytes, train/env.py's mirror {C.sizeof(py)}: "
+                               "rebuild the library (make) or update train/env.py")
     _libs[path] = L
     return L
 

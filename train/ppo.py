@@ -39,7 +39,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
               "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
-              "epochs"]
+              "epochs", "clamp_frac"]
 
 
 def add_args(p):
@@ -235,7 +235,7 @@ def main(args):
             NV = np.zeros((T, n))
             TERM = np.zeros((T, n))
             DONE = np.zeros((T, n))
-            rets, lens, fells, verr, terms = [], [], [], [], []
+            rets, lens, fells, clamps, verr, terms = [], [], [], [], [], []
             for t in range(T):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
@@ -257,6 +257,7 @@ def main(args):
                 ep_len += 1
                 for i in np.nonzero(done)[0]:
                     rets.append(ep_ret[i]); lens.append(ep_len[i]); fells.append(int(info["fell"][i]))
+                    clamps.append(int(info["target_clamps"][i]))
                     ep_ret[i], ep_len[i] = 0, 0
                 DONE[t] = done
             # GAE with cuts at every episode end (falls: no bootstrap; truncations: bootstrap from NV)
@@ -326,7 +327,9 @@ def main(args):
                    "kl": round(float(np.mean(kls)), 5) if kls else 0.0,
                    "clip_frac": round(float(np.mean(cfs)), 4) if cfs else 0.0,
                    "critic_only": int(warmup),
-                   "sps": round(T * n / (time.time() - t_it), 1), "epochs": epochs_run}
+                   "sps": round(T * n / (time.time() - t_it), 1), "epochs": epochs_run,
+                   # landing targets the controller moved so the feet do not cross, per planner step
+                   "clamp_frac": round(float(np.sum(clamps) / np.sum(lens)), 4) if lens else ""}
             logw.writerow(row)
             logf.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the
@@ -361,7 +364,7 @@ def main(args):
             if not args.quiet:
                 print(f"ppo it {it + 1:4d}  samples {samples:8d}  wall {wall:7.0f} s  ret {row['ep_return']!s:>8}  "
                       f"len {row['ep_len']!s:>6}  verr {row['vel_err']!s:>7}  fell {row['fell_frac']!s:>5}  "
-                      f"kl {row['kl']:.4f}{'  critic only' if warmup else ''}  {row['sps']} steps/s", flush=True)
+                      f"clamped {row['clamp_frac']!s:>6}  kl {row['kl']:.4f}{'  critic only' if warmup else ''}  {row['sps']} steps/s", flush=True)
             if (args.max_samples and samples >= args.max_samples) or (args.max_wall and time.time() - t_start >= args.max_wall):
                 break
     except KeyboardInterrupt:

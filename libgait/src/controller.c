@@ -64,6 +64,7 @@ struct gait_model {
 struct gait_data {
   int reset_done;
   long fallbacks;
+  long target_clamps;               /* landing targets moved by cfg.min_step_y since reset */
   long ticks;
   gait_robot *robot;
   gait_tsc *tsc;
@@ -129,6 +130,7 @@ void gait_config_default(gait_config *c) {
   c->step_width = 0.27;
   c->swing_apex = 0.10;
   c->height = 1.0;
+  c->min_step_y = 0.12;  /* as ALIP's own min_step_y; sole width 0.08 m */
 }
 
 const char *gait_default_model_path(void) {
@@ -163,8 +165,9 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   const gait_config *c = &m->cfg;
   if (!(c->tick_dt > 0) || !(c->planner_dt >= c->tick_dt) || !(c->step_duration >= 0.1) ||
       !(c->step_duration <= 2.0) || !(c->height > 0.5) || !(c->height < 1.3) || !(c->swing_apex >= 0) ||
-      !(c->step_width >= 0)) {
-    set_err(err, errlen, "bad controller configuration", "tick_dt, planner_dt, step_duration, height, apex or width");
+      !(c->step_width >= 0) || !(fabs(c->min_step_y) <= 1)) {
+    set_err(err, errlen, "bad controller configuration",
+            "tick_dt, planner_dt, step_duration, height, apex, width or min_step_y");
     free(m);
     return GAIT_E_INVAL;
   }
@@ -283,6 +286,7 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   gait_tsc_cold_start(d->tsc);
   d->reset_done = 1;
   d->fallbacks = 0;
+  d->target_clamps = 0;
   d->ticks = 0;
   d->walking = 0;
   d->stance = GAIT_LEFT;
@@ -347,13 +351,24 @@ static void fill_planner_input(const gait_model *m, gait_data *d, const gait_com
     memset(in->x, 0, sizeof in->x);
 }
 
-/* Landing target (world) of the swing foot from the current action. */
-static void swing_target(const gait_data *d, double target[3]) {
+/* Landing target (world) of the swing foot from the current action, moved sideways where it lies
+ * less than cfg.min_step_y to the swing foot's own side of the stance foot (heading frame). */
+static void swing_target(const gait_model *m, gait_data *d, double target[3]) {
   double w[2];
   heading_to_world(d->terms.yaw, d->action, w);
   target[0] = d->terms.base_pos[0] + w[0];
   target[1] = d->terms.base_pos[1] + w[1];
   target[2] = d->terms.foot_pos[d->stance][2];
+  const double *st = d->terms.foot_pos[d->stance];
+  const double c = cos(d->terms.yaw), s = sin(d->terms.yaw);
+  const double side = d->stance == GAIT_LEFT ? -1.0 : 1.0;  /* the swing foot's side: left is +y */
+  const double lat = -s * (target[0] - st[0]) + c * (target[1] - st[1]);
+  const double need = m->cfg.min_step_y - side * lat;
+  if (need > 1e-9) {  /* (ALIP's own min_step_y puts targets at exactly the limit: not a clamp) */
+    target[0] -= s * side * need;
+    target[1] += c * side * need;
+    d->target_clamps++;
+  }
 }
 
 static int planner_step(const gait_model *m, gait_data *d, const gait_command *cmd, double height) {
@@ -387,7 +402,7 @@ static void start_step(const gait_model *m, gait_data *d, int stance) {
   d->stance = stance;
   d->step_t = 0;
   double target[3];
-  swing_target(d, target);
+  swing_target(m, d, target);
   gait_swing_start(&d->swing, m->cfg.step_duration, m->cfg.swing_apex, d->terms.foot_pos[1 - stance], target);
 }
 
@@ -548,7 +563,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
       /* late retargets would ask the swing leg for accelerations it cannot give */
       if (d->step_t < m->g.retarget_until * T) {
         double target[3];
-        swing_target(d, target);
+        swing_target(m, d, target);
         gait_swing_retarget(&d->swing, d->step_t, target);
       }
     }
@@ -588,6 +603,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   out->vbar[0] = d->vbar[0];
   out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
+  out->target_clamps = d->target_clamps;
   return GAIT_OK;
 }
 

@@ -69,6 +69,7 @@ struct gait_env {
   int redraw;                  /* draw the command again before the next tick (with cmd_change_prob) */
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
+  long clamps;                 /* landing targets moved by min_step_y this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
   double last_obs[GAIT_ENV_OBS_MAX];
   gait_env_info info;          /* being filled for the step in progress */
@@ -89,6 +90,9 @@ static double rng_normal(uint64_t *s) {
 }
 
 /* --- the pieces that are pure functions ----------------------------------------------------------- */
+
+size_t gait_env_config_size(void) { return sizeof(gait_env_config); }
+size_t gait_env_info_size(void) { return sizeof(gait_env_info); }
 
 void gait_env_config_default(gait_env_config *c) {
   if (!c) return;
@@ -172,6 +176,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   if (rc) return rc;
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
+  info->target_clamps = e->clamps;
   info->t = gait_plant_time(e->plant);
   memcpy(info->cmd, in->cmd_v, sizeof info->cmd);
   memcpy(info->vbar, in->vbar, sizeof info->vbar);
@@ -222,6 +227,7 @@ static void end_episode(gait_env *e, int rc) {
   info->reward = info->r_v = info->r_L = info->r_a = 0;
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
+  info->target_clamps = e->clamps;
   info->t = gait_plant_time(e->plant);
   memcpy(info->cmd, e->cmd, sizeof info->cmd);
   memcpy(info->base, s.qpos, sizeof info->base);
@@ -234,6 +240,7 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
   e->rng = 0x67616974656e76ull ^ (seed * 0x9E3779B97F4A7C15ull);
   e->steps = 0;
   e->fallbacks = 0;
+  e->clamps = 0;
   memset(e->a_cur, 0, sizeof e->a_cur);
   memset(e->a_prev, 0, sizeof e->a_prev);
   memset(&e->info, 0, sizeof e->info);
@@ -268,6 +275,7 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
     if (rc == GAIT_E_STATE) return;               /* interrupted by a reset or quit */
     if (rc && rc != GAIT_E_QP) { end_episode(e, rc); return; }
     if (out.fallback) e->fallbacks++;
+    e->clamps = out.target_clamps;
     since_plan = out.planner_ran ? 0 : since_plan + 1;
     if (since_plan > tick_limit) { end_episode(e, GAIT_E_STATE); return; }
     gait_plant_set_torque(e->plant, out.tau);

@@ -1,7 +1,10 @@
 /* Milestones (b) and (c): stepping in place, and walking 5 s at 0.5 m/s under the ALIP planner and
- * the task-space QP in MuJoCo. No fall, no QP fallback, no heap allocation inside gait_tick. */
+ * the task-space QP in MuJoCo. No fall, no QP fallback, no heap allocation inside gait_tick.
+ * And (d): a planner that asks the swing foot to cross over the stance foot gets landings at least
+ * gait_config.min_step_y to the swing foot's own side (with the limit off, the same requests cross). */
 #include <math.h>
 #include <string.h>
+#include <mujoco/mujoco.h>
 #include "gait/gait.h"
 #include "testlib.h"
 
@@ -68,6 +71,85 @@ static void report(const char *what, const walk_result *r) {
          r->max_iter, r->fallbacks, r->allocs);
 }
 
+/* a planner that lands the swing foot 0.2 m to the stance foot's side of the base, across the stance foot */
+static int crossing_planner(void *user, const gait_planner_input *in, double a[4]) {
+  (void)user;
+  a[0] = 0.05;
+  a[1] = in->stance == GAIT_LEFT ? 0.2 : -0.2;
+  a[2] = a[3] = 0;
+  return 0;
+}
+
+/* lateral distance of the left sole centre from the right one, heading frame, at each touchdown of
+ * the first `steps` steps (fewer if it falls); returns the smallest and counts the touchdowns */
+static double crossing_run(double min_step_y, int steps, int *touchdowns, long *clamps) {
+  char err[600] = "";
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  cfg.min_step_y = min_step_y;
+  gait_model *gm = NULL;
+  gait_data *gd = NULL;
+  gait_plant *plant = NULL;
+  mjModel *mm = mj_loadXML(gait_default_model_path(), NULL, err, sizeof err);
+  mjData *md = mm ? mj_makeData(mm) : NULL;
+  double sep_min = 1e9;
+  *touchdowns = 0;
+  *clamps = 0;
+  CHECK(mm && md, "model: %s", err);
+  int rc = mm ? gait_model_load(&cfg, &gm, err, sizeof err) : 1;
+  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
+  if (!rc) rc = gait_data_make(gm, &gd);
+  CHECK(rc == GAIT_OK, "setup: %s", err);
+  int sole[2][4];
+  for (int f = 0; f < 2 && !rc; f++)
+    for (int i = 0; i < 4; i++) {
+      char name[32];
+      snprintf(name, sizeof name, "%s-sole-%d", f == GAIT_LEFT ? "left" : "right", i);
+      sole[f][i] = mj_name2id(mm, mjOBJ_SITE, name);
+      CHECK(sole[f][i] >= 0, "no site %s", name);
+    }
+  double q0[GAIT_NQ];
+  gait_state s;
+  gait_output out;
+  if (!rc) {
+    gait_stand_pose(gm, q0);
+    gait_plant_reset(plant, q0, NULL);
+    gait_plant_state(plant, &s);
+    rc = gait_reset(gm, gd, &s);
+    gait_set_planner_hook(gd, crossing_planner, NULL);
+  }
+  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
+  int stance = -1;
+  for (int k = 0; !rc && k < 4000 && *touchdowns < steps; k++) {
+    gait_plant_state(plant, &s);
+    if (gait_tick(gm, gd, &s, &cmd, &out)) break;
+    if (stance >= 0 && out.stance != stance) {  /* a touchdown: both soles are down */
+      memcpy(md->qpos, s.qpos, sizeof s.qpos);
+      mj_kinematics(mm, md);
+      double c[2][3] = {{0}};
+      for (int f = 0; f < 2; f++)
+        for (int i = 0; i < 4; i++)
+          for (int j = 0; j < 3; j++) c[f][j] += 0.25 * md->site_xpos[3 * sole[f][i] + j];
+      const double *qb = s.qpos + 3;
+      double yaw = atan2(2 * (qb[0] * qb[3] + qb[1] * qb[2]), 1 - 2 * (qb[2] * qb[2] + qb[3] * qb[3]));
+      double sep = -sin(yaw) * (c[0][0] - c[1][0]) + cos(yaw) * (c[0][1] - c[1][1]);
+      sep_min = fmin(sep_min, sep);
+      (*touchdowns)++;
+    }
+    stance = out.stance;
+    *clamps = out.target_clamps;
+    gait_plant_set_torque(plant, out.tau);
+    if (gait_plant_step(plant, 1e-3) || s.qpos[2] < 0.8) break;
+  }
+  gait_data_free(gd);
+  gait_plant_free(plant);
+  gait_model_free(gm);
+  mj_deleteData(md);
+  mj_deleteModel(mm);
+  return sep_min;
+}
+
 int main(void) {
   gait_model *gm;
   gait_data *gd;
@@ -100,5 +182,27 @@ int main(void) {
   gait_data_free(gd);
   gait_plant_free(plant);
   gait_model_free(gm);
+
+  /* (d) the feet never cross, whatever the planner asks */
+  int td, td0;
+  long cl, cl0;
+  double sep = crossing_run(cfg.min_step_y, 3, &td, &cl);
+  double sep0 = crossing_run(-1.0, 3, &td0, &cl0);
+  printf("crossing planner: sole separation at touchdown min %.3f m over %d touchdowns, %ld targets clamped "
+         "(min_step_y %.2f); with min_step_y -1 %.3f m over %d touchdowns, %ld clamped\n",
+         sep, td, cl, cfg.min_step_y, sep0, td0, cl0);
+  CHECK(cfg.min_step_y >= 0.1, "default min_step_y %.3f m: the 0.08 m wide soles could touch", cfg.min_step_y);
+  CHECK(td >= 3 && cl > 0, "%d touchdowns, %ld clamps", td, cl);
+  CHECK(sep > cfg.min_step_y - 0.03, "the feet landed %.3f m apart, min_step_y %.3f", sep, cfg.min_step_y);
+  CHECK(td0 >= 1 && sep0 < 0.05, "without the limit the request landed %.3f m apart (%d touchdowns): "
+        "the planner does not ask for crossing", sep0, td0);
+  CHECK(cl0 == 0, "%ld clamps with min_step_y -1", cl0);
+  {
+    gait_config bad;
+    gait_config_default(&bad);
+    bad.min_step_y = 1.5;
+    gait_model *bm = NULL;
+    CHECK(gait_model_load(&bad, &bm, NULL, 0) == GAIT_E_INVAL && !bm, "min_step_y 1.5 m accepted");
+  }
   return test_report("test_walk");
 }

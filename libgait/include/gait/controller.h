@@ -32,6 +32,10 @@ typedef struct {
   double step_width;         /* lateral foot spacing, m */
   double swing_apex;         /* swing-foot lift, m */
   double height;             /* default base height, m (1.0) */
+  double min_step_y;         /* m (0.12): whatever the planner asks, the swing foot lands at least this
+                                far to its own side of the stance foot (heading frame), so the legs
+                                never cross: the model has no self-collision, a real Digit would trip.
+                                |min_step_y| <= 1; negative lets the feet cross by that much */
 } gait_config;
 
 void gait_config_default(gait_config *cfg);
@@ -66,6 +70,8 @@ typedef struct {
   int qp_iter;               /* QP iterations this tick (0: no QP) */
   int fallback;              /* 1: this tick used the safe fallback command */
   long fallbacks;            /* fallback ticks since reset */
+  long target_clamps;        /* landing targets that cfg.min_step_y moved, since reset (one per step
+                              * start or retarget that moved it) */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */
   double dt;                 /* elapsed time this tick advanced the gait by, s: from the states' utime,
                               * clamped to 50 ms; cfg.tick_dt on the first tick after gait_reset */

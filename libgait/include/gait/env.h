@@ -30,6 +30,7 @@
  * environment or batch must not be used from two threads at once. */
 #ifndef GAIT_ENV_H
 #define GAIT_ENV_H
+#include <stddef.h>
 #include <stdint.h>
 #include "gait/latent.h"
 #ifdef __cplusplus
@@ -59,6 +60,9 @@ typedef struct {
 } gait_env_config;
 
 void gait_env_config_default(gait_env_config *c);
+/* sizeof(gait_env_config) and sizeof(gait_env_info): bindings check their own layouts against these */
+size_t gait_env_config_size(void);
+size_t gait_env_info_size(void);
 
 typedef struct {
   double reward, r_v, r_L, r_a;  /* reward and its unweighted terms */
@@ -76,6 +80,8 @@ typedef struct {
   long fallback_ticks;      /* QP fallback ticks in this episode */
   int stance;               /* the controller's stance foot (GAIT_LEFT / GAIT_RIGHT) at this step */
   double step_t;            /* time since that step's touchdown, s (hindsight labels, analysis) */
+  long target_clamps;       /* landing targets the controller moved in this episode to keep the feet
+                               from crossing (gait_config.min_step_y), up to the previous step */
 } gait_env_info;
 
 typedef struct gait_env gait_env;
