@@ -43,7 +43,8 @@ typedef struct {
                                 predicted at touchdown (the physical reach of the leg) */
   double max_step_y;         /* m; limit on its lateral distance from the predicted CoM */
   double min_step_y;         /* m; the swing foot lands at least this far to its own side of the stance
-                                foot, so the feet never cross */
+                                foot, so the feet never cross (the controller enforces its own
+                                gait_config.min_step_y on every planner's target as well) */
   double gravity;            /* m/s^2 (9.81) */
   double min_height;         /* m; CoM heights below this are rejected (GAIT_E_INVAL) */
   int target_mean_velocity;  /* 1 (default): L_des is the end-of-step momentum of the periodic ALIP gait
