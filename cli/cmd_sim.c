@@ -15,8 +15,8 @@ static const char *USAGE =
   "       [--push T,FX,FY,DUR]... [--height H] [--log FILE.csv] [--seed N] [--stand] ...\n"
   "\nRuns the controller (gait_tick, 1 kHz, planner at 50 Hz) against MuJoCo, headless. A live status\n"
   "line goes to stderr when it is a terminal; a summary goes to stdout at the end (distance, velocity\n"
-  "error, falls, QP fallbacks, landing targets clamped so the feet do not cross, tick time median/p99,\n"
-  "real-time factor).\n"
+  "error, falls, QP fallbacks, the feet's smallest lateral distance and the landing targets clamped so\n"
+  "they do not cross, tick time median/p99, real-time factor).\n"
   "\nPlanners: --planner alip (ALIP foot placement, walks) or latent (the default: encoder + PPO\n"
   "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
   "marked untrained (one-line message, exit 2) unless --allow-untrained. Without --planner, untrained\n"
@@ -31,7 +31,9 @@ static const char *USAGE =
   "--log FILE.csv: one row per 50 Hz planner period: t, the 61-D state (q_* = qpos, qd_* = qvel),\n"
   "the command, the action a_* (p_sw^x, p_sw^y, v_x, v_y), vbar_* (the controller's average velocity),\n"
   "vwin_* (the sim's average base velocity over the last two steps), stance (0 left, 1 right), phase,\n"
-  "the push force, QP iterations and fallback flag.\n"
+  "the push force, QP iterations, fallback flag, and feet_dy (the left sole centre's lateral distance\n"
+  "from the right one, heading frame, m; negative: the legs cross, which the model's lack of\n"
+  "self-collision would allow).\n"
   "A fall (torso pitch or roll > 1 rad, base height < 0.8 m) ends the run: exit status 1.\n"
   "Velocity error: mean |vwin - v^d| over the last half of the run, at most its last 10 s.\n"
   "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.";
@@ -219,7 +221,7 @@ static void write_header(FILE *f) {
   for (int i = 0; i < 6; i++) fprintf(f, ",qd_%s", base_v[i]);
   for (int i = 0; i < GAIT_NJ; i++) fprintf(f, ",qd_%s", JOINT_NAMES[i]);
   fprintf(f, ",cmd_vx,cmd_vy,cmd_height,a_psw_x,a_psw_y,a_vx,a_vy,vbar_x,vbar_y,vwin_x,vwin_y,"
-             "stance,phase,push_fx,push_fy,qp_iter,fallback\n");
+             "stance,phase,push_fx,push_fy,qp_iter,fallback,feet_dy\n");
 }
 
 /* Removes every --push occurrence from argv (so the strict parser never sees a repeated option)
@@ -392,6 +394,7 @@ int cmd_sim(int argc, char **argv) {
   double wall0 = cli_now(), p_start[2] = {s.qpos[0], s.qpos[1]};
   double err_sum = 0, cmd_sum[2] = {0, 0}, p_err0[2] = {0, 0}, t_err0 = -1;
   long err_n = 0, cmd_cnt = 0, ticks = 0, steps = 0, fallback_ticks = 0, qp_iter_sum = 0, planner_steps = 0;
+  double feet_min = 1e9, feet_sum = 0;
   int fell = 0, fault = 0, last_stance = -1;
   char fall_msg[160] = "";
   double vwin[2] = {0, 0};
@@ -424,6 +427,8 @@ int cmd_sim(int argc, char **argv) {
     }
     if (out.fallback) fallback_ticks++;
     qp_iter_sum += out.qp_iter;
+    feet_min = fmin(feet_min, out.feet_dy);
+    feet_sum += out.feet_dy;
     if (out.planner_ran) planner_steps++;
     if (last_stance >= 0 && out.stance != last_stance) steps++;
     last_stance = out.stance;
@@ -458,9 +463,9 @@ int cmd_sim(int argc, char **argv) {
         for (int i = 0; i < GAIT_NV; i++) fprintf(logf, ",%.9g", s.qvel[i]);
         fprintf(logf, ",%.6g,%.6g,%.6g", cmd.vx, cmd.vy, cmd.height > 0 ? cmd.height : mc->height);
         for (int i = 0; i < 4; i++) fprintf(logf, ",%.6g", out.action[i]);
-        fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d\n", out.vbar[0], out.vbar[1],
+        fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d,%.5f\n", out.vbar[0], out.vbar[1],
                 have ? vwin[0] : 0.0, have ? vwin[1] : 0.0, out.stance, out.phase, f[0], f[1], out.qp_iter,
-                out.fallback);
+                out.fallback, out.feet_dy);
       }
     }
 
@@ -514,8 +519,10 @@ int cmd_sim(int argc, char **argv) {
   } else {
     printf("velocity error: n/a (the run ended before t = %.2f s)\n", err_from);
   }
-  printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean  landing targets clamped: %ld\n", fell,
-         fallbacks, ticks ? (double)qp_iter_sum / ticks : 0.0, out.target_clamps);
+  printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean\n", fell, fallbacks,
+         ticks ? (double)qp_iter_sum / ticks : 0.0);
+  printf("feet: lateral sole-centre distance min %.3f m (mean %.3f m); landing targets clamped: %ld\n",
+         ticks ? feet_min : 0.0, ticks ? feet_sum / ticks : 0.0, out.target_clamps);
   if (ticks > 0) {
     qsort(tick_us, (size_t)ticks, sizeof *tick_us, cmp_float);
     long i99 = (long)ceil(0.99 * ticks) - 1;

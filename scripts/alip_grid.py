@@ -40,6 +40,9 @@ def parse_summary(stdout):
     m = re.search(r"QP fallbacks: ([0-9]+) ticks", stdout)
     if m:
         out["fallbacks"] = int(m.group(1))
+    m = re.search(r"lateral sole-centre distance min (-?[0-9.]+) m", stdout)
+    if m:
+        out["feet_min"] = float(m.group(1))
     m = re.search(r"landing targets clamped: ([0-9]+)", stdout)
     if m:
         out["clamps"] = int(m.group(1))

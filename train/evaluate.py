@@ -369,7 +369,8 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
             "command": cmd_of(j), "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"),
             "t_end": float(L["t"][-1]), "rms": rms(v - L["cmd_vx"]), "rms_win": rms(v - cw),
             "max_cmd_reached": float(np.max(L["cmd_vx"])), "min_cmd_reached": float(np.min(L["cmd_vx"])),
-            "fallbacks": s.get("fallbacks"), "clamps": s.get("clamps"), "wall": s.get("wall"), "rtf": s.get("rtf"),
+            "fallbacks": s.get("fallbacks"), "clamps": s.get("clamps"), "feet_min": s.get("feet_min"),
+            "wall": s.get("wall"), "rtf": s.get("rtf"),
             "_t": L["t"], "_v": v, "_cmd": L["cmd_vx"]}
     # probes
     R["probe"] = {}
@@ -740,18 +741,21 @@ def report(R, args, cfg, files, prof, info):
     A("Profile `tracking.txt`: 0 → 0.5 (ramp) → 1.0 (step) → 1.4 (ramp) → 0.8 (step) → 0.2 (step) → −0.5 (ramp) "
       "→ −0.75 (step) → 0 (step) m/s over 36 s.\n")
     A("| controller | RMS error vs v^d, m/s | RMS vs v^d averaged over the same 0.8 s window, m/s | result | "
-      "QP fallback ticks | landing targets clamped |")
-    A("|---|---|---|---|---|---|")
+      "QP fallback ticks | feet: smallest lateral distance, m | landing targets clamped |")
+    A("|---|---|---|---|---|---|---|")
     for c in ctrls:
         if c not in okc:
-            A(f"| {c} | {status[c]} | | | | |")
+            A(f"| {c} | {status[c]} | | | | | |")
             continue
         e = R["tracking"][c]
         res = (f"fell at t = {e['fall_t']:.2f} s (commanded {np.interp(e['fall_t'], e['_t'], e['_cmd']):.2f} m/s)"
                if e["fell"] else f"walked {e['t_end']:.1f} s")
-        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} | {e.get('clamps')} |")
+        feet = "" if e.get("feet_min") is None else f"{e['feet_min']:.3f}"
+        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} | {feet} | {e.get('clamps')} |")
     A("\nRMS over the run until its end (or fall), from t = 0.8 s (the first full window). The windowed column "
       "removes the measurement's own lag (0.4 s) at step changes.\n")
+    A("*Feet*: the left sole centre's lateral distance from the right one, heading frame, over every tick "
+      "(gaitctl's `feet_dy`; the soles are 0.08 m wide).\n")
     A("*Landing targets clamped*: landing targets (one per step start and per retarget during the swing) that "
       "the controller moved to keep the swing foot "
       "`min_step_y` (0.12 m) to its own side of the stance foot; the model has no self-collision, so without it "

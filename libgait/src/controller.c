@@ -604,6 +604,10 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
   out->target_clamps = d->target_clamps;
+  {
+    const double *fl = d->terms.foot_pos[GAIT_LEFT], *fr = d->terms.foot_pos[GAIT_RIGHT];
+    out->feet_dy = -sin(d->terms.yaw) * (fl[0] - fr[0]) + cos(d->terms.yaw) * (fl[1] - fr[1]);
+  }
   return GAIT_OK;
 }
 

@@ -82,7 +82,7 @@ static int crossing_planner(void *user, const gait_planner_input *in, double a[4
 
 /* lateral distance of the left sole centre from the right one, heading frame, at each touchdown of
  * the first `steps` steps (fewer if it falls); returns the smallest and counts the touchdowns */
-static double crossing_run(double min_step_y, int steps, int *touchdowns, long *clamps) {
+static double crossing_run(double min_step_y, int steps, int *touchdowns, long *clamps, double *dy_err) {
   char err[600] = "";
   gait_config cfg;
   gait_config_default(&cfg);
@@ -96,6 +96,7 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
   double sep_min = 1e9;
   *touchdowns = 0;
   *clamps = 0;
+  *dy_err = 0;
   CHECK(mm && md, "model: %s", err);
   int rc = mm ? gait_model_load(&cfg, &gm, err, sizeof err) : 1;
   if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
@@ -135,6 +136,7 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
       double yaw = atan2(2 * (qb[0] * qb[3] + qb[1] * qb[2]), 1 - 2 * (qb[2] * qb[2] + qb[3] * qb[3]));
       double sep = -sin(yaw) * (c[0][0] - c[1][0]) + cos(yaw) * (c[0][1] - c[1][1]);
       sep_min = fmin(sep_min, sep);
+      *dy_err = fmax(*dy_err, fabs(sep - out.feet_dy));  /* the controller's own figure, same state */
       (*touchdowns)++;
     }
     stance = out.stance;
@@ -186,8 +188,9 @@ int main(void) {
   /* (d) the feet never cross, whatever the planner asks */
   int td, td0;
   long cl, cl0;
-  double sep = crossing_run(cfg.min_step_y, 3, &td, &cl);
-  double sep0 = crossing_run(-1.0, 3, &td0, &cl0);
+  double dy_err, dy_err0;
+  double sep = crossing_run(cfg.min_step_y, 3, &td, &cl, &dy_err);
+  double sep0 = crossing_run(-1.0, 3, &td0, &cl0, &dy_err0);
   printf("crossing planner: sole separation at touchdown min %.3f m over %d touchdowns, %ld targets clamped "
          "(min_step_y %.2f); with min_step_y -1 %.3f m over %d touchdowns, %ld clamped\n",
          sep, td, cl, cfg.min_step_y, sep0, td0, cl0);
@@ -197,6 +200,8 @@ int main(void) {
   CHECK(td0 >= 1 && sep0 < 0.05, "without the limit the request landed %.3f m apart (%d touchdowns): "
         "the planner does not ask for crossing", sep0, td0);
   CHECK(cl0 == 0, "%ld clamps with min_step_y -1", cl0);
+  CHECK(dy_err < 1e-9 && dy_err0 < 1e-9, "gait_output.feet_dy differs from the soles' sites by %.3g / %.3g m",
+        dy_err, dy_err0);
   {
     gait_config bad;
     gait_config_default(&bad);

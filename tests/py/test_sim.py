@@ -134,9 +134,12 @@ def test_log_columns_and_one_row_per_planner_step(tmp_path):
     assert head[4:8] == ["q_quat_w", "q_quat_x", "q_quat_y", "q_quat_z"]
     assert head[32:35] == ["qd_base_vx", "qd_base_vy", "qd_base_vz"]
     for c in ["cmd_vx", "cmd_vy", "cmd_height", "a_psw_x", "a_psw_y", "a_vx", "a_vy", "vbar_x", "vbar_y",
-              "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback"]:
+              "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback", "feet_dy"]:
         assert c in head, c
-    assert len(head) == len(set(head)) == 1 + 61 + 17
+    assert len(head) == len(set(head)) == 1 + 61 + 18
+    # the feet stay apart sideways (ALIP, min_step_y): the soles are 0.08 m wide
+    dy = [float(row[head.index("feet_dy")]) for row in rows]
+    assert min(dy) > 0.1, min(dy)
     assert all(len(row) == len(head) for row in rows)
     # one row per 50 Hz planner period of the time actually simulated
     tsim = simulated_seconds(r.stdout)

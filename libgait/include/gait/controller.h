@@ -72,6 +72,8 @@ typedef struct {
   long fallbacks;            /* fallback ticks since reset */
   long target_clamps;        /* landing targets that cfg.min_step_y moved, since reset (one per step
                               * start or retarget that moved it) */
+  double feet_dy;            /* lateral distance of the left sole centre from the right one in the
+                              * heading frame, m, this tick's state: negative when the legs cross */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */
   double dt;                 /* elapsed time this tick advanced the gait by, s: from the states' utime,
                               * clamped to 50 ms; cfg.tick_dt on the first tick after gait_reset */
