@@ -238,3 +238,28 @@ def test_seed_is_deterministic(tmp_path):
 def read_log_text(text):
     rows = list(csv.reader(text.splitlines()))
     return rows[0], [[float(x) for x in r] for r in rows[1:]]
+
+
+def test_min_step_y_option_and_feet_figure(tmp_path):
+    """--min-step-y: out-of-range values are one-line usage errors; the summary reports the feet; the
+    feet figure reads the log's feet_dy and refuses a log without it."""
+    one_line_error(run("--min-step-y", "1.5"), "--min-step-y")
+    log = tmp_path / "run.csv"
+    r = run("--planner", "alip", "--speed", "0.4", "--duration", "1.2", "--min-step-y", "0.2", "--log", str(log))
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"^feet: lateral sole-centre distance min (-?[0-9.]+) m \(mean (-?[0-9.]+) m\); "
+                  r"landing targets clamped: ([0-9]+)$", r.stdout, re.M)
+    assert m, r.stdout
+    assert 0.1 < float(m.group(1)) <= float(m.group(2)) < 0.8
+    import sys
+    top = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    png = tmp_path / "feet.png"
+    p = subprocess.run([sys.executable, "-m", "train.plot_feet", f"ALIP={log}", "--out", str(png)],
+                       capture_output=True, text=True, timeout=120, cwd=top)
+    assert p.returncode == 0, p.stderr
+    assert png.stat().st_size > 10000
+    old = tmp_path / "old.csv"
+    old.write_text("t,cmd_vx,fallback\n0,0,0\n")
+    p = subprocess.run([sys.executable, "-m", "train.plot_feet", f"x={old}", "--out", str(tmp_path / "x.png")],
+                       capture_output=True, text=True, timeout=120, cwd=top)
+    assert p.returncode != 0 and "no feet_dy column" in p.stderr
