@@ -72,6 +72,10 @@ def add_args(p):
     p.add_argument("--init", default=None, metavar="CKPT",
                    help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt); its input "
                         "normalisation is kept fixed")
+    p.add_argument("--init-action", type=float, nargs=4, default=None, metavar=("PX", "PY", "OX", "OY"),
+                   help="from scratch: start with this mean action whatever the input (policy frame: PY > 0 lands "
+                        "the swing foot outward), by the output layer's bias, its weights scaled by 0.01; "
+                        "e.g. 0 0.135 0 0 steps at the nominal 0.27 m width")
     p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
                    help="iterations that train only the value network (with --init)")
     p.add_argument("--min-trained-samples", type=int, default=100000,
@@ -191,6 +195,19 @@ def main(args):
             init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
                          "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),
                          "encoder_sha256": im.get("encoder_sha256"), "data": im.get("data", "")}
+        if args.init_action is not None:
+            if args.init:
+                print("ppo: --init-action is for a start from scratch, not with --init", file=sys.stderr)
+                return 2
+            a0 = torch.tensor(args.init_action, dtype=torch.float32)
+            if not bool((a0.abs() < 0.95 * pol.scale).all()):
+                print(f"ppo: --init-action must lie within 0.95 of the action scale {pol.scale.tolist()}",
+                      file=sys.stderr)
+                return 2
+            last = nets.linears(pol.net)[-1]
+            with torch.no_grad():
+                last.weight.mul_(0.01)
+                last.bias.copy_(torch.atanh(a0 / pol.scale))
 
     enc_sha, enc_trained = encoder_meta(N)
     if init_info and init_info["encoder_sha256"] not in (None, enc_sha):

@@ -217,3 +217,28 @@ def test_eval_policy_profile_file(tmp_path):
     (tmp_path / "bad.txt").write_text("0 0 0\n3 1 0\n2 0 0\n")
     with pytest.raises(ValueError, match="non-decreasing"):
         ep.load_profile(tmp_path / "bad.txt")
+
+
+@needs_plain_libgait_so
+def test_init_action(tmp_path):
+    """--init-action: a run from scratch starts with that mean action whatever the input; refused with
+    --init or outside the action scale."""
+    out = tmp_path / "run"
+    r = ppo("--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
+            "--epochs", "1", "--lr", "1e-12", "--seed", "3", "--out", str(out), "--iters", "1",
+            "--init-action", "0.05", "0.135", "-0.1", "0")
+    assert r.returncode == 0, r.stderr
+    import torch
+    from train import nets
+    pol = nets.Policy(2)
+    pol.load_state_dict(torch.load(out / "state.pt", weights_only=False)["policy"])
+    s = pol.in_mean + pol.in_std * torch.randn(256, pol.in_mean.numel())
+    with torch.no_grad():
+        a = pol(s)
+    assert torch.allclose(a.mean(0), torch.tensor([0.05, 0.135, -0.1, 0.0]), atol=0.01), a.mean(0)
+    assert float(a.std(0).max()) < 0.02
+    r = ppo("--latent", "2", "--out", str(tmp_path / "bad"), "--iters", "1", "--init-action", "0", "0.9", "0", "0")
+    assert r.returncode == 2 and "--init-action must lie within" in r.stderr
+    r = ppo("--latent", "2", "--out", str(tmp_path / "bad2"), "--iters", "1", "--init", str(out / "last.pt"),
+            "--init-action", "0", "0.1", "0", "0")
+    assert r.returncode == 2 and "not with --init" in r.stderr
