@@ -70,6 +70,7 @@ struct gait_env {
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
   long clamps;                 /* landing targets moved by min_step_y this episode */
+  long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
   double last_obs[GAIT_ENV_OBS_MAX];
   gait_env_info info;          /* being filled for the step in progress */
@@ -177,6 +178,8 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
   info->target_clamps = e->clamps;
+  info->ticks = e->ticks;
+  info->qp_iters = e->qp_iters;
   info->t = gait_plant_time(e->plant);
   memcpy(info->cmd, in->cmd_v, sizeof info->cmd);
   memcpy(info->vbar, in->vbar, sizeof info->vbar);
@@ -228,6 +231,8 @@ static void end_episode(gait_env *e, int rc) {
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
   info->target_clamps = e->clamps;
+  info->ticks = e->ticks;
+  info->qp_iters = e->qp_iters;
   info->t = gait_plant_time(e->plant);
   memcpy(info->cmd, e->cmd, sizeof info->cmd);
   memcpy(info->base, s.qpos, sizeof info->base);
@@ -241,6 +246,8 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
   e->steps = 0;
   e->fallbacks = 0;
   e->clamps = 0;
+  e->ticks = 0;
+  e->qp_iters = 0;
   memset(e->a_cur, 0, sizeof e->a_cur);
   memset(e->a_prev, 0, sizeof e->a_prev);
   memset(&e->info, 0, sizeof e->info);
@@ -276,6 +283,8 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
     if (rc && rc != GAIT_E_QP) { end_episode(e, rc); return; }
     if (out.fallback) e->fallbacks++;
     e->clamps = out.target_clamps;
+    e->ticks++;
+    e->qp_iters += out.qp_iter;
     since_plan = out.planner_ran ? 0 : since_plan + 1;
     if (since_plan > tick_limit) { end_episode(e, GAIT_E_STATE); return; }
     gait_plant_set_torque(e->plant, out.tau);

@@ -56,6 +56,7 @@ def test_reward_is_the_papers_formula():
     assert obs.shape == (10,)
     assert np.allclose(obs[4:6], [0.5, 0.1], atol=0.05)  # v^d (heading frame, yaw ~ 0)
     assert np.all(obs[6:] == 0)                            # a_{-1} = 0
+    assert info["ticks"] == 0 and info["qp_iters"] == 0
     a_prev = np.zeros(4)
     for k in range(15):
         a = info["expert"].copy()
@@ -71,6 +72,10 @@ def test_reward_is_the_papers_formula():
         assert np.allclose(obs[6:], a)                     # the observation carries a_k as a_prev
         a_prev = a
     assert info["steps"] == 15
+    # 20 controller ticks per 50 Hz step, each with one QP of at least 2 iterations (residuals are
+    # checked every 2nd) and at most max_iter (200)
+    assert info["ticks"] == 15 * 20
+    assert 2 * info["ticks"] <= info["qp_iters"] <= 200 * info["ticks"]
     env.close()
 
 
