@@ -1,7 +1,9 @@
 # The latent-state gait policy (issue 7): training environment (libgait/src/env.c), DAgger imitation
 # of ALIP (train/imitate.py, a warm start), PPO (train/ppo.py), the latent planner in gaitctl sim, and
 # the environment throughput benchmark.
-#   make bench-env          environment planner steps per second, 1, 2 and 4 threads (median, p99 over repeats)
+#   make bench-env          environment planner steps per second (median, p99 over repeats): 1 environment
+#                           on 1 thread, 2, 4 and 8 on one thread per CPU, ALIP's actions driving; then 1
+#                           and 8 under PPO's exploration noise, what training costs
 #   make bench-env-instr    instructions per controller tick, by part (callgrind: independent of the
 #                           machine's load and speed; needs valgrind)
 #   make imitate-train N=2  DAgger imitation in the background: train/runs/imitate_nN/ (git-ignored)
@@ -22,6 +24,8 @@ PPO_FLAGS ?= --envs 4 --steps 2048 --lr 3e-5 --critic-lr 1e-3 --epochs 8 --minib
   --std 0.02 0.02 0.01 0.01 --critic-warmup 4 --snapshot-every 5 --seed 0
 PPO_INIT ?= train/runs/refit_n$(N)_s$(SEED)/model.pt
 BENCH_ENV_FLAGS ?= --steps 400 --repeats 5
+# the from-scratch runs' --std (docs/PPO.md): the QP takes about twice the iterations of ALIP's
+BENCH_ENV_NOISE ?= 0.1 0.1 0.05 0.05
 
 # gaitctl sim walks on the latent planner (gait_tick implements GAIT_PLANNER_LATENT)
 $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1
@@ -30,6 +34,7 @@ $(BUILD)/obj/cli/cmd_sim.o: CFLAGS += -DSIM_LATENT_READY=1
 BENCH_TARGETS += bench-env
 bench-env: $(LIBSO)
 	GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m train.bench_env $(BENCH_ENV_FLAGS)
+	GAIT_BUILD=$(abspath $(BUILD)) $(PY) -m train.bench_env $(BENCH_ENV_FLAGS) --configs 1:1 8 --noise $(BENCH_ENV_NOISE)
 
 bench-env-instr: $(LIBSO)
 	bash scripts/callgrind_env.sh $(BUILD)

@@ -8,7 +8,10 @@ environments gives, the baseline beside the batches. Per configuration: --repeat
 about --steps planner steps; prints the median and the worst block's steps/s, the median and p99
 latency of one batch step, the CPU seconds per planner step (all threads, polling included), and
 the share of the machine's CPU time that was idle or stolen by the host during the blocks (from
-/proc/stat): the machine is shared, so steps/s depends on what else runs.
+/proc/stat): the machine is shared, so steps/s depends on what else runs. Each line also gives the
+OSQP iterations per controller tick: --noise adds Gaussian noise of PPO's exploration to ALIP's
+actions, which is what training costs (a swing-foot target that jumps every 20 ms asks for large
+accelerations, and the QP takes several times as many iterations as under ALIP's smooth actions).
 """
 import argparse
 import os
@@ -56,9 +59,17 @@ def main(argv=None):
     p.add_argument("--spin-us", type=float, default=None,
                    help="pool threads poll this long for the next batch before sleeping (default: the "
                         "library's, 2000; 0 under callgrind, where polling only adds noise)")
+    p.add_argument("--noise", type=float, nargs="+", default=None, metavar="STD",
+                   help="Gaussian noise on ALIP's actions, one std or four (p_x p_y o_x o_y; PPO's --std); "
+                        "default none")
     a = p.parse_args(argv)
+    if a.noise is not None and (len(a.noise) not in (1, 4) or min(a.noise) < 0):
+        p.error("--noise takes one or four standard deviations >= 0")
+    noise = np.zeros(4) if a.noise is None else np.array(a.noise * 4 if len(a.noise) == 1 else a.noise)
+    rng = np.random.default_rng(0)
     from train.env import Envs
-    print(f"bench-env: {a.repeats} blocks of about {a.steps} planner steps per configuration; "
+    what = "ALIP's actions" if a.noise is None else f"ALIP's actions + noise of std {noise.tolist()}"
+    print(f"bench-env: {a.repeats} blocks of about {a.steps} planner steps per configuration, {what}; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     for n, threads in a.configs:
         extra = {"threads": threads}
@@ -66,17 +77,25 @@ def main(argv=None):
             extra["wait_spin_us"] = a.spin_us
         envs = Envs(n=n, latent=a.latent, lib=a.lib, **extra)
         envs.reset(seed=1)
+        def act():
+            return envs.expert + noise * rng.standard_normal((n, 4)) if a.noise is not None else envs.expert
         for _ in range(max(1, 10 // n)):
-            envs.step(envs.expert)
+            info = envs.step(act())[4]
         batches = max(1, a.steps // n)
         sps, lat = [], []
+        # QP iterations and ticks in the timed blocks, from the episodes' running counts
+        last = np.stack([info["ticks"], info["qp_iters"]], 1)
+        ticks = iters = 0
         st0, cpu0 = cpu_times(), time.process_time()
         for _ in range(a.repeats):
             t0 = time.perf_counter()
             for _ in range(batches):
                 t1 = time.perf_counter()
-                envs.step(envs.expert)
+                info = envs.step(act())[4]
                 lat.append(time.perf_counter() - t1)
+                cur = np.stack([info["ticks"], info["qp_iters"]], 1)
+                d = np.where((cur[:, :1] >= last[:, :1]), cur - last, cur)  # a new episode counts from 0
+                ticks, iters, last = ticks + d[:, 0].sum(), iters + d[:, 1].sum(), cur
             sps.append(n * batches / (time.perf_counter() - t0))
         cpu = (time.process_time() - cpu0) / (n * batches * a.repeats)
         st1 = cpu_times()
@@ -91,7 +110,8 @@ def main(argv=None):
         label = f"{n} env{'s' if n > 1 else ' '} on {used} thread{'s' if used > 1 else ' '}"
         print(f"  {label}: {np.median(sps):7.1f} planner steps/s median (worst block {min(sps):6.1f}); "
               f"batch step {np.median(lat_ms):6.2f} ms median, p99 {np.percentile(lat_ms, 99):6.2f} ms; "
-              f"{cpu * 1e3:5.2f} ms CPU per planner step{machine}")
+              f"{cpu * 1e3:5.2f} ms CPU per planner step; {iters / max(ticks, 1):5.1f} QP iterations per tick"
+              f"{machine}")
     print(f"  load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -110,3 +110,22 @@ def test_info_dict_reads_each_struct_field():
         assert np.all(info["steps"] == 3) and np.any(info["reward"] != 0)
     finally:
         envs.close()
+
+
+def test_bench_env_counts_qp_iterations_and_noise_costs_more(capsys):
+    """make bench-env's QP iteration count per tick: under PPO's exploration noise the swing-foot
+    target jumps every planner step, and the QP needs more iterations than under ALIP's actions
+    (deterministic: the environments and the noise are seeded)."""
+    import re
+    from train import bench_env
+    per_tick = []
+    for extra in ([], ["--noise", "0.1", "0.1", "0.05", "0.05"]):
+        assert bench_env.main(["--steps", "60", "--repeats", "1", "--configs", "1:1", "--lib", LIB, *extra]) == 0
+        out = capsys.readouterr().out
+        m = re.search(r"([\d.]+) QP iterations per tick", out)
+        assert m, out
+        per_tick.append(float(m.group(1)))
+    assert 2 <= per_tick[0] < 20, per_tick
+    assert per_tick[1] > 1.3 * per_tick[0], per_tick
+    with pytest.raises(SystemExit):
+        bench_env.main(["--noise", "0.1", "0.1"])
