@@ -263,7 +263,8 @@ int cmd_sim(int argc, char **argv) {
   int stand = 0, latent_n = 2, allow_untrained = 0, seed = 0, seen_seed = 0, seen_duration = 0;
   int seen_speed = 0, seen_lateral = 0, seen_planner = 0;
   double speed = 0, lateral = 0, duration = 10, height = 0, noise = 0.01, min_step_y = 0;
-  int seen_min_step_y = 0;
+  int seen_min_step_y = 0, seen_retarget_accel = 0;
+  double retarget_accel = 0;
   const char *model = NULL, *planner = "latent", *profile_path = NULL, *log_path = NULL, *push_dummy = NULL;
   sim_view_opts vo = {NULL, 0, 30, 640, 480};
   const char *size = NULL;
@@ -276,6 +277,7 @@ int cmd_sim(int argc, char **argv) {
     {"--push", OPT_STRING, &push_dummy, "T,FX,FY,DUR", "push the base: at T s, FX FY N, for DUR s (repeatable)", NULL},
     {"--height", OPT_DOUBLE, &height, "H", "base height target, m (default 1.0)", NULL},
     {"--min-step-y", OPT_DOUBLE, &min_step_y, "M", "the swing foot lands at least M to its own side of the stance foot, whatever the planner asks (default 0.12; -1: off, the legs may cross: the model has no self-collision)", &seen_min_step_y},
+    {"--retarget-accel", OPT_DOUBLE, &retarget_accel, "A", "a landing target that moves during the swing adds at most A m/s^2 to the swing foot's planned acceleration (default 20; 0: no limit)", &seen_retarget_accel},
     {"--log", OPT_STRING, &log_path, "FILE.csv", "CSV log, one row per planner period (see above)", NULL},
     {"--seed", OPT_INT, &seed, "N", "start from the stand keyframe plus normal noise from seed N", &seen_seed},
     {"--noise", OPT_DOUBLE, &noise, "SIGMA", "with --seed: std of the noise, rad on the 20 driven joints and m/s on the base (default 0.01)", NULL},
@@ -301,6 +303,8 @@ int cmd_sim(int argc, char **argv) {
   if (height != 0 && !(height > 0.3 && height <= 1.5)) return cli_usage_error("sim", "--height must be in (0.3, 1.5] m");
   if (!(noise >= 0 && noise <= 0.2)) return cli_usage_error("sim", "--noise must be in [0, 0.2]");
   if (seen_min_step_y && !(min_step_y >= -1 && min_step_y <= 1)) return cli_usage_error("sim", "--min-step-y must be in [-1, 1] m");
+  if (seen_retarget_accel && !(retarget_accel >= 0 && retarget_accel <= 1000))
+    return cli_usage_error("sim", "--retarget-accel must be in [0, 1000] m/s^2");
   if (seed < 0) return cli_usage_error("sim", "--seed must be >= 0");
   if (profile_path && (seen_speed || seen_lateral)) return cli_usage_error("sim", "--profile and --speed/--lateral exclude each other");
   if (stand && (profile_path || seen_speed || seen_lateral)) return cli_usage_error("sim", "--stand takes no velocity (--speed, --lateral, --profile)");
@@ -324,6 +328,7 @@ int cmd_sim(int argc, char **argv) {
   cfg.allow_untrained = allow_untrained;
   if (height > 0) cfg.height = height;
   if (seen_min_step_y) cfg.min_step_y = min_step_y;
+  if (seen_retarget_accel) cfg.retarget_accel = retarget_accel;
   gait_model *gm = NULL;
   gait_data *gd = NULL;
   gait_plant *plant = NULL;
@@ -521,8 +526,9 @@ int cmd_sim(int argc, char **argv) {
   }
   printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean\n", fell, fallbacks,
          ticks ? (double)qp_iter_sum / ticks : 0.0);
-  printf("feet: lateral sole-centre distance min %.3f m (mean %.3f m); landing targets clamped: %ld\n",
-         ticks ? feet_min : 0.0, ticks ? feet_sum / ticks : 0.0, out.target_clamps);
+  printf("feet: lateral sole-centre distance min %.3f m (mean %.3f m); landing targets clamped: %ld; "
+         "retargets limited: %ld\n",
+         ticks ? feet_min : 0.0, ticks ? feet_sum / ticks : 0.0, out.target_clamps, out.retarget_limits);
   if (ticks > 0) {
     qsort(tick_us, (size_t)ticks, sizeof *tick_us, cmp_float);
     long i99 = (long)ceil(0.99 * ticks) - 1;

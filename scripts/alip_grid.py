@@ -46,6 +46,9 @@ def parse_summary(stdout):
     m = re.search(r"landing targets clamped: ([0-9]+)", stdout)
     if m:
         out["clamps"] = int(m.group(1))
+    m = re.search(r"retargets limited: ([0-9]+)", stdout)
+    if m:
+        out["limits"] = int(m.group(1))
     m = re.search(r"tick: median ([0-9.]+) us  p99 ([0-9.]+) us", stdout)
     if m:
         out["tick_med"], out["tick_p99"] = float(m.group(1)), float(m.group(2))

@@ -32,7 +32,8 @@ class EnvInfo(C.Structure):
                 ("steps", C.c_long), ("t", C.c_double), ("cmd", C.c_double * 2), ("vbar", C.c_double * 2),
                 ("L_com", C.c_double * 3), ("base", C.c_double * 3), ("expert", C.c_double * 4),
                 ("fallback_ticks", C.c_long), ("stance", C.c_int), ("step_t", C.c_double),
-                ("target_clamps", C.c_long), ("ticks", C.c_long), ("qp_iters", C.c_long)]
+                ("target_clamps", C.c_long), ("retarget_limits", C.c_long),
+                ("ticks", C.c_long), ("qp_iters", C.c_long)]
 
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]

@@ -354,6 +354,10 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
     R["clamps"] = {c: {"runs": sum(1 for j in jobs + pushes if j["ctrl"] == c and j.get("summary", {}).get("clamps")),
                        "total": sum(j.get("summary", {}).get("clamps") or 0 for j in jobs + pushes if j["ctrl"] == c),
                        "of": sum(1 for j in jobs + pushes if j["ctrl"] == c)} for c in ok}
+    # retargets shortened by the controller's retarget_accel, likewise
+    R["limits"] = {c: {"runs": sum(1 for j in jobs + pushes if j["ctrl"] == c and j.get("summary", {}).get("limits")),
+                       "total": sum(j.get("summary", {}).get("limits") or 0 for j in jobs + pushes if j["ctrl"] == c),
+                       "of": sum(1 for j in jobs + pushes if j["ctrl"] == c)} for c in ok}
     # tracking
     R["tracking"] = {}
     for c in ok:
@@ -369,7 +373,8 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
             "command": cmd_of(j), "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"),
             "t_end": float(L["t"][-1]), "rms": rms(v - L["cmd_vx"]), "rms_win": rms(v - cw),
             "max_cmd_reached": float(np.max(L["cmd_vx"])), "min_cmd_reached": float(np.min(L["cmd_vx"])),
-            "fallbacks": s.get("fallbacks"), "clamps": s.get("clamps"), "feet_min": s.get("feet_min"),
+            "fallbacks": s.get("fallbacks"), "clamps": s.get("clamps"), "limits": s.get("limits"),
+            "feet_min": s.get("feet_min"),
             "wall": s.get("wall"), "rtf": s.get("rtf"),
             "_t": L["t"], "_v": v, "_cmd": L["cmd_vx"]}
     # probes
@@ -741,17 +746,17 @@ def report(R, args, cfg, files, prof, info):
     A("Profile `tracking.txt`: 0 → 0.5 (ramp) → 1.0 (step) → 1.4 (ramp) → 0.8 (step) → 0.2 (step) → −0.5 (ramp) "
       "→ −0.75 (step) → 0 (step) m/s over 36 s.\n")
     A("| controller | RMS error vs v^d, m/s | RMS vs v^d averaged over the same 0.8 s window, m/s | result | "
-      "QP fallback ticks | feet: smallest lateral distance, m | landing targets clamped |")
-    A("|---|---|---|---|---|---|---|")
+      "QP fallback ticks | feet: smallest lateral distance, m | landing targets clamped | retargets limited |")
+    A("|---|---|---|---|---|---|---|---|")
     for c in ctrls:
         if c not in okc:
-            A(f"| {c} | {status[c]} | | | | | |")
+            A(f"| {c} | {status[c]} | | | | | | |")
             continue
         e = R["tracking"][c]
         res = (f"fell at t = {e['fall_t']:.2f} s (commanded {np.interp(e['fall_t'], e['_t'], e['_cmd']):.2f} m/s)"
                if e["fell"] else f"walked {e['t_end']:.1f} s")
         feet = "" if e.get("feet_min") is None else f"{e['feet_min']:.3f}"
-        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} | {feet} | {e.get('clamps')} |")
+        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} | {feet} | {e.get('clamps')} | {e.get('limits')} |")
     A("\nRMS over the run until its end (or fall), from t = 0.8 s (the first full window). The windowed column "
       "removes the measurement's own lag (0.4 s) at step changes.\n")
     A("*Feet*: the left sole centre's lateral distance from the right one, heading frame, over every tick "
@@ -762,6 +767,11 @@ def report(R, args, cfg, files, prof, info):
       "the legs could pass through each other. Over all of this page's runs: " +
       "; ".join(f"{c} {R['clamps'][c]['total']} in {R['clamps'][c]['runs']} of {R['clamps'][c]['of']} runs"
                 for c in okc if c in R.get("clamps", {})) + ".\n")
+    A("*Retargets limited*: retargets during the swing that the controller shortened so that they add at most "
+      "`retarget_accel` (20 m/s^2) to the swing foot's planned acceleration (since session 10). Over all of this "
+      "page's runs: " +
+      "; ".join(f"{c} {R['limits'][c]['total']} in {R['limits'][c]['runs']} of {R['limits'][c]['of']} runs"
+                for c in okc if c in R.get("limits", {})) + ".\n")
     A("Commands:\n")
     A("```")
     for c in okc:

@@ -65,6 +65,7 @@ struct gait_data {
   int reset_done;
   long fallbacks;
   long target_clamps;               /* landing targets moved by cfg.min_step_y since reset */
+  long retarget_limits;             /* retargets shortened by cfg.retarget_accel since reset */
   long ticks;
   gait_robot *robot;
   gait_tsc *tsc;
@@ -131,6 +132,7 @@ void gait_config_default(gait_config *c) {
   c->swing_apex = 0.10;
   c->height = 1.0;
   c->min_step_y = 0.12;  /* as ALIP's own min_step_y; sole width 0.08 m */
+  c->retarget_accel = 20;
 }
 
 const char *gait_default_model_path(void) {
@@ -165,9 +167,10 @@ int gait_model_load(const gait_config *cfg, gait_model **out, char *err, int err
   const gait_config *c = &m->cfg;
   if (!(c->tick_dt > 0) || !(c->planner_dt >= c->tick_dt) || !(c->step_duration >= 0.1) ||
       !(c->step_duration <= 2.0) || !(c->height > 0.5) || !(c->height < 1.3) || !(c->swing_apex >= 0) ||
-      !(c->step_width >= 0) || !(fabs(c->min_step_y) <= 1)) {
+      !(c->step_width >= 0) || !(fabs(c->min_step_y) <= 1) || !(c->retarget_accel >= 0) ||
+      !(c->retarget_accel <= 1000)) {
     set_err(err, errlen, "bad controller configuration",
-            "tick_dt, planner_dt, step_duration, height, apex, width or min_step_y");
+            "tick_dt, planner_dt, step_duration, height, apex, width, min_step_y or retarget_accel");
     free(m);
     return GAIT_E_INVAL;
   }
@@ -287,6 +290,7 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->reset_done = 1;
   d->fallbacks = 0;
   d->target_clamps = 0;
+  d->retarget_limits = 0;
   d->ticks = 0;
   d->walking = 0;
   d->stance = GAIT_LEFT;
@@ -351,14 +355,28 @@ static void fill_planner_input(const gait_model *m, gait_data *d, const gait_com
     memset(in->x, 0, sizeof in->x);
 }
 
-/* Landing target (world) of the swing foot from the current action, moved sideways where it lies
- * less than cfg.min_step_y to the swing foot's own side of the stance foot (heading frame). */
-static void swing_target(const gait_model *m, gait_data *d, double target[3]) {
+/* Landing target (world) of the swing foot from the current action. At a retarget (rest: the swing's
+ * remaining time, > 0; 0 at the step's start) the move from the current target is first shortened to
+ * what adds at most cfg.retarget_accel of peak acceleration to the minimum-jerk trajectory: the
+ * difference of two quintics that share their start and end at rest differs by d peaks at
+ * (10 / sqrt 3) d / rest^2. Then the target is moved sideways where it lies less than cfg.min_step_y
+ * to the swing foot's own side of the stance foot (heading frame): keeping the legs apart comes first. */
+static void swing_target(const gait_model *m, gait_data *d, double rest, double target[3]) {
   double w[2];
   heading_to_world(d->terms.yaw, d->action, w);
   target[0] = d->terms.base_pos[0] + w[0];
   target[1] = d->terms.base_pos[1] + w[1];
   target[2] = d->terms.foot_pos[d->stance][2];
+  if (rest > 0 && m->cfg.retarget_accel > 0) {
+    const double *cur = d->swing.target;
+    const double dx = target[0] - cur[0], dy = target[1] - cur[1], dn = hypot(dx, dy);
+    const double dmax = m->cfg.retarget_accel * rest * rest / (10.0 / sqrt(3.0));
+    if (dn > dmax) {
+      target[0] = cur[0] + dx * (dmax / dn);
+      target[1] = cur[1] + dy * (dmax / dn);
+      d->retarget_limits++;
+    }
+  }
   const double *st = d->terms.foot_pos[d->stance];
   const double c = cos(d->terms.yaw), s = sin(d->terms.yaw);
   const double side = d->stance == GAIT_LEFT ? -1.0 : 1.0;  /* the swing foot's side: left is +y */
@@ -402,7 +420,7 @@ static void start_step(const gait_model *m, gait_data *d, int stance) {
   d->stance = stance;
   d->step_t = 0;
   double target[3];
-  swing_target(m, d, target);
+  swing_target(m, d, 0, target);
   gait_swing_start(&d->swing, m->cfg.step_duration, m->cfg.swing_apex, d->terms.foot_pos[1 - stance], target);
 }
 
@@ -519,6 +537,8 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
     d->walking = 0;
     out->stance = d->stance;
     out->fallbacks = d->fallbacks;
+    out->target_clamps = d->target_clamps;
+    out->retarget_limits = d->retarget_limits;
     return GAIT_OK;
   }
 
@@ -563,7 +583,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
       /* late retargets would ask the swing leg for accelerations it cannot give */
       if (d->step_t < m->g.retarget_until * T) {
         double target[3];
-        swing_target(m, d, target);
+        swing_target(m, d, d->swing.T - d->step_t, target);
         gait_swing_retarget(&d->swing, d->step_t, target);
       }
     }
@@ -604,6 +624,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
   out->target_clamps = d->target_clamps;
+  out->retarget_limits = d->retarget_limits;
   {
     const double *fl = d->terms.foot_pos[GAIT_LEFT], *fr = d->terms.foot_pos[GAIT_RIGHT];
     out->feet_dy = -sin(d->terms.yaw) * (fl[0] - fr[0]) + cos(d->terms.yaw) * (fl[1] - fr[1]);

@@ -70,6 +70,7 @@ struct gait_env {
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
   long clamps;                 /* landing targets moved by min_step_y this episode */
+  long limits;                 /* retargets shortened by retarget_accel this episode */
   long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
   double last_obs[GAIT_ENV_OBS_MAX];
@@ -178,6 +179,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
   info->target_clamps = e->clamps;
+  info->retarget_limits = e->limits;
   info->ticks = e->ticks;
   info->qp_iters = e->qp_iters;
   info->t = gait_plant_time(e->plant);
@@ -231,6 +233,7 @@ static void end_episode(gait_env *e, int rc) {
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
   info->target_clamps = e->clamps;
+  info->retarget_limits = e->limits;
   info->ticks = e->ticks;
   info->qp_iters = e->qp_iters;
   info->t = gait_plant_time(e->plant);
@@ -246,6 +249,7 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
   e->steps = 0;
   e->fallbacks = 0;
   e->clamps = 0;
+  e->limits = 0;
   e->ticks = 0;
   e->qp_iters = 0;
   memset(e->a_cur, 0, sizeof e->a_cur);
@@ -283,6 +287,7 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
     if (rc && rc != GAIT_E_QP) { end_episode(e, rc); return; }
     if (out.fallback) e->fallbacks++;
     e->clamps = out.target_clamps;
+    e->limits = out.retarget_limits;
     e->ticks++;
     e->qp_iters += out.qp_iter;
     since_plan = out.planner_ran ? 0 : since_plan + 1;

@@ -1,7 +1,9 @@
 /* Milestones (b) and (c): stepping in place, and walking 5 s at 0.5 m/s under the ALIP planner and
  * the task-space QP in MuJoCo. No fall, no QP fallback, no heap allocation inside gait_tick.
  * And (d): a planner that asks the swing foot to cross over the stance foot gets landings at least
- * gait_config.min_step_y to the swing foot's own side (with the limit off, the same requests cross). */
+ * gait_config.min_step_y to the swing foot's own side (with the limit off, the same requests cross).
+ * And (e): a landing point that jumps at every planner step has its retargets shortened by
+ * gait_config.retarget_accel, and the QP needs fewer iterations than without the limit. */
 #include <math.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
@@ -78,6 +80,64 @@ static int crossing_planner(void *user, const gait_planner_input *in, double a[4
   a[1] = in->stance == GAIT_LEFT ? 0.2 : -0.2;
   a[2] = a[3] = 0;
   return 0;
+}
+
+/* a planner whose landing point jumps 0.3 m back and forth at every planner step (exploration noise
+ * at its worst), about a step at the nominal width */
+static int jumping_planner(void *user, const gait_planner_input *in, double a[4]) {
+  int *k = user;
+  a[0] = (*k)++ % 2 ? 0.2 : -0.1;
+  a[1] = in->stance == GAIT_LEFT ? -0.135 : 0.135;
+  a[2] = a[3] = 0;
+  return 0;
+}
+
+/* ticks of ALIP's walk with the jumping planner above from the stand pose, retarget_accel as given;
+ * the QP iterations per tick, the retargets shortened, and the steps before a fall */
+static double jumping_run(double retarget_accel, int ticks, long *limits, int *steps, int *fell) {
+  char err[600] = "";
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  cfg.retarget_accel = retarget_accel;
+  gait_model *gm = NULL;
+  gait_data *gd = NULL;
+  gait_plant *plant = NULL;
+  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
+  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
+  if (!rc) rc = gait_data_make(gm, &gd);
+  CHECK(rc == GAIT_OK, "setup: %s", err);
+  int calls = 0, stance = -1;
+  long iters = 0, n = 0;
+  *limits = 0;
+  *steps = 0;
+  *fell = 0;
+  double q0[GAIT_NQ];
+  gait_state s;
+  gait_output out;
+  if (!rc) {
+    gait_stand_pose(gm, q0);
+    gait_plant_reset(plant, q0, NULL);
+    gait_plant_state(plant, &s);
+    rc = gait_reset(gm, gd, &s);
+    gait_set_planner_hook(gd, jumping_planner, &calls);
+  }
+  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
+  for (int k = 0; !rc && k < ticks; k++) {
+    gait_plant_state(plant, &s);
+    if (gait_tick(gm, gd, &s, &cmd, &out)) { *fell = 1; break; }
+    iters += out.qp_iter;
+    n++;
+    if (stance >= 0 && out.stance != stance) (*steps)++;
+    stance = out.stance;
+    *limits = out.retarget_limits;
+    gait_plant_set_torque(plant, out.tau);
+    if (gait_plant_step(plant, 1e-3) || s.qpos[2] < 0.8) { *fell = 1; break; }
+  }
+  gait_data_free(gd);
+  gait_plant_free(plant);
+  gait_model_free(gm);
+  return n ? (double)iters / (double)n : 0;
 }
 
 /* lateral distance of the left sole centre from the right one, heading frame, at each touchdown of
@@ -208,6 +268,26 @@ int main(void) {
     bad.min_step_y = 1.5;
     gait_model *bm = NULL;
     CHECK(gait_model_load(&bad, &bm, NULL, 0) == GAIT_E_INVAL && !bm, "min_step_y 1.5 m accepted");
+    gait_config_default(&bad);
+    bad.retarget_accel = -1;
+    CHECK(gait_model_load(&bad, &bm, NULL, 0) == GAIT_E_INVAL && !bm, "retarget_accel -1 accepted");
+  }
+
+  /* (e) a landing point that jumps at every planner step: the limit shortens the retargets, and the
+   * QP then needs fewer iterations than with the limit off */
+  {
+    long lim, lim0;
+    int st, st0, fell, fell0;
+    const int ticks = 2500;
+    double it = jumping_run(cfg.retarget_accel, ticks, &lim, &st, &fell);
+    double it0 = jumping_run(0, ticks, &lim0, &st0, &fell0);
+    printf("jumping planner, %d ticks: retarget_accel %.0f m/s^2: %.1f QP iterations per tick, %ld retargets "
+           "limited, %d steps%s; no limit: %.1f per tick, %ld limited, %d steps%s\n", ticks, cfg.retarget_accel,
+           it, lim, st, fell ? ", fell" : "", it0, lim0, st0, fell0 ? ", fell" : "");
+    CHECK(cfg.retarget_accel > 0 && lim > 0 && lim0 == 0, "retargets limited: %ld with the limit, %ld without",
+          lim, lim0);
+    CHECK(!fell && st >= 4, "with the limit the jumping planner's walk fell or stalled (%d steps)", st);
+    CHECK(it < 0.8 * it0, "QP iterations per tick %.1f with the limit, %.1f without", it, it0);
   }
   return test_report("test_walk");
 }

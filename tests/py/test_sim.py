@@ -241,14 +241,16 @@ def read_log_text(text):
 
 
 def test_min_step_y_option_and_feet_figure(tmp_path):
-    """--min-step-y: out-of-range values are one-line usage errors; the summary reports the feet; the
+    """--min-step-y and --retarget-accel: out-of-range values are one-line usage errors; the summary
+    reports the feet, the clamped landing targets and the limited retargets; the
     feet figure reads the log's feet_dy and refuses a log without it."""
     one_line_error(run("--min-step-y", "1.5"), "--min-step-y")
+    one_line_error(run("--retarget-accel", "-1"), "--retarget-accel")
     log = tmp_path / "run.csv"
     r = run("--planner", "alip", "--speed", "0.4", "--duration", "1.2", "--min-step-y", "0.2", "--log", str(log))
     assert r.returncode == 0, r.stderr
     m = re.search(r"^feet: lateral sole-centre distance min (-?[0-9.]+) m \(mean (-?[0-9.]+) m\); "
-                  r"landing targets clamped: ([0-9]+)$", r.stdout, re.M)
+                  r"landing targets clamped: ([0-9]+); retargets limited: ([0-9]+)$", r.stdout, re.M)
     assert m, r.stdout
     assert 0.1 < float(m.group(1)) <= float(m.group(2)) < 0.8
     import sys

@@ -36,6 +36,12 @@ typedef struct {
                                 far to its own side of the stance foot (heading frame), so the legs
                                 never cross: the model has no self-collision, a real Digit would trip.
                                 |min_step_y| <= 1; negative lets the feet cross by that much */
+  double retarget_accel;     /* m/s^2 (20): a retarget during the swing moves the landing point by at
+                                most what adds this peak acceleration to the minimum-jerk trajectory
+                                over the swing's remaining time r (5.77 d / r^2 for a move d). A target
+                                that jumps late in the swing (a policy's exploration noise) otherwise
+                                asks the leg for tens of m/s^2, and the QP for several times its usual
+                                iterations. 0: no limit; at most 1000 */
 } gait_config;
 
 void gait_config_default(gait_config *cfg);
@@ -72,6 +78,7 @@ typedef struct {
   long fallbacks;            /* fallback ticks since reset */
   long target_clamps;        /* landing targets that cfg.min_step_y moved, since reset (one per step
                               * start or retarget that moved it) */
+  long retarget_limits;      /* retargets that cfg.retarget_accel shortened, since reset */
   double feet_dy;            /* lateral distance of the left sole centre from the right one in the
                               * heading frame, m, this tick's state: negative when the legs cross */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */

@@ -82,6 +82,7 @@ typedef struct {
   double step_t;            /* time since that step's touchdown, s (hindsight labels, analysis) */
   long target_clamps;       /* landing targets the controller moved in this episode to keep the feet
                                from crossing (gait_config.min_step_y), up to the previous step */
+  long retarget_limits;     /* retargets the controller shortened in this episode (gait_config.retarget_accel) */
   long ticks;               /* controller ticks in this episode */
   long qp_iters;            /* OSQP iterations in this episode, summed over its ticks: qp_iters /
                                ticks is what the QP cost per tick (a failing QP runs to max_iter) */
