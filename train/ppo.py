@@ -39,7 +39,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
               "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
-              "epochs", "clamp_frac", "qp_iter"]
+              "epochs", "clamp_frac", "limit_frac", "qp_iter"]
 
 
 def add_args(p):
@@ -253,7 +253,7 @@ def main(args):
             TERM = np.zeros((T, n))
             DONE = np.zeros((T, n))
             rets, lens, fells, clamps, verr, terms = [], [], [], [], [], []
-            ticks, qp_iters = [], []
+            ticks, qp_iters, limits = [], [], []
             for t in range(T):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
@@ -277,6 +277,7 @@ def main(args):
                     rets.append(ep_ret[i]); lens.append(ep_len[i]); fells.append(int(info["fell"][i]))
                     clamps.append(int(info["target_clamps"][i]))
                     ticks.append(int(info["ticks"][i])); qp_iters.append(int(info["qp_iters"][i]))
+                    limits.append(int(info["retarget_limits"][i]))
                     ep_ret[i], ep_len[i] = 0, 0
                 DONE[t] = done
             # GAE with cuts at every episode end (falls: no bootstrap; truncations: bootstrap from NV)
@@ -349,6 +350,7 @@ def main(args):
                    "sps": round(T * n / (time.time() - t_it), 1), "epochs": epochs_run,
                    # landing targets the controller moved so the feet do not cross, per planner step
                    "clamp_frac": round(float(np.sum(clamps) / np.sum(lens)), 4) if lens else "",
+                   "limit_frac": round(float(np.sum(limits) / np.sum(lens)), 4) if lens else "",
                    # the environment's cost: a learning policy's QPs take more iterations than ALIP's
                    "qp_iter": round(float(np.sum(qp_iters) / np.sum(ticks)), 2) if np.sum(ticks) else ""}
             logw.writerow(row)

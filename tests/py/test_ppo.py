@@ -52,6 +52,10 @@ def test_two_iterations_resume_and_export(tmp_path):
     assert int(log[0]["episodes"]) >= 2 and float(log[0]["ep_len"]) <= 10
     for k in ("ep_return", "vel_err", "r_v", "r_L", "r_a", "kl"):
         assert log[1][k] != "", k
+    # the environment's cost: OSQP iterations per controller tick (at least 2: residuals are checked
+    # every 2nd iteration; at most max_iter 200); the limits' shares per planner step
+    assert 2 <= float(log[1]["qp_iter"]) <= 200
+    assert 0 <= float(log[1]["clamp_frac"]) and 0 <= float(log[1]["limit_frac"])
     assert (out / "state.pt").exists() and (out / "model.pt").exists() and (out / "last.pt").exists()
     r = ppo(*common, "--iters", "1", "--resume")
     assert r.returncode == 0, r.stderr
