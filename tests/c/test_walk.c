@@ -82,6 +82,29 @@ static int crossing_planner(void *user, const gait_planner_input *in, double a[4
   return 0;
 }
 
+/* A controller on cfg standing in the stand pose, with planner hook fn driving it: (gm, gd, plant)
+ * for hooked_free. Returns GAIT_OK or the first failing status (CHECKed). */
+static int hooked_stand(const gait_config *cfg, gait_planner_fn fn, void *user, gait_model **gm,
+                        gait_data **gd, gait_plant **plant) {
+  int rc = test_controller_setup_cfg(cfg, gm, gd, plant);
+  if (rc) return rc;
+  double q0[GAIT_NQ];
+  gait_state s;
+  gait_stand_pose(*gm, q0);
+  gait_plant_reset(*plant, q0, NULL);
+  gait_plant_state(*plant, &s);
+  rc = gait_reset(*gm, *gd, &s);
+  CHECK(rc == GAIT_OK, "reset: %s", gait_strerror(rc));
+  if (!rc) gait_set_planner_hook(*gd, fn, user);
+  return rc;
+}
+
+static void hooked_free(gait_model *gm, gait_data *gd, gait_plant *plant) {
+  gait_data_free(gd);
+  gait_plant_free(plant);
+  gait_model_free(gm);
+}
+
 /* a planner whose landing point jumps 0.3 m back and forth at every planner step (exploration noise
  * at its worst), about a step at the nominal width */
 static int jumping_planner(void *user, const gait_planner_input *in, double a[4]) {
@@ -95,7 +118,6 @@ static int jumping_planner(void *user, const gait_planner_input *in, double a[4]
 /* ticks of ALIP's walk with the jumping planner above from the stand pose, retarget_accel as given;
  * the QP iterations per tick, the retargets shortened, and the steps before a fall */
 static double jumping_run(double retarget_accel, int ticks, long *limits, int *steps, int *fell) {
-  char err[600] = "";
   gait_config cfg;
   gait_config_default(&cfg);
   cfg.planner = GAIT_PLANNER_ALIP;
@@ -103,25 +125,14 @@ static double jumping_run(double retarget_accel, int ticks, long *limits, int *s
   gait_model *gm = NULL;
   gait_data *gd = NULL;
   gait_plant *plant = NULL;
-  int rc = gait_model_load(&cfg, &gm, err, sizeof err);
-  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
-  if (!rc) rc = gait_data_make(gm, &gd);
-  CHECK(rc == GAIT_OK, "setup: %s", err);
   int calls = 0, stance = -1;
+  int rc = hooked_stand(&cfg, jumping_planner, &calls, &gm, &gd, &plant);
   long iters = 0, n = 0;
   *limits = 0;
   *steps = 0;
   *fell = 0;
-  double q0[GAIT_NQ];
   gait_state s;
   gait_output out;
-  if (!rc) {
-    gait_stand_pose(gm, q0);
-    gait_plant_reset(plant, q0, NULL);
-    gait_plant_state(plant, &s);
-    rc = gait_reset(gm, gd, &s);
-    gait_set_planner_hook(gd, jumping_planner, &calls);
-  }
   gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
   for (int k = 0; !rc && k < ticks; k++) {
     gait_plant_state(plant, &s);
@@ -134,9 +145,7 @@ static double jumping_run(double retarget_accel, int ticks, long *limits, int *s
     gait_plant_set_torque(plant, out.tau);
     if (gait_plant_step(plant, 1e-3) || s.qpos[2] < 0.8) { *fell = 1; break; }
   }
-  gait_data_free(gd);
-  gait_plant_free(plant);
-  gait_model_free(gm);
+  hooked_free(gm, gd, plant);
   return n ? (double)iters / (double)n : 0;
 }
 
@@ -158,10 +167,7 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
   *clamps = 0;
   *dy_err = 0;
   CHECK(mm && md, "model: %s", err);
-  int rc = mm ? gait_model_load(&cfg, &gm, err, sizeof err) : 1;
-  if (!rc) rc = gait_plant_make(NULL, &plant, err, sizeof err);
-  if (!rc) rc = gait_data_make(gm, &gd);
-  CHECK(rc == GAIT_OK, "setup: %s", err);
+  int rc = mm ? hooked_stand(&cfg, crossing_planner, NULL, &gm, &gd, &plant) : 1;
   int sole[2][4];
   for (int f = 0; f < 2 && !rc; f++)
     for (int i = 0; i < 4; i++) {
@@ -170,16 +176,8 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
       sole[f][i] = mj_name2id(mm, mjOBJ_SITE, name);
       CHECK(sole[f][i] >= 0, "no site %s", name);
     }
-  double q0[GAIT_NQ];
   gait_state s;
   gait_output out;
-  if (!rc) {
-    gait_stand_pose(gm, q0);
-    gait_plant_reset(plant, q0, NULL);
-    gait_plant_state(plant, &s);
-    rc = gait_reset(gm, gd, &s);
-    gait_set_planner_hook(gd, crossing_planner, NULL);
-  }
   gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
   int stance = -1;
   for (int k = 0; !rc && k < 4000 && *touchdowns < steps; k++) {
@@ -204,9 +202,7 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
     gait_plant_set_torque(plant, out.tau);
     if (gait_plant_step(plant, 1e-3) || s.qpos[2] < 0.8) break;
   }
-  gait_data_free(gd);
-  gait_plant_free(plant);
-  gait_model_free(gm);
+  hooked_free(gm, gd, plant);
   mj_deleteData(md);
   mj_deleteModel(mm);
   return sep_min;

@@ -12,12 +12,16 @@ int test_report(const char *name) {
 }
 
 int test_controller_setup(gait_model **gm, gait_data **gd, gait_plant **plant) {
-  char err[600] = "";
   gait_config cfg;
   gait_config_default(&cfg);
   cfg.planner = GAIT_PLANNER_ALIP;
+  return test_controller_setup_cfg(&cfg, gm, gd, plant);
+}
+
+int test_controller_setup_cfg(const gait_config *cfg, gait_model **gm, gait_data **gd, gait_plant **plant) {
+  char err[600] = "";
   *gm = NULL; *gd = NULL; *plant = NULL;
-  int rc = gait_model_load(&cfg, gm, err, sizeof err);
+  int rc = gait_model_load(cfg, gm, err, sizeof err);
   CHECK(rc == GAIT_OK, "model: %s", err);
   if (!rc) {
     rc = gait_plant_make(NULL, plant, err, sizeof err);

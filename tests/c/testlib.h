@@ -33,6 +33,8 @@ int test_report(const char *name);
 /* The usual controller fixture: the ALIP-planner controller on models/digit.xml, its data and a
  * plant, each step CHECKed. Returns GAIT_OK or the first failing status. */
 int test_controller_setup(gait_model **gm, gait_data **gd, gait_plant **plant);
+/* The same with a configuration of the caller's. */
+int test_controller_setup_cfg(const gait_config *cfg, gait_model **gm, gait_data **gd, gait_plant **plant);
 
 /* Counts malloc/calloc/realloc/aligned allocations made by anything in the process
  * (libgait, MuJoCo, libstdc++) between begin and end. */
