@@ -112,7 +112,7 @@ def train_dist(pol, torch, n, lib, steps, seed, name):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.eval_policy", description=__doc__.splitlines()[0])
-    p.add_argument("--ckpt", required=True)
+    p.add_argument("--ckpt", required=True, help="policy checkpoint (.pt) or exported policy header (.h)")
     p.add_argument("--lib", default=None)
     p.add_argument("--seed", default="0", help="environment seed, or a comma list run one after another (3,4,5)")
     p.add_argument("--no-alip", action="store_true")
@@ -145,12 +145,14 @@ def main(argv=None):
                    if KNOTS[i + 1, 0] > KNOTS[i, 0]]
         T_END, SETTLE = float(KNOTS[-1, 0]), 0.0
     import torch
-    from train import nets
     from train.env import Env
-    ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
-    n = int(ck["latent"])
-    pol = nets.Policy(n)
-    pol.load_state_dict(ck["state_dict"])
+    from train.runfiles import RunError, load_policy, policy_latent
+    try:
+        n = policy_latent(torch, a.ckpt)
+        pol, _ = load_policy(torch, a.ckpt, n, "eval: --ckpt")
+    except RunError as e:
+        print(e, file=sys.stderr)
+        return 2
     pol.eval()
     if a.train_dist:
         for seed in seeds:

@@ -15,7 +15,10 @@ Velocity commands: uniform over [-0.75, 1.4] x [-0.2, 0.2] m/s at each reset, re
 of ALIP: not in the paper, a warm start because this machine gives a few hundred environment steps
 per second). The policy's input normalisation then stays the checkpoint's (the network was fitted
 to it), and --critic-warmup K first trains only the value network for K iterations, so the first
-policy updates see sensible advantages. Both are recorded in the checkpoint's metadata.
+policy updates see sensible advantages. Both are recorded in the checkpoint's metadata. CKPT may
+also be a policy header that `python -m train export` wrote (weights/policy_nN.h, or a candidate in
+weights/scratch/): the same float32 network, so a run from scratch can be continued in a later work
+session from its committed header, with a fresh critic (--critic-warmup) and its normalisation fixed.
 
 A checkpoint counts as trained (the header's TRAINED flag, which gaitctl checks) when it started from
 a trained --init or has seen --min-trained-samples samples of PPO: a smoke run from scratch is not.
@@ -70,8 +73,8 @@ def add_args(p):
                         "(0: always run --epochs); keeps a fine-tuned policy near its start between iterations")
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
     p.add_argument("--init", default=None, metavar="CKPT",
-                   help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt); its input "
-                        "normalisation is kept fixed")
+                   help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt) or exported "
+                        "policy header (.h); its input normalisation is kept fixed")
     p.add_argument("--init-action", type=float, nargs=4, default=None, metavar=("PX", "PY", "OX", "OY"),
                    help="from scratch: start with this mean action whatever the input (policy frame: PY > 0 lands "
                         "the swing foot outward), by the output layer's bias, its weights scaled by 0.01; "
@@ -142,7 +145,7 @@ def main(args):
     import torch
     from train import env as genv
     from train import nets
-    from train.runfiles import RunError, load_checkpoint, open_log
+    from train.runfiles import RunError, load_checkpoint, load_policy, open_log
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
@@ -186,12 +189,11 @@ def main(args):
             log_path.unlink()
         if args.init:
             try:
-                ck = load_checkpoint(torch, args.init, N, "ppo: --init", kind="policy")
+                init_pol, im = load_policy(torch, args.init, N, "ppo: --init")
             except RunError as e:
                 print(e, file=sys.stderr)
                 return 2
-            pol.load_state_dict(ck["state_dict"])
-            im = ck.get("meta", {})
+            pol.load_state_dict(init_pol.state_dict())
             init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
                          "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),
                          "encoder_sha256": im.get("encoder_sha256"), "data": im.get("data", "")}

@@ -69,6 +69,29 @@ def test_two_iterations_resume_and_export(tmp_path):
     assert f"encoder sha256 {sha}" in h  # the latent space it learnt on (gait_latent_init checks it)
     assert "3 iterations" in h and "72 training samples" in h and "mean episode return" in h
     assert not header_trained(h)  # 72 samples of PPO from scratch is a smoke run, not a policy
+    # the header is the checkpoint's network bit for bit, so a later session can go on from it
+    import torch
+    from train.runfiles import load_policy
+    hdr = tmp_path / "weights" / "policy_n2.h"
+    a, _ = load_policy(torch, out / "last.pt", 2, "test")
+    b, meta = load_policy(torch, hdr, 2, "test")
+    for k, v in a.state_dict().items():
+        assert torch.equal(v, b.state_dict()[k]), k
+    s = torch.randn(64, 10) * 3
+    assert torch.equal(a(s), b(s))
+    assert meta["samples_train"] == 72 and meta["trained"] is False and meta["encoder_sha256"] == sha
+    cont = tmp_path / "cont"
+    r = ppo(*common[:-1], str(cont), "--iters", "1", "--init", str(hdr), "--critic-warmup", "1")
+    assert r.returncode == 0, r.stderr
+    st = torch.load(cont / "state.pt", weights_only=False)
+    assert torch.equal(st["policy"]["in_mean"], a.in_mean) and torch.equal(st["policy"]["net.0.weight"], a.net[0].weight)
+    assert st["init"]["path"] == str(hdr) and st["init"]["samples"] == 72
+    r = ppo(*common[:-1], str(tmp_path / "bad"), "--iters", "1", "--init", str(ROOT / "weights" / "encoder_n2.h"))
+    assert r.returncode == 2 and "is not a policy header for N = 2" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "train.eval_policy", "--ckpt", str(hdr), "--lib", LIB, "--no-alip",
+                        "--speed", "0.3", "--duration", "0.5", "--seed", "1"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and "policy " in r.stdout, r.stderr
 
 
 def imitate(*args):
