@@ -24,7 +24,8 @@ static const char *USAGE =
   "with its own joint readings, --delay-ms after arrival. Without a fresh command for --hold-ms it\n"
   "damps on its own. Physics starts when the first motor command arrives. --speed or --stand also\n"
   "publish operator commands at --command-hz. --lockstep steps as soon as the answer to the last\n"
-  "state arrived instead of in real time: the same loop on a machine too loaded for 1 kHz.";
+  "state arrived instead of in real time: the same loop on a machine too loaded for 1 kHz. --max-rtf R\n"
+  "bounds it to R times real time, for listeners outside the loop (lcm-logger) that must keep up.";
 
 typedef struct {
   double arrival;
@@ -86,6 +87,7 @@ int cmd_sim_lcm(int argc, char **argv) {
   const char *state_ch = "GAIT_STATE", *motor_ch = "GAIT_MOTOR", *command_ch = "GAIT_COMMAND";
   int lcm_flag = 0, stand = 0, speed_seen = 0, quiet = 0, lockstep = 0;
   double duration = 10, delay_ms = 0, hold_ms = 20, wait_s = 10, vx = 0, vy = 0, height = 0, command_hz = 10;
+  double max_rtf = 0;
   const cli_opt opts[] = {
     {"--lcm", OPT_FLAG, &lcm_flag, "", "be the robot on the LCM bus (this mode)", NULL},
     {"--url", OPT_STRING, &url, "URL", "LCM URL (default " LCM_LOOP_DEFAULT_URL ")", NULL},
@@ -103,6 +105,7 @@ int cmd_sim_lcm(int argc, char **argv) {
     {"--command-channel", OPT_STRING, &command_ch, "CH", "operator commands out (default GAIT_COMMAND)", NULL},
     {"--model", OPT_STRING, &model, "FILE", "MJCF model (default: models/digit.xml)", NULL},
     {"--lockstep", OPT_FLAG, &lockstep, "", "step when the answer to the last state came (or after 1 s), not in real time", NULL},
+    {"--max-rtf", OPT_DOUBLE, &max_rtf, "R", "with --lockstep: run no faster than R times real time (default 0: as fast as the answers come)", NULL},
     {"--json", OPT_STRING, &json, "FILE", "write the summary as JSON", NULL},
     {"--quiet", OPT_FLAG, &quiet, "", "no progress line", NULL},
   };
@@ -114,6 +117,8 @@ int cmd_sim_lcm(int argc, char **argv) {
   if (!(wait_s > 0)) return cli_usage_error("sim", "--wait-s must be positive");
   if (stand && speed_seen) return cli_usage_error("sim", "--stand and --speed exclude each other");
   if (lockstep && delay_ms > 0) return cli_usage_error("sim", "--lockstep and --delay-ms exclude each other");
+  if (!(max_rtf >= 0 && max_rtf <= 1000)) return cli_usage_error("sim", "--max-rtf must be in [0, 1000]");
+  if (max_rtf > 0 && !lockstep) return cli_usage_error("sim", "--max-rtf needs --lockstep (without it the robot runs in real time)");
   if (!(command_hz > 0 && command_hz <= 1000)) return cli_usage_error("sim", "--command-hz must be in (0, 1000]");
 
   const char *path = cli_model_path(model);
@@ -167,7 +172,7 @@ int cmd_sim_lcm(int argc, char **argv) {
   double cur_arrival = 0, z_min = 1e9, z_max = -1e9, fall_time = -1, t_first = -1;
   const double x0 = md->qpos[0], y0 = md->qpos[1];
   const double t0_wall = cli_now();
-  double t0 = t0_wall;
+  double t0 = t0_wall, pace_t0 = -1;  /* pace_t0: the --max-rtf clock, from the first lockstep step */
   const long cmd_every = lround(1000.0 / command_hz) > 0 ? lround(1000.0 / command_hz) : 1;
   if (!quiet)
     fprintf(stderr, "gaitctl sim --lcm: %s, state on %s, motor commands from %s%s\n", url, state_ch, motor_ch,
@@ -200,6 +205,12 @@ int cmd_sim_lcm(int argc, char **argv) {
       while (bus.last_answered != ls.utime && cli_now() < give_up && !got_signal) lcm_handle_timeout(bus.lc, 10);
       if (bus.last_answered != ls.utime) lock_missed++;
       deadline = cli_now();
+      /* --max-rtf: a subscriber that only listens (a logger) need not keep up with an unbounded rate */
+      if (max_rtf > 0) {
+        if (pace_t0 < 0) pace_t0 = deadline - (double)(k + 1) * dt / max_rtf;
+        double paced = pace_t0 + (double)(k + 1) * dt / max_rtf;
+        if (paced > deadline) deadline = paced;
+      }
     }
     for (;;) {
       double rem = deadline - cli_now();

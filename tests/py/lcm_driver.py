@@ -235,6 +235,11 @@ def scenario_inject(out):
     json.dump(res, open(out, "w"))
 
 
+def gaps(utimes, step=1000):
+    """The runs of missing 1 kHz states in sorted utimes, as [first missing utime, count] pairs."""
+    return [[a + step, (b - a) // step - 1] for a, b in zip(utimes, utimes[1:]) if b - a > step]
+
+
 def read_log(path):
     ev = {"GAIT_STATE": [], "GAIT_MOTOR": []}
     for e in lcm.EventLog(path, "r"):
@@ -257,12 +262,14 @@ def scenario_replay(out, duration, logdir):
     ctl = start_controller("--timeout-ms", "2000")
     up = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)  # every logged state reaches it
     sim_json = os.path.join(logdir, "sim.json")
+    # lockstep, but no faster than real time: unbounded (6x real time here), lcm-logger lost runs of
+    # 5-25 states whenever the machine was busy with something else
     sim = subprocess.run([GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet",
-                          "--lockstep", "--hold-ms", "100", "--speed", "0.3", "--json", sim_json],
+                          "--lockstep", "--max-rtf", "1", "--hold-ms", "100", "--speed", "0.3", "--json", sim_json],
                          capture_output=True, text=True, timeout=duration * 20 + 60)
     rc_a, out_a, _ = stop(ctl)
     time.sleep(0.3)
-    stop(logger)
+    _, _, logger_err = stop(logger)
     lis.close()
     rec = read_log(log)
     # B gets the states A answered, with the commands, at the logged times
@@ -276,7 +283,7 @@ def scenario_replay(out, duration, logdir):
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
     ctl = start_controller("--timeout-ms", "2000", "--no-skip")
     up_b = lis.wait_for("GAIT_STATUS", lambda s: True, timeout=10)
-    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-s", "0.25", replay],
+    play = subprocess.run(["lcm-logplayer", "--lcm-url", URL, "-s", "1.6", replay],
                           capture_output=True, text=True, timeout=duration * 20 + 60)
     time.sleep(0.5)
     rc_b, out_b, err_b = stop(ctl)
@@ -306,7 +313,9 @@ def scenario_replay(out, duration, logdir):
     res = {"up": up is not None and up_b is not None, "sim_rc": sim.returncode, "sim_stdout": sim.stdout,
            "sim": json.load(open(sim_json)) if os.path.exists(sim_json) else None,
            "rc_a": rc_a, "rc_b": rc_b, "out_a": out_a, "out_b": out_b, "err_b": err_b[-1000:], "play_rc": play.returncode,
-           "play_stderr": play.stderr[-1000:], "log_states": len(rec["GAIT_STATE"]), "answers_a": len(a),
+           "play_stderr": play.stderr[-1000:], "logger_stderr": logger_err[-1000:],
+           "log_states": len(rec["GAIT_STATE"]), "answers_a": len(a),
+           "log_gaps": gaps(sorted(rec["GAIT_STATE"])),
            "replayed": len(answered & logged),
            "answers_b": len(b), "common": len(common), "missing_in_log": len(missing), "lost_in_replay": len(lost),
            "common_before_gap": sum(1 for u in common if u < cut), "first_diff": diff.get("first_diff"),

@@ -27,6 +27,8 @@ def test_help_at_every_level(cmd):
         (["sim", "--model", "/nonexistent/digit.xml", "--duration", "0.1"], "/nonexistent/digit.xml"),
         (["frobnicate"], "unknown command 'frobnicate'"),
         (["bench", "nope"], "unknown suite 'nope'"),
+        (["sim", "--lcm", "--max-rtf", "1"], "--max-rtf needs --lockstep"),
+        (["sim", "--lcm", "--lockstep", "--max-rtf", "-1"], "--max-rtf must be in [0, 1000]"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):
