@@ -216,6 +216,8 @@ def main(args):
         print(f"ppo: --init: {args.init} was trained on another encoder_n{N} than the compiled one", file=sys.stderr)
         return 2
     fixed_norm = init_info is not None
+    # a PPO run's own policy (a header committed by an earlier session): a continuation, not a warm start
+    from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps)
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
@@ -366,14 +368,14 @@ def main(args):
                     "data": f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED: z is a random projection'})"
                             + (f"; started from {init_info['what']} ({init_info['samples']} samples, "
-                               f"{init_info['wall_s']:.0f} s of fitting"
+                               f"{init_info['wall_s']:.0f} s{'' if from_ppo else ' of fitting'}"
                                + (f"; its data: {init_info['data']}" if init_info.get("data") else "")
                                + "), input normalisation kept" if init_info else "")
                             + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
-                    "stage": "imitation+ppo" if init_info else "ppo", "trained": trained}
+                    "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
             if args.snapshot_every and (it + 1) % args.snapshot_every == 0:
                 nets.save_policy_checkpoint(out / f"model_i{it + 1}.pt", pol, meta)

@@ -86,6 +86,8 @@ def test_two_iterations_resume_and_export(tmp_path):
     st = torch.load(cont / "state.pt", weights_only=False)
     assert torch.equal(st["policy"]["in_mean"], a.in_mean) and torch.equal(st["policy"]["net.0.weight"], a.net[0].weight)
     assert st["init"]["path"] == str(hdr) and st["init"]["samples"] == 72
+    h2 = export(cont / "last.pt", tmp_path / "w_cont")
+    assert "started from train/ppo.py PPO, N=2" in h2 and "72 samples" in h2 and "of fitting" not in h2
     r = ppo(*common[:-1], str(tmp_path / "bad"), "--iters", "1", "--init", str(ROOT / "weights" / "encoder_n2.h"))
     assert r.returncode == 2 and "is not a policy header for N = 2" in r.stderr
     r = subprocess.run([sys.executable, "-m", "train.eval_policy", "--ckpt", str(hdr), "--lib", LIB, "--no-alip",
