@@ -18,7 +18,8 @@ the falls, the mean reward per step and the velocity error while walking.
 
 How the deployed policies were picked among fits and PPO snapshots (docs/PPO.md): all of --seed 3,4,5 on
 --profile docs/profiles/tracking.txt walked (seeds other than make evaluate's), then the most of
---seed 0,1,2 on the built-in profile, then the lowest tracking RMS.
+--seed 0,1,2 on the built-in profile, then the lowest tracking RMS. `python -m train.screen` applies
+that rule to every snapshot of a run.
 """
 import argparse
 import sys
@@ -26,12 +27,8 @@ import sys
 import numpy as np
 
 # (start time s, v_x m/s): abrupt steps over the paper's range, v_y = 0
-PROFILE = [(0.0, 0.3), (3.0, 0.8), (6.0, 1.2), (9.0, 1.4), (12.0, 0.0), (15.0, -0.5), (18.0, -0.75), (21.0, 0.5)]
-T_END = 24.0
-SETTLE = 1.0
-
-
-KNOTS = None  # --profile: (time, vx, vy) rows of a gaitctl profile file, linear between rows
+BUILTIN = [(0.0, 0.3), (3.0, 0.8), (6.0, 1.2), (9.0, 1.4), (12.0, 0.0), (15.0, -0.5), (18.0, -0.75), (21.0, 0.5)]
+BUILTIN_END = 24.0
 
 
 def load_profile(path):
@@ -43,50 +40,91 @@ def load_profile(path):
     return k[:, :3]
 
 
-def cmd_at(t):
-    if KNOTS is not None:
-        i = int(np.searchsorted(KNOTS[:, 0], t, side="right"))
-        if i >= len(KNOTS):
-            return KNOTS[-1, 1:3].copy()
-        t0, t1 = KNOTS[i - 1, 0], KNOTS[i, 0]
-        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-        return (1 - w) * KNOTS[i - 1, 1:3] + w * KNOTS[i, 1:3]
-    v = PROFILE[0][1]
-    for t0, vx in PROFILE:
-        if t >= t0:
-            v = vx
-    return np.array([v, 0.0])
+class Profile:
+    """A velocity command over time. segments: (start time, v_x) per piece, for the per-segment RMS;
+    settle: seconds after each segment start left out of the RMS; knots: a profile file's rows (the
+    command linear between them), or None for steps between the segments."""
+
+    def __init__(self, segments, t_end, settle=1.0, knots=None):
+        self.segments, self.t_end, self.settle, self.knots = segments, t_end, settle, knots
+
+    @classmethod
+    def builtin(cls):
+        return cls(BUILTIN, BUILTIN_END)
+
+    @classmethod
+    def constant(cls, vx, duration=10.0):
+        return cls([(0.0, vx)], duration)
+
+    @classmethod
+    def from_file(cls, path):
+        k = load_profile(path)
+        # one segment per row pair; the file's last time ends the run; no settling time left out
+        segs = [(float(k[i, 0]), float(k[i, 1])) for i in range(len(k) - 1) if k[i + 1, 0] > k[i, 0]]
+        return cls(segs, float(k[-1, 0]), 0.0, k)
+
+    def cmd_at(self, t):
+        k = self.knots
+        if k is not None:
+            i = int(np.searchsorted(k[:, 0], t, side="right"))
+            if i >= len(k):
+                return k[-1, 1:3].copy()
+            t0, t1 = k[i - 1, 0], k[i, 0]
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return (1 - w) * k[i - 1, 1:3] + w * k[i, 1:3]
+        v = self.segments[0][1]
+        for t0, vx in self.segments:
+            if t >= t0:
+                v = vx
+        return np.array([v, 0.0])
 
 
-def run(env, act, seed):
-    obs, info = env.reset(seed, command=cmd_at(0.0))
+def run(env, act, seed, prof):
+    """One run of planner act(obs, info) -> action through prof: (time reached, fell, rows of
+    t, cmd_x, cmd_y, vbar_x, vbar_y)."""
+    obs, info = env.reset(seed, command=prof.cmd_at(0.0))
     t, rows = 0.0, []
-    while t < T_END:
+    while t < prof.t_end:
         a = act(obs, info)
         obs, info = env.step(a)
         t = float(info["t"])
         rows.append((t, *info["cmd"], *info["vbar"]))
         if info["done"]:
             break
-        env.set_command(cmd_at(t))
+        env.set_command(prof.cmd_at(t))
     r = np.array(rows)
     return t, bool(info["fell"]), r
 
 
-def summary(name, t, fell, r):
+def score(r, prof):
+    """RMS of |vbar - v^d| over the run and per segment (nan where nothing was kept)."""
     tt, err = r[:, 0], np.hypot(r[:, 3] - r[:, 1], r[:, 4] - r[:, 2])
     keep = np.ones(len(tt), bool)
-    for t0, _ in PROFILE[1:]:
-        keep &= ~((tt >= t0) & (tt < t0 + SETTLE))
+    for t0, _ in prof.segments[1:]:
+        keep &= ~((tt >= t0) & (tt < t0 + prof.settle))
     rms = float(np.sqrt(np.mean(err[keep] ** 2))) if keep.any() else float("nan")
     segs = []
-    for i, (t0, vx) in enumerate(PROFILE):
-        t1 = PROFILE[i + 1][0] if i + 1 < len(PROFILE) else T_END
+    for i, (t0, vx) in enumerate(prof.segments):
+        t1 = prof.segments[i + 1][0] if i + 1 < len(prof.segments) else prof.t_end
         m = keep & (tt >= t0) & (tt < t1)
-        segs.append(f"{vx:+.2f}:{np.sqrt(np.mean(err[m] ** 2)):.2f}" if m.any() else f"{vx:+.2f}:-")
-    print(f"{name:7s} survived {t:5.2f} s of {T_END:.0f}{' (FELL)' if fell else ''}; RMS |vbar - v^d| "
-          f"{rms:.3f} m/s; per segment (v^d:RMS) {' '.join(segs)}")
+        segs.append((vx, float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else float("nan")))
+    return rms, segs
+
+
+def summary(name, t, fell, r, prof):
+    rms, segs = score(r, prof)
+    seg_txt = " ".join(f"{vx:+.2f}:-" if np.isnan(e) else f"{vx:+.2f}:{e:.2f}" for vx, e in segs)
+    print(f"{name:7s} survived {t:5.2f} s of {prof.t_end:.0f}{' (FELL)' if fell else ''}; RMS |vbar - v^d| "
+          f"{rms:.3f} m/s; per segment (v^d:RMS) {seg_txt}")
     return rms
+
+
+def policy_actor(torch, pol):
+    """The policy's mean action on an observation, as the environment takes it."""
+    def act(obs, info):
+        with torch.no_grad():
+            return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+    return act
 
 
 def train_dist(pol, torch, n, lib, steps, seed, name):
@@ -128,22 +166,18 @@ def main(argv=None):
         seeds = [int(x) for x in a.seed.split(",")]
     except ValueError:
         p.error(f"--seed takes an integer or a comma list of integers, got {a.seed!r}")
-    global PROFILE, T_END, KNOTS, SETTLE
     if sum([a.speed is not None, bool(a.profile), a.train_dist > 0]) > 1:
         p.error("--speed, --profile and --train-dist exclude each other")
     if a.train_dist < 0:
         p.error("--train-dist takes a positive number of steps")
+    prof = Profile.builtin()
     if a.speed is not None:
-        PROFILE, T_END = [(0.0, a.speed)], a.duration or 10.0
+        prof = Profile.constant(a.speed, a.duration or 10.0)
     if a.profile:
         try:
-            KNOTS = load_profile(a.profile)
+            prof = Profile.from_file(a.profile)
         except (OSError, ValueError) as e:
             p.error(str(e))
-        # one segment per row pair for the per-segment RMS; the file's last time ends the run
-        PROFILE = [(float(KNOTS[i, 0]), float(KNOTS[i, 1])) for i in range(len(KNOTS) - 1)
-                   if KNOTS[i + 1, 0] > KNOTS[i, 0]]
-        T_END, SETTLE = float(KNOTS[-1, 0]), 0.0
     import torch
     from train.env import Env
     from train.runfiles import RunError, load_policy, policy_latent
@@ -159,16 +193,12 @@ def main(argv=None):
             train_dist(pol, torch, n, a.lib, a.train_dist, seed, a.ckpt)
         return 0
     env = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
-
-    def policy(obs, info):
-        with torch.no_grad():
-            return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
-
+    act = policy_actor(torch, pol)
     for seed in seeds:
-        print(f"eval: {a.ckpt} (N = {n}), profile {PROFILE}, seed {seed}")
-        summary("policy", *run(env, policy, seed))
+        print(f"eval: {a.ckpt} (N = {n}), profile {prof.segments}, seed {seed}")
+        summary("policy", *run(env, act, seed, prof), prof)
         if not a.no_alip:
-            summary("ALIP", *run(env, lambda obs, info: info["expert"], seed))
+            summary("ALIP", *run(env, lambda obs, info: info["expert"], seed, prof), prof)
     env.close()
     return 0
 

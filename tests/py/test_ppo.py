@@ -234,15 +234,11 @@ def test_eval_policy_profile_file(tmp_path):
     from train import eval_policy as ep
     f = tmp_path / "p.txt"
     f.write_text("# t vx vy\n0 0 0\n2 1 0.2\n2 -0.5 0\n4 -0.5 0\n")
-    k = ep.load_profile(f)
-    old = ep.KNOTS
-    try:
-        ep.KNOTS = k
-        assert np.allclose(ep.cmd_at(1.0), [0.5, 0.1])      # a ramp is linear
-        assert np.allclose(ep.cmd_at(2.0), [-0.5, 0.0])     # two rows at one time: a step
-        assert np.allclose(ep.cmd_at(9.0), [-0.5, 0.0])     # held after the last row
-    finally:
-        ep.KNOTS = old
+    prof = ep.Profile.from_file(f)
+    assert np.allclose(prof.cmd_at(1.0), [0.5, 0.1])      # a ramp is linear
+    assert np.allclose(prof.cmd_at(2.0), [-0.5, 0.0])     # two rows at one time: a step
+    assert np.allclose(prof.cmd_at(9.0), [-0.5, 0.0])     # held after the last row
+    assert prof.segments == [(0.0, 0.0), (2.0, -0.5)] and prof.t_end == 4.0
     (tmp_path / "bad.txt").write_text("0 0 0\n3 1 0\n2 0 0\n")
     with pytest.raises(ValueError, match="non-decreasing"):
         ep.load_profile(tmp_path / "bad.txt")
@@ -271,3 +267,52 @@ def test_init_action(tmp_path):
     r = ppo("--latent", "2", "--out", str(tmp_path / "bad2"), "--iters", "1", "--init", str(out / "last.pt"),
             "--init-action", "0", "0.1", "0", "0")
     assert r.returncode == 2 and "not with --init" in r.stderr
+
+
+def test_screen_pick_rule():
+    from train.screen import pick
+    nan = float("nan")
+
+    def row(name, gw, gr, rms, rw):
+        return {"name": name, "gate_walked": gw, "gate_runs": gr, "gate_rms": rms, "rank_walked": rw}
+    fell = row("fell", 1, 2, nan, 0)
+    assert pick([fell]) is None and pick([]) is None
+    a, b, c = row("a", 3, 3, 0.30, 3), row("b", 3, 3, 0.20, 2), row("c", 3, 3, 0.25, 3)
+    # a gate pass first, then the most rank seeds walked, then the lowest gate RMS
+    assert pick([fell, a, b, c])["name"] == "c"
+    assert pick([fell, b])["name"] == "b"
+
+
+@needs_plain_libgait_so
+def test_screen_runs_snapshots(tmp_path):
+    """train.screen on the deployed header and a run folder's snapshots: a row each, the gate stops at
+    the first fall, the pick follows the rule."""
+    prof = tmp_path / "p.txt"
+    prof.write_text("0 0.3 0\n2 0.3 0\n")
+    run = tmp_path / "run"
+    run.mkdir()
+    import shutil
+    shutil.copy(ROOT / "weights" / "policy_n2.h", tmp_path / "deployed.h")
+    # a snapshot that cannot stand: the deployed network with its output bias pushed to the action bound
+    import torch
+    from train import nets
+    from train.runfiles import load_policy
+    pol, meta = load_policy(torch, tmp_path / "deployed.h", 2, "test")
+    with torch.no_grad():
+        nets.linears(pol.net)[-1].bias.fill_(8.0)
+    nets.save_policy_checkpoint(run / "model_i10.pt", pol, dict(meta))
+    (run / "model_i15.pt").write_bytes((run / "model_i10.pt").read_bytes())  # left out by --every 10
+    out = tmp_path / "s.csv"
+    r = subprocess.run([sys.executable, "-m", "train.screen", str(run), str(tmp_path / "deployed.h"), "--every", "10",
+                        "--profile", str(prof), "--gate-seeds", "1,2", "--rank-seeds", "", "--lib", LIB,
+                        "--csv", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = {Path(x["name"]).name: x for x in csv.DictReader(out.open())}
+    assert set(rows) == {"model_i10.pt", "deployed.h"}
+    assert rows["model_i10.pt"]["gate_runs"] == "1" and rows["model_i10.pt"]["gate_walked"] == "0"
+    assert float(rows["model_i10.pt"]["gate_fall_s"]) < 2.0
+    assert rows["deployed.h"]["gate_walked"] == "2" and float(rows["deployed.h"]["gate_rms"]) >= 0
+    assert "pick: " + str(tmp_path / "deployed.h") in r.stdout
+    r = subprocess.run([sys.executable, "-m", "train.screen", str(tmp_path / "none")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "not found" in r.stderr

@@ -1,0 +1,182 @@
+"""python -m train.screen: score a PPO run's snapshots by the rule the deployed policies were picked by.
+
+    python -m train.screen train/runs/ppo_n2 [--from 900] [--every 10] [--csv screen.csv]
+    python -m train.screen train/runs/ppo_n2 --watch          # follow a run in progress
+    python -m train.screen weights/scratch/policy_n2.h train/runs/ppo_n2/last.pt
+
+Each snapshot (model_iK.pt in a run folder, or any checkpoint or exported policy header named) is
+driven by its mean action in libgait's environment (train/eval_policy.py), in two stages:
+  gate: the profile file (default docs/profiles/tracking.txt, 36 s, -0.75..1.4 m/s) from each of
+        --gate-seeds (default 3,4,5), in order; the first fall ends the gate (the rest are not run);
+  rank: only for a snapshot that walked every gate seed: eval_policy's built-in profile (24 s) from
+        each of --rank-seeds (default 0,1,2).
+The pick (docs/PPO.md): among the snapshots that walked every gate seed, the most rank seeds walked,
+then the lowest mean RMS |vbar - v^d| over the gate runs. A progress line per snapshot; --csv writes
+one row per snapshot. The seeds are not `make evaluate`'s (gaitctl's), which reports the deployed
+policy.
+
+--watch keeps polling the run folder for new snapshots, and stops when none has appeared for --idle
+seconds (default 600).
+"""
+import argparse
+import csv
+import math
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+FIELDS = ["name", "iter", "gate_walked", "gate_runs", "gate_fall_s", "gate_rms", "rank_walked", "rank_runs",
+          "rank_rms"]
+
+
+def snapshots(path, lo, hi, every):
+    """(iteration or None, path) for a run folder's model_iK.pt within [lo, hi] and K % every == 0,
+    or for one checkpoint/header file."""
+    p = Path(path)
+    if p.is_file():
+        m = re.fullmatch(r"model_i(\d+)\.pt", p.name)
+        return [(int(m.group(1)) if m else None, p)]
+    out = []
+    for f in p.glob("model_i*.pt"):
+        m = re.fullmatch(r"model_i(\d+)\.pt", f.name)
+        if m and lo <= int(m.group(1)) <= hi and int(m.group(1)) % every == 0:
+            out.append((int(m.group(1)), f))
+    return sorted(out)
+
+
+def pick(rows):
+    """The row the rule picks, or None: every gate seed walked; then most rank seeds walked; then the
+    lowest gate RMS."""
+    ok = [r for r in rows if r["gate_runs"] > 0 and r["gate_walked"] == r["gate_runs"]]
+    if not ok:
+        return None
+    return min(ok, key=lambda r: (-r["rank_walked"], r["gate_rms"]))
+
+
+def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds):
+    from train import eval_policy as ep
+    from train.runfiles import load_policy
+    pol, _ = load_policy(torch, str(path), n, "screen")
+    pol.eval()
+    act = ep.policy_actor(torch, pol)
+    row = {"gate_walked": 0, "gate_runs": 0, "gate_fall_s": "", "gate_rms": math.nan, "rank_walked": 0,
+           "rank_runs": 0, "rank_rms": math.nan}
+    rms = []
+    for s in gate_seeds:
+        t, fell, r = ep.run(env, act, s, gate_prof)
+        row["gate_runs"] += 1
+        if fell:
+            row["gate_fall_s"] = f"{t:.2f}"
+            break
+        row["gate_walked"] += 1
+        rms.append(ep.score(r, gate_prof)[0])
+    if row["gate_walked"] == len(gate_seeds):
+        row["gate_rms"] = float(np.mean(rms))
+        rr = []
+        for s in rank_seeds:
+            t, fell, r = ep.run(env, act, s, rank_prof)
+            row["rank_runs"] += 1
+            row["rank_walked"] += int(not fell)
+            rr.append(ep.score(r, rank_prof)[0])
+        row["rank_rms"] = float(np.mean(rr)) if rr else math.nan
+    return row
+
+
+def line(row):
+    g = f"gate {row['gate_walked']}/{row['gate_runs']}"
+    if row["gate_fall_s"]:
+        g += f" (fell at {row['gate_fall_s']} s)"
+    else:
+        g += f", RMS {row['gate_rms']:.3f}"
+        g += f"; rank {row['rank_walked']}/{row['rank_runs']}, RMS {row['rank_rms']:.3f}"
+    return f"screen: {row['name']}: {g}"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m train.screen", description=__doc__.splitlines()[0])
+    p.add_argument("paths", nargs="+", help="run folders (their model_iK.pt) or checkpoint/header files")
+    p.add_argument("--from", dest="lo", type=int, default=0, help="first iteration K of a run folder's snapshots")
+    p.add_argument("--to", dest="hi", type=int, default=10 ** 9, help="last iteration K")
+    p.add_argument("--every", type=int, default=1, help="only snapshots with K a multiple of this")
+    p.add_argument("--profile", default=str(REPO / "docs" / "profiles" / "tracking.txt"),
+                   help="the gate's profile file")
+    p.add_argument("--gate-seeds", default="3,4,5")
+    p.add_argument("--rank-seeds", default="0,1,2")
+    p.add_argument("--lib", default=None, help="libgait.so (default as train/env.py)")
+    p.add_argument("--csv", default=None, help="write one row per snapshot here")
+    p.add_argument("--watch", action="store_true", help="keep polling the run folders for new snapshots")
+    p.add_argument("--idle", type=float, default=600, help="with --watch: stop after this long without one (s)")
+    a = p.parse_intermixed_args(argv)
+    try:
+        gate_seeds = [int(x) for x in a.gate_seeds.split(",")]
+        rank_seeds = [int(x) for x in a.rank_seeds.split(",")] if a.rank_seeds else []
+    except ValueError:
+        p.error("--gate-seeds and --rank-seeds take comma lists of integers")
+    if a.every < 1:
+        p.error("--every takes a positive integer")
+    for q in a.paths:
+        if not Path(q).exists():
+            p.error(f"{q}: not found")
+    from train import eval_policy as ep
+    try:
+        gate_prof = ep.Profile.from_file(a.profile)
+    except (OSError, ValueError) as e:
+        p.error(str(e))
+    rank_prof = ep.Profile.builtin()
+
+    import torch
+    from train.env import Env
+    from train.runfiles import RunError, policy_latent
+    torch.set_num_threads(1)
+    envs, rows, seen = {}, [], set()
+    out = open(a.csv, "w", newline="") if a.csv else None
+    wr = csv.DictWriter(out, fieldnames=FIELDS) if out else None
+    if wr:
+        wr.writeheader()
+    last_new = time.monotonic()
+    try:
+        while True:
+            todo = [(k, f) for q in a.paths for k, f in snapshots(q, a.lo, a.hi, a.every) if f not in seen]
+            for k, f in todo:
+                seen.add(f)
+                try:
+                    n = policy_latent(torch, str(f))
+                    if n not in envs:
+                        envs[n] = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
+                    row = screen_one(envs[n], torch, f, n, gate_prof, gate_seeds, rank_prof, rank_seeds)
+                except RunError as e:
+                    print(f"screen: {f}: {e}", file=sys.stderr)
+                    continue
+                row.update(name=str(f), iter="" if k is None else k)
+                rows.append(row)
+                print(line(row), flush=True)
+                if wr:
+                    wr.writerow(row)
+                    out.flush()
+            if todo:
+                last_new = time.monotonic()
+            if not a.watch or time.monotonic() - last_new > a.idle:
+                break
+            time.sleep(min(30.0, a.idle))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for e in envs.values():
+            e.close()
+        if out:
+            out.close()
+    best = pick(rows)
+    if best is None:
+        print(f"screen: {len(rows)} screened; pick: none walked every gate seed")
+    else:
+        print(f"screen: {len(rows)} screened; pick: {best['name']} (gate RMS {best['gate_rms']:.3f}, "
+              f"rank {best['rank_walked']}/{best['rank_runs']})")
+    return 0 if rows else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
