@@ -16,7 +16,8 @@ one row per snapshot. The seeds are not `make evaluate`'s (gaitctl's), which rep
 policy.
 
 --watch keeps polling the run folder for new snapshots, and stops when none has appeared for --idle
-seconds (default 600).
+seconds (default 600). --plot PNG draws, per iteration, how long the gate's first fall came (or the
+profile's length for a snapshot that walked every gate seed).
 """
 import argparse
 import csv
@@ -96,6 +97,26 @@ def line(row):
     return f"screen: {row['name']}: {g}"
 
 
+def plot(rows, t_end, path, profile, seeds):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    pts = [(r["iter"], float(r["gate_fall_s"]) if r["gate_fall_s"] else t_end, not r["gate_fall_s"])
+           for r in rows if r["iter"] != ""]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for ok, style, label in ((False, "x", "fell"), (True, "o", "walked every gate seed")):
+        xs = [k for k, _, p in pts if p == ok]
+        ax.plot(xs, [t for k, t, p in pts if p == ok], style, label=f"{label} ({len(xs)})")
+    ax.axhline(t_end, color="0.7", lw=0.8)
+    ax.set_xlabel("PPO iteration")
+    ax.set_ylabel("s walked before the first fall")
+    ax.set_title(f"{Path(profile).name}, seeds {','.join(map(str, seeds))} in order", fontsize=10)
+    ax.set_ylim(0, t_end * 1.05)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.screen", description=__doc__.splitlines()[0])
     p.add_argument("paths", nargs="+", help="run folders (their model_iK.pt) or checkpoint/header files")
@@ -108,6 +129,7 @@ def main(argv=None):
     p.add_argument("--rank-seeds", default="0,1,2")
     p.add_argument("--lib", default=None, help="libgait.so (default as train/env.py)")
     p.add_argument("--csv", default=None, help="write one row per snapshot here")
+    p.add_argument("--plot", default=None, metavar="PNG", help="time to the gate's first fall per iteration")
     p.add_argument("--watch", action="store_true", help="keep polling the run folders for new snapshots")
     p.add_argument("--idle", type=float, default=600, help="with --watch: stop after this long without one (s)")
     a = p.parse_intermixed_args(argv)
@@ -170,6 +192,8 @@ def main(argv=None):
         if out:
             out.close()
     best = pick(rows)
+    if a.plot:
+        plot(rows, gate_prof.t_end, a.plot, a.profile, gate_seeds)
     if best is None:
         print(f"screen: {len(rows)} screened; pick: none walked every gate seed")
     else:

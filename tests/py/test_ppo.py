@@ -305,14 +305,14 @@ def test_screen_runs_snapshots(tmp_path):
     out = tmp_path / "s.csv"
     r = subprocess.run([sys.executable, "-m", "train.screen", str(run), str(tmp_path / "deployed.h"), "--every", "10",
                         "--profile", str(prof), "--gate-seeds", "1,2", "--rank-seeds", "", "--lib", LIB,
-                        "--csv", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                        "--csv", str(out), "--plot", str(tmp_path / "s.png")], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     rows = {Path(x["name"]).name: x for x in csv.DictReader(out.open())}
     assert set(rows) == {"model_i10.pt", "deployed.h"}
     assert rows["model_i10.pt"]["gate_runs"] == "1" and rows["model_i10.pt"]["gate_walked"] == "0"
     assert float(rows["model_i10.pt"]["gate_fall_s"]) < 2.0
     assert rows["deployed.h"]["gate_walked"] == "2" and float(rows["deployed.h"]["gate_rms"]) >= 0
-    assert "pick: " + str(tmp_path / "deployed.h") in r.stdout
+    assert "pick: " + str(tmp_path / "deployed.h") in r.stdout and (tmp_path / "s.png").stat().st_size > 0
     r = subprocess.run([sys.executable, "-m", "train.screen", str(tmp_path / "none")], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr
