@@ -79,6 +79,10 @@ def add_args(p):
                    help="from scratch: start with this mean action whatever the input (policy frame: PY > 0 lands "
                         "the swing foot outward), by the output layer's bias, its weights scaled by 0.01; "
                         "e.g. 0 0.135 0 0 steps at the nominal 0.27 m width")
+    p.add_argument("--action-scale", type=float, nargs=4, default=None, metavar=("PX", "PY", "OX", "OY"),
+                   help="the policy's action bounds (tanh output scale; the environment clips to the same): "
+                        "default train/nets.py POLICY_SCALE, or the resumed/--init policy's. A change on --resume or "
+                        "--init is recorded in the metadata")
     p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
                    help="iterations that train only the value network (with --init)")
     p.add_argument("--min-trained-samples", type=int, default=100000,
@@ -165,6 +169,11 @@ def main(args):
     torch.set_num_threads(1)
     rng = np.random.default_rng(args.seed)
     pol, critic = make_nets(torch, nets, N)
+    if args.action_scale is not None and not all(x > 0 for x in args.action_scale):
+        print("ppo: --action-scale takes four positive bounds", file=sys.stderr)
+        return 2
+    if args.action_scale is not None and not (args.resume or args.init):
+        pol.scale.copy_(torch.tensor(args.action_scale, dtype=torch.float32))  # before --init-action uses it
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or args.lr * 3)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
@@ -211,6 +220,16 @@ def main(args):
                 last.weight.mul_(0.01)
                 last.bias.copy_(torch.atanh(a0 / pol.scale))
 
+    scale_changes = list(st.get("scale_changes", [])) if args.resume else []
+    if args.action_scale is not None:
+        new_scale = torch.tensor(args.action_scale, dtype=torch.float32)
+        if not torch.equal(new_scale, pol.scale):
+            if args.resume or args.init:
+                # the network is kept: its outputs shrink or grow with the bound
+                was, now = [round(float(x), 4) for x in pol.scale], [round(float(x), 4) for x in new_scale]
+                scale_changes.append({"iter": it0, "from": was, "to": now})
+                print(f"ppo: action scale {was} -> {now} from iteration {it0 + 1}")
+            pol.scale.copy_(new_scale)
     enc_sha, enc_trained = encoder_meta(N)
     if init_info and init_info["encoder_sha256"] not in (None, enc_sha):
         print(f"ppo: --init: {args.init} was trained on another encoder_n{N} than the compiled one", file=sys.stderr)
@@ -218,7 +237,8 @@ def main(args):
     fixed_norm = init_info is not None
     # a PPO run's own policy (a header committed by an earlier session): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps)
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
+                     action_bound=tuple(float(x) for x in pol.scale))
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
     std_t = torch.tensor(std, dtype=torch.float32)
@@ -371,7 +391,9 @@ def main(args):
                                f"{init_info['wall_s']:.0f} s{'' if from_ppo else ' of fitting'}"
                                + (f"; its data: {init_info['data']}" if init_info.get("data") else "")
                                + "), input normalisation kept" if init_info else "")
-                            + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else ""),
+                            + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else "")
+                            + "".join(f"; action scale {c['from']} -> {c['to']} from iteration {c['iter'] + 1}"
+                                      for c in scale_changes),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
@@ -385,7 +407,7 @@ def main(args):
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
-                  "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args)}
+                  "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:

@@ -316,3 +316,32 @@ def test_screen_runs_snapshots(tmp_path):
     r = subprocess.run([sys.executable, "-m", "train.screen", str(tmp_path / "none")], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr
+
+
+@needs_plain_libgait_so
+def test_action_scale(tmp_path):
+    """--action-scale: the policy's bounds (and the environment's clip); a change on --init keeps the
+    network and is recorded in the metadata; non-positive bounds are refused."""
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3", "--iters", "1"]
+    import torch
+    from train import nets
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--action-scale", "0.8", "0.8", "0.25", "0.25", "--init-action", "0", "0.135", "0.2", "0")
+    assert r.returncode == 0, r.stderr
+    pol = nets.Policy(2)
+    pol.load_state_dict(torch.load(a / "state.pt", weights_only=False)["policy"])
+    assert torch.equal(pol.scale, torch.tensor([0.8, 0.8, 0.25, 0.25]))
+    with torch.no_grad():
+        u = pol(pol.in_mean.unsqueeze(0))[0]
+    assert abs(float(u[2]) - 0.2) < 0.01    # --init-action is taken within the new bounds
+    b = tmp_path / "b"
+    r = ppo(*small, "--out", str(b), "--init", str(a / "last.pt"), "--action-scale", "0.8", "0.8", "0.5", "0.5")
+    assert r.returncode == 0, r.stderr
+    assert "action scale [0.8, 0.8, 0.25, 0.25] -> [0.8, 0.8, 0.5, 0.5] from iteration 1" in r.stdout
+    st = torch.load(b / "state.pt", weights_only=False)
+    assert st["scale_changes"] == [{"iter": 0, "from": [0.8, 0.8, 0.25, 0.25], "to": [0.8, 0.8, 0.5, 0.5]}]
+    h = export(b / "last.pt", tmp_path / "w")
+    assert "action scale [0.8, 0.8, 0.25, 0.25] -> [0.8, 0.8, 0.5, 0.5] from iteration 1" in h
+    r = ppo(*small, "--out", str(tmp_path / "bad"), "--action-scale", "0.8", "0.8", "0", "0.5")
+    assert r.returncode == 2 and "four positive bounds" in r.stderr
