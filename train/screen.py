@@ -3,6 +3,7 @@
     python -m train.screen train/runs/ppo_n2 [--from 900] [--every 10] [--csv screen.csv]
     python -m train.screen train/runs/ppo_n2 --watch          # follow a run in progress
     python -m train.screen weights/scratch/policy_n2.h train/runs/ppo_n2/last.pt
+    python -m train.screen earlier.csv later.csv --plot screen.png --mark 1360   # rows of earlier --csv runs
 
 Each snapshot (model_iK.pt in a run folder, or any checkpoint or exported policy header named) is
 driven by its mean action in libgait's environment (train/eval_policy.py), in two stages:
@@ -17,7 +18,9 @@ policy.
 
 --watch keeps polling the run folder for new snapshots, and stops when none has appeared for --idle
 seconds (default 600). --plot PNG draws, per iteration, how long the gate's first fall came (or the
-profile's length for a snapshot that walked every gate seed).
+profile's length for a snapshot that walked every gate seed), with a vertical line at each --mark K.
+A .csv path is an earlier screen's --csv output: its rows are read back (for the pick and the plot),
+not screened again.
 """
 import argparse
 import csv
@@ -97,7 +100,20 @@ def line(row):
     return f"screen: {row['name']}: {g}"
 
 
-def plot(rows, t_end, path, profile, seeds):
+def read_rows(path):
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            for k in ("gate_walked", "gate_runs", "rank_walked", "rank_runs"):
+                r[k] = int(r[k])
+            for k in ("gate_rms", "rank_rms"):
+                r[k] = float(r[k])
+            r["iter"] = int(r["iter"]) if r["iter"] else ""
+            rows.append(r)
+    return rows
+
+
+def plot(rows, t_end, path, profile, seeds, marks=()):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -108,6 +124,8 @@ def plot(rows, t_end, path, profile, seeds):
         xs = [k for k, _, p in pts if p == ok]
         ax.plot(xs, [t for k, t, p in pts if p == ok], style, label=f"{label} ({len(xs)})")
     ax.axhline(t_end, color="0.7", lw=0.8)
+    for k in marks:
+        ax.axvline(k, color="0.5", ls="--", lw=0.8)
     ax.set_xlabel("PPO iteration")
     ax.set_ylabel("s walked before the first fall")
     ax.set_title(f"{Path(profile).name}, seeds {','.join(map(str, seeds))} in order", fontsize=10)
@@ -119,7 +137,8 @@ def plot(rows, t_end, path, profile, seeds):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m train.screen", description=__doc__.splitlines()[0])
-    p.add_argument("paths", nargs="+", help="run folders (their model_iK.pt) or checkpoint/header files")
+    p.add_argument("paths", nargs="+", help="run folders (their model_iK.pt), checkpoint/header files, or the "
+                                           ".csv of an earlier screen")
     p.add_argument("--from", dest="lo", type=int, default=0, help="first iteration K of a run folder's snapshots")
     p.add_argument("--to", dest="hi", type=int, default=10 ** 9, help="last iteration K")
     p.add_argument("--every", type=int, default=1, help="only snapshots with K a multiple of this")
@@ -130,6 +149,8 @@ def main(argv=None):
     p.add_argument("--lib", default=None, help="libgait.so (default as train/env.py)")
     p.add_argument("--csv", default=None, help="write one row per snapshot here")
     p.add_argument("--plot", default=None, metavar="PNG", help="time to the gate's first fall per iteration")
+    p.add_argument("--mark", type=int, action="append", default=[], metavar="K",
+                   help="with --plot: a vertical line at iteration K (a change of the run)")
     p.add_argument("--watch", action="store_true", help="keep polling the run folders for new snapshots")
     p.add_argument("--idle", type=float, default=600, help="with --watch: stop after this long without one (s)")
     a = p.parse_intermixed_args(argv)
@@ -159,6 +180,13 @@ def main(argv=None):
     wr = csv.DictWriter(out, fieldnames=FIELDS) if out else None
     if wr:
         wr.writeheader()
+    for q in a.paths:
+        if q.endswith(".csv"):
+            try:
+                rows += read_rows(q)
+            except (KeyError, ValueError) as e:
+                p.error(f"{q}: not a train.screen CSV ({e})")
+    a.paths = [q for q in a.paths if not q.endswith(".csv")]
     last_new = time.monotonic()
     try:
         while True:
@@ -181,7 +209,7 @@ def main(argv=None):
                     out.flush()
             if todo:
                 last_new = time.monotonic()
-            if not a.watch or time.monotonic() - last_new > a.idle:
+            if not a.watch or not a.paths or time.monotonic() - last_new > a.idle:
                 break
             time.sleep(min(30.0, a.idle))
     except KeyboardInterrupt:
@@ -193,11 +221,11 @@ def main(argv=None):
             out.close()
     best = pick(rows)
     if a.plot:
-        plot(rows, gate_prof.t_end, a.plot, a.profile, gate_seeds)
+        plot(rows, gate_prof.t_end, a.plot, a.profile, gate_seeds, a.mark)
     if best is None:
-        print(f"screen: {len(rows)} screened; pick: none walked every gate seed")
+        print(f"screen: {len(rows)} snapshots; pick: none walked every gate seed")
     else:
-        print(f"screen: {len(rows)} screened; pick: {best['name']} (gate RMS {best['gate_rms']:.3f}, "
+        print(f"screen: {len(rows)} snapshots; pick: {best['name']} (gate RMS {best['gate_rms']:.3f}, "
               f"rank {best['rank_walked']}/{best['rank_runs']})")
     return 0 if rows else 1
 

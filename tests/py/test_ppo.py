@@ -313,6 +313,10 @@ def test_screen_runs_snapshots(tmp_path):
     assert float(rows["model_i10.pt"]["gate_fall_s"]) < 2.0
     assert rows["deployed.h"]["gate_walked"] == "2" and float(rows["deployed.h"]["gate_rms"]) >= 0
     assert "pick: " + str(tmp_path / "deployed.h") in r.stdout and (tmp_path / "s.png").stat().st_size > 0
+    # an earlier screen's CSV is read back, not screened: the same pick, a plot with a marked iteration
+    r = subprocess.run([sys.executable, "-m", "train.screen", str(out), "--plot", str(tmp_path / "t.png"), "--mark", "10"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "2 snapshots; pick: " + str(tmp_path / "deployed.h") in r.stdout, r.stderr
     r = subprocess.run([sys.executable, "-m", "train.screen", str(tmp_path / "none")], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr
