@@ -83,8 +83,12 @@ def add_args(p):
                    help="the policy's action bounds (tanh output scale; the environment clips to the same): "
                         "default train/nets.py POLICY_SCALE, or the resumed/--init policy's. A change on --resume or "
                         "--init is recorded in the metadata")
+    p.add_argument("--v-sigma", type=float, default=None, metavar="S",
+                   help="width of the reward's velocity term, m/s: exp(-|vbar - v^d|^2 / S^2) (the paper's: 1; "
+                        "default 1, or the resumed run's). A change on --resume is recorded in the metadata")
     p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
-                   help="iterations that train only the value network (with --init)")
+                   help="this invocation's first K iterations train only the value network (after --init, or a reward "
+                        "change on --resume)")
     p.add_argument("--min-trained-samples", type=int, default=100000,
                    help="PPO samples after which a run from scratch counts as trained")
     p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
@@ -172,6 +176,9 @@ def main(args):
     if args.action_scale is not None and not all(x > 0 for x in args.action_scale):
         print("ppo: --action-scale takes four positive bounds", file=sys.stderr)
         return 2
+    if args.v_sigma is not None and not args.v_sigma > 0:
+        print("ppo: --v-sigma must be positive", file=sys.stderr)
+        return 2
     if args.action_scale is not None and not (args.resume or args.init):
         pol.scale.copy_(torch.tensor(args.action_scale, dtype=torch.float32))  # before --init-action uses it
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
@@ -221,6 +228,15 @@ def main(args):
                 last.bias.copy_(torch.atanh(a0 / pol.scale))
 
     scale_changes = list(st.get("scale_changes", [])) if args.resume else []
+    # the velocity term's width over the run: [{"iter": from_iteration - 1, "v_sigma": S}, ...]
+    v_sigmas = list(st.get("v_sigmas", [{"iter": 0, "v_sigma": 1.0}])) if args.resume else []
+    if not v_sigmas:
+        v_sigmas = [{"iter": 0, "v_sigma": float(args.v_sigma or 1.0)}]
+    elif args.v_sigma is not None and args.v_sigma != v_sigmas[-1]["v_sigma"]:
+        print(f"ppo: velocity reward width {v_sigmas[-1]['v_sigma']} -> {args.v_sigma} m/s from iteration {it0 + 1}")
+        v_sigmas.append({"iter": it0, "v_sigma": float(args.v_sigma)})
+        best = -math.inf  # returns under another reward do not compare
+    v_sigma = v_sigmas[-1]["v_sigma"]
     if args.action_scale is not None:
         new_scale = torch.tensor(args.action_scale, dtype=torch.float32)
         if not torch.equal(new_scale, pol.scale):
@@ -238,7 +254,7 @@ def main(args):
     # a PPO run's own policy (a header committed by an earlier session): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
-                     action_bound=tuple(float(x) for x in pol.scale))
+                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma)
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
     std_t = torch.tensor(std, dtype=torch.float32)
@@ -266,7 +282,7 @@ def main(args):
             if not fixed_norm:
                 norm.update(obs)
                 set_norm()
-            warmup = it < args.critic_warmup
+            warmup = it - it0 < args.critic_warmup  # this invocation's first K
             O = np.zeros((T, n, obs.shape[1]))
             A = np.zeros((T, n, 4))
             MU = np.zeros((T, n, 4))
@@ -393,7 +409,10 @@ def main(args):
                                + "), input normalisation kept" if init_info else "")
                             + (f"; critic-only warm-up {args.critic_warmup} iterations" if args.critic_warmup else "")
                             + "".join(f"; action scale {c['from']} -> {c['to']} from iteration {c['iter'] + 1}"
-                                      for c in scale_changes),
+                                      for c in scale_changes)
+                            + ("" if v_sigmas == [{"iter": 0, "v_sigma": 1.0}] else "".join(
+                                f"; velocity reward width {c['v_sigma']:g} m/s from iteration {c['iter'] + 1}"
+                                for c in v_sigmas)),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
@@ -407,7 +426,8 @@ def main(args):
             st = {"latent": N, "policy": pol.state_dict(), "critic": critic.state_dict(),
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
-                  "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes}
+                  "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes,
+                  "v_sigmas": v_sigmas}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:

@@ -107,6 +107,7 @@ void gait_env_config_default(gait_env_config *c) {
   c->vy_min = -0.2; c->vy_max = 0.2;
   c->cmd_change_prob = 1.0 / 150.0;
   c->w_v = 0.6; c->w_L = 0.3; c->w_a = 0.1;
+  c->v_sigma = 1.0;
   c->action_bound[0] = 0.8; c->action_bound[1] = 0.8; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
   c->wait_spin_us = 2000;
 }
@@ -117,7 +118,7 @@ double gait_env_reward(const gait_env_config *c, const double vbar[2], const dou
   for (int k = 0; k < 2; k++) ev += (vbar[k] - vd[k]) * (vbar[k] - vd[k]);
   for (int k = 0; k < 3; k++) eL += L_com[k] * L_com[k];
   for (int k = 0; k < 4; k++) ea += (a[k] - a_prev[k]) * (a[k] - a_prev[k]);
-  const double r[3] = {exp(-ev), exp(-eL), exp(-ea)};
+  const double r[3] = {exp(-ev / (c->v_sigma * c->v_sigma)), exp(-eL), exp(-ea)};
   if (terms) memcpy(terms, r, sizeof r);
   return c->w_v * r[0] + c->w_L * r[1] + c->w_a * r[2];
 }
@@ -355,7 +356,7 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   gait_env_config c;
   if (cfg) c = *cfg; else gait_env_config_default(&c);
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
-            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1);
+            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
   if (bad) {

@@ -40,6 +40,11 @@ static void test_reward_terms(void) {
   /* the weights are the config's */
   c.w_v = 1; c.w_L = 0; c.w_a = 0;
   CHECK_NEAR(gait_env_reward(&c, vb, vd, L, a, ap, NULL), exp(-0.25), 1e-12);
+  /* v_sigma scales the velocity error: 0.25 / 0.5^2 = 1 */
+  CHECK(c.v_sigma == 1.0, "paper's velocity width 1 m/s");
+  c.v_sigma = 0.5;
+  CHECK_NEAR(gait_env_reward(&c, vb, vd, L, a, ap, t), exp(-1.0), 1e-12);
+  CHECK_NEAR(t[1], exp(-9.0), 1e-15);
 }
 
 static void quat_rpy(double roll, double pitch, double q[4]) {

@@ -77,6 +77,14 @@ def test_reward_is_the_papers_formula():
     assert info["ticks"] == 15 * 20
     assert 2 * info["ticks"] <= info["qp_iters"] <= 200 * info["ticks"]
     env.close()
+    # v_sigma narrows the velocity term, the same walk otherwise
+    env = Env(latent=2, lib=LIB, v_sigma=0.25)
+    obs, info = env.reset(3, command=[0.5, 0.1])
+    for k in range(5):
+        obs, info = env.step(info["expert"].copy())
+        ev = np.sum((info["vbar"] - info["cmd"]) ** 2)
+        assert ev > 1e-4 and info["r_v"] == pytest.approx(np.exp(-ev / 0.0625), rel=1e-12)
+    env.close()
 
 
 def test_actions_are_clipped_and_fall_ends_the_episode():

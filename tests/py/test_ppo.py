@@ -349,3 +349,30 @@ def test_action_scale(tmp_path):
     assert "action scale [0.8, 0.8, 0.25, 0.25] -> [0.8, 0.8, 0.5, 0.5] from iteration 1" in h
     r = ppo(*small, "--out", str(tmp_path / "bad"), "--action-scale", "0.8", "0.8", "0", "0.5")
     assert r.returncode == 2 and "four positive bounds" in r.stderr
+
+
+@needs_plain_libgait_so
+def test_v_sigma(tmp_path):
+    """--v-sigma: the velocity term's width reaches the environment (the logged velocity term is
+    exp(-e^2 / S^2) of the logged error), a change on --resume is recorded in the state and the
+    metadata, and a non-positive width is refused."""
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3"]
+    import torch
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--v-sigma", "0.5")
+    assert r.returncode == 0, r.stderr
+    st = torch.load(a / "state.pt", weights_only=False)
+    assert st["v_sigmas"] == [{"iter": 0, "v_sigma": 0.5}]
+    r = ppo(*small, "--out", str(a), "--iters", "2", "--resume", "--v-sigma", "0.25")
+    assert r.returncode == 0, r.stderr
+    assert "velocity reward width 0.5 -> 0.25 m/s from iteration 2" in r.stdout
+    st = torch.load(a / "state.pt", weights_only=False)
+    assert st["v_sigmas"] == [{"iter": 0, "v_sigma": 0.5}, {"iter": 1, "v_sigma": 0.25}]
+    h = export(a / "last.pt", tmp_path / "w")
+    assert "velocity reward width 0.5 m/s from iteration 1; velocity reward width 0.25 m/s from iteration 2" in h
+    r = ppo(*small, "--out", str(a), "--iters", "3", "--resume")   # no flag: the run's last width is kept
+    assert r.returncode == 0, r.stderr
+    assert torch.load(a / "state.pt", weights_only=False)["v_sigmas"][-1] == {"iter": 1, "v_sigma": 0.25}
+    r = ppo(*small, "--out", str(tmp_path / "bad"), "--iters", "1", "--v-sigma", "0")
+    assert r.returncode == 2 and "--v-sigma must be positive" in r.stderr

@@ -12,6 +12,8 @@
  * compiled encoder of weights/ on the controller's features, so training sees what deployment
  * computes. Reward (the paper's):
  *   r_k = w_v exp(-|vbar - v^d|^2) + w_L exp(-|L_CoM|^2) + w_a exp(-|a_k - a_{k-1}|^2)
+ * (v_sigma, 1 m/s by default, widens or narrows the velocity term: exp(-|vbar - v^d|^2 / v_sigma^2);
+ * the paper's is 1, under which a 0.3 m/s error costs only 9 % of the term)
  * with vbar, v^d and L_CoM (centroidal angular momentum) as the planner input has them at the
  * step's end, a_{k-1} the action before a_k (a_{-1} = 0; actions in the policy's frame). A step that ends in a fall earns 0.
  * Episodes end at a fall (torso pitch or roll > 1 rad, base height < 0.8 m: `gaitctl sim`'s test),
@@ -50,6 +52,7 @@ typedef struct {
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
+  double v_sigma;           /* m/s, width of the velocity term (1: the paper's) */
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
                                nets.py's scale) */
   double wait_spin_us;      /* a batch's pool threads poll this long for the next batch before
