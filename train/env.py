@@ -22,7 +22,7 @@ class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
-                ("cmd_change_prob", C.c_double), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
+                ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
                 ("v_sigma", C.c_double),
                 ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double), ("threads", C.c_int)]
 
@@ -38,6 +38,7 @@ class EnvInfo(C.Structure):
 
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
+VX_BINS = 8  # GAIT_ENV_VX_BINS: equal bins of [vx_min, vx_max]
 
 
 def default_lib():
@@ -68,6 +69,7 @@ def load(lib=None):
     L.gait_env_reset.argtypes = [C.c_void_p, C.c_uint64, D, D, P(EnvInfo)]
     L.gait_env_step.argtypes = [C.c_void_p, D, D, P(EnvInfo)]
     L.gait_env_set_command.argtypes = [C.c_void_p, D]
+    L.gait_envs_set_vx_weights.argtypes = [C.c_void_p, D]
     L.gait_env_reward.argtypes = [P(EnvConfig), D, D, D, D, D, D]
     L.gait_env_reward.restype = C.c_double
     L.gait_env_fallen.argtypes = [D]
@@ -93,6 +95,8 @@ def config(lib=None, **kw):
     for k, v in kw.items():
         if k == "action_bound":
             c.action_bound = (C.c_double * 4)(*v)
+        elif k == "vx_weights":
+            c.vx_weights = (C.c_double * VX_BINS)(*v)
         elif k == "model_path":
             c.model_path = v.encode() if v else None
         else:
@@ -182,6 +186,15 @@ class Envs(_Handle):
             raise RuntimeError(f"gait_envs_step: {self.L.gait_strerror(rc).decode()}")
         self.expert = self._exp.copy()
         return self._obs.copy(), self._rew.copy(), self._done.astype(bool), self._fin.copy(), info_dict(self._info)
+
+    def set_vx_weights(self, w):
+        """Weights of the VX_BINS equal bins of [vx_min, vx_max] for the commands drawn from now on
+        (all 0: uniform)."""
+        w = np.ascontiguousarray(w, dtype=np.float64)
+        if w.shape != (VX_BINS,):
+            raise ValueError(f"set_vx_weights takes {VX_BINS} weights")
+        if self.L.gait_envs_set_vx_weights(self.h, _dp(w)):
+            raise ValueError("set_vx_weights: weights must be finite and >= 0")
 
 
 

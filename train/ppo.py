@@ -42,7 +42,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "vel_err", "step_reward",
               "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
-              "epochs", "clamp_frac", "limit_frac", "qp_iter"]
+              "epochs", "clamp_frac", "limit_frac", "qp_iter", "cmd_w"]
 
 
 def add_args(p):
@@ -86,6 +86,10 @@ def add_args(p):
     p.add_argument("--v-sigma", type=float, default=None, metavar="S",
                    help="width of the reward's velocity term, m/s: exp(-|vbar - v^d|^2 / S^2) (the paper's: 1; "
                         "default 1, or the resumed run's). A change on --resume is recorded in the metadata")
+    p.add_argument("--cmd-curriculum", type=float, default=None, metavar="FLOOR",
+                   help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
+                        "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
+                        "(the paper's, and the default). Kept on --resume unless given; logged as cmd_w")
     p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
                    help="this invocation's first K iterations train only the value network (after --init, or a reward "
                         "change on --resume)")
@@ -176,6 +180,9 @@ def main(args):
     if args.action_scale is not None and not all(x > 0 for x in args.action_scale):
         print("ppo: --action-scale takes four positive bounds", file=sys.stderr)
         return 2
+    if args.cmd_curriculum is not None and not 0 < args.cmd_curriculum <= 1:
+        print("ppo: --cmd-curriculum takes a floor in (0, 1]", file=sys.stderr)
+        return 2
     if args.v_sigma is not None and not args.v_sigma > 0:
         print("ppo: --v-sigma must be positive", file=sys.stderr)
         return 2
@@ -237,6 +244,14 @@ def main(args):
         v_sigmas.append({"iter": it0, "v_sigma": float(args.v_sigma)})
         best = -math.inf  # returns under another reward do not compare
     v_sigma = v_sigmas[-1]["v_sigma"]
+    # the command curriculum: {"floor", "hazard" (falls per step per bin, averaged), "from_iter"}
+    cur = dict(st["cmd_curriculum"]) if args.resume and st.get("cmd_curriculum") else None
+    if args.cmd_curriculum is not None and args.cmd_curriculum < 1:
+        if cur is None or cur["floor"] != args.cmd_curriculum:
+            print(f"ppo: command curriculum, floor {args.cmd_curriculum}, from iteration {it0 + 1}")
+            cur = {"floor": float(args.cmd_curriculum), "hazard": (cur or {}).get("hazard"), "from_iter": it0}
+    elif args.cmd_curriculum == 1:
+        cur = None
     if args.action_scale is not None:
         new_scale = torch.tensor(args.action_scale, dtype=torch.float32)
         if not torch.equal(new_scale, pol.scale):
@@ -255,6 +270,20 @@ def main(args):
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
                      action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma)
+    vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
+    B = genv.VX_BINS
+
+    def vx_bin(vx):
+        return np.clip(((vx - vx_lo) / (vx_hi - vx_lo) * B).astype(int), 0, B - 1)
+
+    def cmd_weights():
+        h = np.asarray(cur["hazard"]) if cur and cur.get("hazard") is not None else None
+        if cur is None or h is None or h.sum() <= 0:
+            return np.full(B, 1.0 / B)
+        return cur["floor"] / B + (1 - cur["floor"]) * h / h.sum()
+
+    if cur:
+        envs.set_vx_weights(cmd_weights())
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
     std_t = torch.tensor(std, dtype=torch.float32)
@@ -294,6 +323,7 @@ def main(args):
             DONE = np.zeros((T, n))
             rets, lens, fells, clamps, verr, terms = [], [], [], [], [], []
             ticks, qp_iters, limits = [], [], []
+            bin_steps, bin_falls = np.zeros(B), np.zeros(B)
             for t in range(T):
                 with torch.no_grad():
                     mu = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
@@ -320,6 +350,9 @@ def main(args):
                     limits.append(int(info["retarget_limits"][i]))
                     ep_ret[i], ep_len[i] = 0, 0
                 DONE[t] = done
+                b = vx_bin(info["cmd"][:, 0])  # the step's command (a finished episode's own)
+                np.add.at(bin_steps, b, 1)
+                np.add.at(bin_falls, b, TERM[t])
             # GAE with cuts at every episode end (falls: no bootstrap; truncations: bootstrap from NV)
             adv = np.zeros((T, n))
             last = np.zeros(n)
@@ -392,7 +425,15 @@ def main(args):
                    "clamp_frac": round(float(np.sum(clamps) / np.sum(lens)), 4) if lens else "",
                    "limit_frac": round(float(np.sum(limits) / np.sum(lens)), 4) if lens else "",
                    # the environment's cost: a learning policy's QPs take more iterations than ALIP's
-                   "qp_iter": round(float(np.sum(qp_iters) / np.sum(ticks)), 2) if np.sum(ticks) else ""}
+                   "qp_iter": round(float(np.sum(qp_iters) / np.sum(ticks)), 2) if np.sum(ticks) else "",
+                   # the command bins' weights this iteration's episodes were drawn with
+                   "cmd_w": "/".join(f"{w:.3f}" for w in cmd_weights()) if cur else ""}
+            if cur:
+                # falls per step in each command bin, averaged over iterations (time constant ~10)
+                rate = bin_falls / np.maximum(bin_steps, 1)
+                h = cur.get("hazard")
+                cur["hazard"] = (rate if h is None else 0.9 * np.asarray(h) + 0.1 * rate).tolist()
+                envs.set_vx_weights(cmd_weights())
             logw.writerow(row)
             logf.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the
@@ -412,7 +453,9 @@ def main(args):
                                       for c in scale_changes)
                             + ("" if v_sigmas == [{"iter": 0, "v_sigma": 1.0}] else "".join(
                                 f"; velocity reward width {c['v_sigma']:g} m/s from iteration {c['iter'] + 1}"
-                                for c in v_sigmas)),
+                                for c in v_sigmas))
+                            + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
+                               f"iteration {cur['from_iter'] + 1}" if cur else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
@@ -427,7 +470,7 @@ def main(args):
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes,
-                  "v_sigmas": v_sigmas}
+                  "v_sigmas": v_sigmas, "cmd_curriculum": cur}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:

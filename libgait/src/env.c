@@ -131,9 +131,28 @@ int gait_env_fallen(const double q[7]) {
   return !(fabs(pitch) <= 1 && fabs(roll) <= 1 && q[2] >= 0.8);
 }
 
+static int vx_weights_ok(const double w[GAIT_ENV_VX_BINS]) {
+  for (int b = 0; b < GAIT_ENV_VX_BINS; b++)
+    if (!(isfinite(w[b]) && w[b] >= 0)) return 0;
+  return 1;
+}
+
 static void draw_command(gait_env *e) {
   const gait_env_config *c = &e->cfg;
-  e->cmd[0] = c->vx_min + (c->vx_max - c->vx_min) * rng_uniform(&e->rng);
+  double sum = 0;
+  for (int b = 0; b < GAIT_ENV_VX_BINS; b++) sum += c->vx_weights[b];
+  if (sum > 0) {
+    /* a bin by its weight, then uniform within it (one more draw than the uniform case) */
+    const double u = rng_uniform(&e->rng) * sum;
+    int b = 0;
+    double acc = c->vx_weights[0];
+    while (b < GAIT_ENV_VX_BINS - 1 && u >= acc) acc += c->vx_weights[++b];
+    while (c->vx_weights[b] == 0) b--;  /* rounding past the last weighted bin */
+    const double width = (c->vx_max - c->vx_min) / GAIT_ENV_VX_BINS;
+    e->cmd[0] = c->vx_min + width * (b + rng_uniform(&e->rng));
+  } else {
+    e->cmd[0] = c->vx_min + (c->vx_max - c->vx_min) * rng_uniform(&e->rng);
+  }
   e->cmd[1] = c->vy_min + (c->vy_max - c->vy_min) * rng_uniform(&e->rng);
 }
 
@@ -358,6 +377,7 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
+  bad |= !vx_weights_ok(c.vx_weights);
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
@@ -449,6 +469,12 @@ int gait_env_set_command(gait_env *e, const double cmd[2]) {
   e->req_override[0] = cmd[0];
   e->req_override[1] = cmd[1];
   e->req_has_override = 1;
+  return GAIT_OK;
+}
+
+int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]) {
+  if (!e || !w || !vx_weights_ok(w)) return GAIT_E_INVAL;
+  memcpy(e->cfg.vx_weights, w, sizeof e->cfg.vx_weights);
   return GAIT_OK;
 }
 
@@ -623,6 +649,12 @@ void gait_envs_free(gait_envs *v) {
 int gait_envs_count(const gait_envs *v) { return v ? v->n : 0; }
 
 int gait_envs_threads(const gait_envs *v) { return v ? v->nthreads : 0; }
+
+int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]) {
+  if (!v || !w || !vx_weights_ok(w)) return GAIT_E_INVAL;
+  for (int i = 0; i < v->n; i++) gait_env_set_vx_weights(v->env[i], w);
+  return GAIT_OK;
+}
 
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert) {
   if (!v || !obs) return GAIT_E_INVAL;

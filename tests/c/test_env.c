@@ -165,6 +165,49 @@ static void test_truncation_and_batch(void) {
   gait_envs_free(v);
 }
 
+/* vx_weights: drawn commands fall only in weighted bins; bad weights are refused */
+static void test_vx_weights(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.cmd_change_prob = 1;  /* a new command at every step */
+  const double width = (c.vx_max - c.vx_min) / GAIT_ENV_VX_BINS;
+  c.vx_weights[1] = -1;
+  char err[600] = "";
+  gait_env *e = NULL;
+  CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_E_INVAL && !e, "a negative weight is refused");
+  c.vx_weights[1] = 0;
+  c.vx_weights[2] = 1; c.vx_weights[6] = 3;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (rc) return;
+  double obs[GAIT_ENV_OBS_MAX];
+  gait_env_info info;
+  CHECK(gait_env_reset(e, 5, NULL, obs, &info) == GAIT_OK, "reset");
+  int in2 = 0, in6 = 0, other = 0;
+  for (int k = 0; k < 60; k++) {
+    double a[4];
+    memcpy(a, info.expert, sizeof a);
+    if (info.done ? gait_env_reset(e, 100 + (uint64_t)k, NULL, obs, &info) : gait_env_step(e, a, obs, &info)) break;
+    const int b = (int)floor((info.cmd[0] - c.vx_min) / width);
+    in2 += b == 2; in6 += b == 6; other += b != 2 && b != 6;
+  }
+  CHECK(in2 + in6 + other == 60, "60 commands drawn (%d)", in2 + in6 + other);
+  CHECK(other == 0 && in2 > 3 && in6 > in2, "commands in bins 2 / 6 / others: %d / %d / %d (weights 1 : 3)", in2, in6,
+        other);
+  const double bad[GAIT_ENV_VX_BINS] = {0, NAN, 0, 0, 0, 0, 0, 0}, one[GAIT_ENV_VX_BINS] = {0, 0, 0, 0, 0, 0, 0, 1};
+  CHECK(gait_env_set_vx_weights(e, bad) == GAIT_E_INVAL, "a NaN weight is refused");
+  CHECK(gait_env_set_vx_weights(e, one) == GAIT_OK, "set_vx_weights");
+  other = 0;
+  for (int k = 0; k < 10; k++) {
+    double a[4];
+    memcpy(a, info.expert, sizeof a);
+    if (info.done ? gait_env_reset(e, 200 + (uint64_t)k, NULL, obs, &info) : gait_env_step(e, a, obs, &info)) break;
+    other += info.cmd[0] < c.vx_max - width - 1e-12;
+  }
+  CHECK(other == 0, "after set_vx_weights, %d commands outside the last bin", other);
+  gait_env_free(e);
+}
+
 static void test_latent_planner(void) {
   gait_latent lp;
   char err[600] = "";
@@ -373,6 +416,7 @@ int main(void) {
   test_latent_planner();
   test_determinism();
   test_truncation_and_batch();
+  test_vx_weights();
   test_batch_threads();
   test_staged_tick();
   return test_report("env");

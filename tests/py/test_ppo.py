@@ -376,3 +376,33 @@ def test_v_sigma(tmp_path):
     assert torch.load(a / "state.pt", weights_only=False)["v_sigmas"][-1] == {"iter": 1, "v_sigma": 0.25}
     r = ppo(*small, "--out", str(tmp_path / "bad"), "--iters", "1", "--v-sigma", "0")
     assert r.returncode == 2 and "--v-sigma must be positive" in r.stderr
+
+
+@needs_plain_libgait_so
+def test_cmd_curriculum(tmp_path):
+    """--cmd-curriculum: the iteration's falls per step in each v_x^d bin update the bins' weights,
+    which the next iteration draws with (the logged cmd_w, carried across --resume); floor 1 is the
+    paper's uniform draw, and floors outside (0, 1] are refused."""
+    small = ["--latent", "2", "--envs", "2", "--steps", "150", "--minibatch", "50", "--epochs", "1", "--seed", "3",
+             "--iters", "1"]
+    import numpy as np
+    import torch
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--cmd-curriculum", "0.5")
+    assert r.returncode == 0, r.stderr
+    assert "command curriculum, floor 0.5, from iteration 1" in r.stdout
+    st = torch.load(a / "state.pt", weights_only=False)
+    h = np.array(st["cmd_curriculum"]["hazard"])
+    assert h.shape == (8,) and h.sum() > 0, h   # an untrained policy falls within 150 steps
+    log = rows(a / "log.csv")
+    assert log[0]["cmd_w"] == "/".join(["0.125"] * 8)   # nothing measured yet: uniform
+    r = ppo(*small, "--out", str(a), "--resume")
+    assert r.returncode == 0, r.stderr
+    w = np.array([float(x) for x in rows(a / "log.csv")[1]["cmd_w"].split("/")])
+    assert np.allclose(w, 0.5 / 8 + 0.5 * h / h.sum(), atol=6e-4) and abs(w.sum() - 1) < 4.1e-3  # 8 values to 3 places
+    h2 = np.array(torch.load(a / "state.pt", weights_only=False)["cmd_curriculum"]["hazard"])
+    assert not np.array_equal(h2, h)   # averaged with the second iteration's rates
+    hd = export(a / "last.pt", tmp_path / "w")
+    assert "command curriculum (v_x^d bins by fall rate, floor 0.5) from iteration 1" in hd
+    r = ppo(*small, "--out", str(tmp_path / "bad"), "--cmd-curriculum", "0")
+    assert r.returncode == 2 and "--cmd-curriculum takes a floor in (0, 1]" in r.stderr

@@ -41,6 +41,7 @@ extern "C" {
 
 #define GAIT_ENV_OBS_MAX GAIT_POLICY_IN(GAIT_LATENT_MAX)
 #define GAIT_ENVS_MAX 64  /* environments in one batch */
+#define GAIT_ENV_VX_BINS 8 /* equal bins of [vx_min, vx_max] that vx_weights weighs */
 
 typedef struct {
   const char *model_path;   /* NULL: gait_default_model_path() */
@@ -51,6 +52,9 @@ typedef struct {
   double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
+  double vx_weights[GAIT_ENV_VX_BINS]; /* all 0 (the default): v_x^d uniform over its range; else a
+                               drawn v_x^d falls in bin b with probability w_b / sum w, uniform within
+                               it (a command curriculum: train/ppo.py --cmd-curriculum) */
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
   double v_sigma;           /* m/s, width of the velocity term (1: the paper's) */
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
@@ -105,6 +109,9 @@ int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], double *obs,
 int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info);
 /* Overrides the command from the next step on (evaluation profiles). */
 int gait_env_set_command(gait_env *e, const double cmd[2]);
+/* Replaces config.vx_weights for the commands drawn from now on. GAIT_E_INVAL unless every weight is
+ * finite and >= 0. */
+int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]);
 
 /* A batch of environments stepped in parallel (config.threads threads). A finished episode restarts at
  * once with the next seed of its environment (seed_i, seed_i + n, seed_i + 2n, ...); its step
@@ -116,6 +123,8 @@ void gait_envs_free(gait_envs *v);
 int gait_envs_count(const gait_envs *v);
 /* The threads that step the batch, the caller's included. */
 int gait_envs_threads(const gait_envs *v);
+/* gait_env_set_vx_weights on each environment of the batch (between steps). */
+int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]);
 /* obs: n x (N+8). seed: environment i starts from seed + i. expert (n x 4, may be NULL): the ALIP
  * planner's action for each returned observation (imitation data, baselines). */
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert);
