@@ -59,10 +59,11 @@ def add_args(p):
     p.add_argument("--lib", default=None, help="libgait.so (default $GAIT_BUILD/libgait.so or build/libgait.so)")
     p.add_argument("--std", type=float, nargs="+", default=[0.05],
                    help="fixed action standard deviation (one value, or four: p_sw x, y (m), v x, y (m/s))")
-    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--lr", type=float, default=None,
+                   help="policy learning rate (default 1e-4, or the resumed run's)")
     p.add_argument("--critic-lr", type=float, default=None,
-                   help="value network learning rate (default 3x --lr; a fine-tune's small --lr would leave a "
-                        "fresh critic far from the returns)")
+                   help="value network learning rate (default 3x the policy's, or the resumed run's; a fine-tune's "
+                        "small --lr would leave a fresh critic far from the returns)")
     p.add_argument("--epochs", type=int, default=4, help="optimisation epochs per iteration")
     p.add_argument("--minibatch", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.99)
@@ -188,8 +189,9 @@ def main(args):
         return 2
     if args.action_scale is not None and not (args.resume or args.init):
         pol.scale.copy_(torch.tensor(args.action_scale, dtype=torch.float32))  # before --init-action uses it
-    opt_pi = torch.optim.Adam(pol.net.parameters(), lr=args.lr)
-    opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or args.lr * 3)
+    lr = args.lr or 1e-4
+    opt_pi = torch.optim.Adam(pol.net.parameters(), lr=lr)
+    opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
     norm = RunningNorm(N + nets.POLICY_EXTRA)
     it0, samples, wall_done, best, init_info = 0, 0, 0.0, -math.inf, None
     if args.resume:
@@ -202,6 +204,13 @@ def main(args):
         critic.load_state_dict(st["critic"])
         opt_pi.load_state_dict(st["opt_pi"])
         opt_v.load_state_dict(st["opt_v"])
+        # the optimisers' states carry the run's rates; a rate given now replaces them
+        for opt, given, name in ((opt_pi, args.lr, "policy"), (opt_v, args.critic_lr, "critic")):
+            was = opt.param_groups[0]["lr"]
+            if given is not None and given != was:
+                print(f"ppo: {name} learning rate {was:g} -> {given:g} from iteration {st['iter'] + 1}")
+                for g in opt.param_groups:
+                    g["lr"] = given
         norm.load(st["norm"])
         it0, samples, wall_done, best = st["iter"], st["samples"], st["wall_s"], st["best"]
         init_info = st.get("init")
@@ -456,7 +465,8 @@ def main(args):
                                 for c in v_sigmas))
                             + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
                                f"iteration {cur['from_iter'] + 1}" if cur else ""),
-                    "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1, "lr": args.lr,
+                    "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1,
+                    "lr": opt_pi.param_groups[0]["lr"],
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
                     "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained}

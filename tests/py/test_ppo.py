@@ -406,3 +406,29 @@ def test_cmd_curriculum(tmp_path):
     assert "command curriculum (v_x^d bins by fall rate, floor 0.5) from iteration 1" in hd
     r = ppo(*small, "--out", str(tmp_path / "bad"), "--cmd-curriculum", "0")
     assert r.returncode == 2 and "--cmd-curriculum takes a floor in (0, 1]" in r.stderr
+
+
+@needs_plain_libgait_so
+def test_resume_keeps_or_replaces_the_learning_rates(tmp_path):
+    """A resumed run goes on with its own learning rates (they are in the optimisers' state) unless
+    --lr / --critic-lr are given again, which then replace them."""
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3"]
+    import torch
+
+    def rates():
+        st = torch.load(a / "state.pt", weights_only=False)
+        return st["opt_pi"]["param_groups"][0]["lr"], st["opt_v"]["param_groups"][0]["lr"]
+
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--lr", "2e-4")
+    assert r.returncode == 0, r.stderr
+    assert rates() == (2e-4, pytest.approx(6e-4))
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert rates() == (2e-4, pytest.approx(6e-4)) and "learning rate" not in r.stdout
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume", "--lr", "5e-5", "--critic-lr", "1e-3")
+    assert r.returncode == 0, r.stderr
+    assert "policy learning rate 0.0002 -> 5e-05 from iteration 3" in r.stdout
+    assert "critic learning rate 0.0006 -> 0.001 from iteration 3" in r.stdout
+    assert rates() == (5e-5, 1e-3)
