@@ -32,9 +32,12 @@ def plot(rows, path, goal=600.0):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    t0 = rows[0]["time_utc"]
+
     def hours(t):
         h, m, s = map(int, t.split(":"))
-        return h + m / 60 + s / 3600
+        x = h + m / 60 + s / 3600
+        return x + 24 if t < t0 else x  # the log is in time order: an earlier clock time is the next day
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for (envs, actions), style in {("8", "alip"): "o-", ("8", "alip+noise"): "s-", ("1", "alip"): "^--",
@@ -45,7 +48,7 @@ def plot(rows, path, goal=600.0):
             ax.plot([hours(r["time_utc"]) for r in sel], [float(r["planner_steps_per_s"]) for r in sel], style,
                     label=label)
     ax.axhline(goal, color="k", lw=1, ls=":", label=f"goal {goal:g}")
-    ax.set_xlabel("time of day (UTC, hours)")
+    ax.set_xlabel("time of day (UTC, hours; past 24: the next day)")
     ax.set_ylabel("planner steps / s (median of 5 blocks)")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8, loc="lower right")

@@ -117,12 +117,21 @@ def plot(rows, t_end, path, profile, seeds, marks=()):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    pts = [(r["iter"], float(r["gate_fall_s"]) if r["gate_fall_s"] else t_end, not r["gate_fall_s"])
-           for r in rows if r["iter"] != ""]
+    # one series per run folder (a snapshot's parent), so branches of one run can share the axes
+    series = {}
+    for r in rows:
+        if r["iter"] != "":
+            fell = bool(r["gate_fall_s"])
+            series.setdefault(Path(r["name"]).parent.name, []).append(
+                (r["iter"], float(r["gate_fall_s"]) if fell else t_end, not fell))
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for ok, style, label in ((False, "x", "fell"), (True, "o", "walked every gate seed")):
-        xs = [k for k, _, p in pts if p == ok]
-        ax.plot(xs, [t for k, t, p in pts if p == ok], style, label=f"{label} ({len(xs)})")
+    for i, (run, pts) in enumerate(series.items()):
+        color = f"C{i % 10}"
+        for ok, style, label in ((False, "x", "fell"), (True, "o", "walked every gate seed")):
+            xs = [k for k, _, p in pts if p == ok]
+            if xs or len(series) == 1:
+                name = f"{run}: {label}" if len(series) > 1 else label
+                ax.plot(xs, [t for k, t, p in pts if p == ok], style, color=color, ms=4, label=f"{name} ({len(xs)})")
     ax.axhline(t_end, color="0.7", lw=0.8)
     for k in marks:
         ax.axvline(k, color="0.5", ls="--", lw=0.8)
@@ -130,7 +139,8 @@ def plot(rows, t_end, path, profile, seeds, marks=()):
     ax.set_ylabel("s walked before the first fall")
     ax.set_title(f"{Path(profile).name}, seeds {','.join(map(str, seeds))} in order", fontsize=10)
     ax.set_ylim(0, t_end * 1.05)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="lower left" if len(series) > 1 else "lower right", fontsize=7 if len(series) > 1 else 8,
+              ncol=3 if len(series) > 1 else 1)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
