@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
-                ("init_q_std", C.c_double), ("init_v_std", C.c_double),
+                ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
                 ("v_sigma", C.c_double),
@@ -39,6 +39,7 @@ class EnvInfo(C.Structure):
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
 VX_BINS = 8  # GAIT_ENV_VX_BINS: equal bins of [vx_min, vx_max]
+PRIV_DIM = 63  # GAIT_ENV_PRIV_DIM: the critic's privileged state (x, step phase, stance sign)
 
 
 def default_lib():
@@ -70,6 +71,8 @@ def load(lib=None):
     L.gait_env_step.argtypes = [C.c_void_p, D, D, P(EnvInfo)]
     L.gait_env_set_command.argtypes = [C.c_void_p, D]
     L.gait_envs_set_vx_weights.argtypes = [C.c_void_p, D]
+    L.gait_envs_priv.argtypes = [C.c_void_p, D, D]
+    L.gait_env_priv.argtypes = [C.c_void_p, D]
     L.gait_env_reward.argtypes = [P(EnvConfig), D, D, D, D, D, D]
     L.gait_env_reward.restype = C.c_double
     L.gait_env_fallen.argtypes = [D]
@@ -80,6 +83,8 @@ def load(lib=None):
         if n != C.sizeof(py):
             raise RuntimeError(f"{path}: gait_env_{name} is {n} bytes, train/env.py's mirror {C.sizeof(py)}: "
                                "rebuild the library (make) or update train/env.py")
+    if L.gait_env_priv_dim() != PRIV_DIM:
+        raise RuntimeError(f"{path}: GAIT_ENV_PRIV_DIM is {L.gait_env_priv_dim()}, train/env.py's {PRIV_DIM}")
     _libs[path] = L
     return L
 
@@ -187,6 +192,14 @@ class Envs(_Handle):
         self.expert = self._exp.copy()
         return self._obs.copy(), self._rew.copy(), self._done.astype(bool), self._fin.copy(), info_dict(self._info)
 
+    def priv(self):
+        """(priv, final_priv), each (n, PRIV_DIM): the privileged state of the observations the last reset
+        or step returned, and of that step's final_obs (a critic's input beside the observation)."""
+        p, f = np.zeros((self.n, PRIV_DIM)), np.zeros((self.n, PRIV_DIM))
+        if self.L.gait_envs_priv(self.h, _dp(p), _dp(f)):
+            raise RuntimeError("gait_envs_priv failed")
+        return p, f
+
     def set_vx_weights(self, w):
         """Weights of the VX_BINS equal bins of [vx_min, vx_max] for the commands drawn from now on
         (all 0: uniform)."""
@@ -236,4 +249,10 @@ class Env(_Handle):
     def set_command(self, command):
         c = np.asarray(command, dtype=np.float64)
         self.L.gait_env_set_command(self.h, _dp(c))
+
+    def priv(self):
+        """The privileged state (PRIV_DIM) of the last observation returned."""
+        p = np.zeros(PRIV_DIM)
+        self.L.gait_env_priv(self.h, _dp(p))
+        return p
 

@@ -91,6 +91,14 @@ def add_args(p):
                    help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
                         "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
                         "(the paper's, and the default). Kept on --resume unless given; logged as cmd_w")
+    p.add_argument("--alip-start", type=int, default=None, metavar="K",
+                   help="start episodes after ALIP has walked U{0..K} planner steps at the episode's command "
+                        "(gait_env_config.init_alip_steps; 0: standing, the paper's and the default). Kept on "
+                        "--resume unless given; recorded in the metadata")
+    p.add_argument("--priv-critic", action="store_true",
+                   help="the value network also sees the privileged state (the 61-D x, the step phase and the "
+                        "stance side: GAIT_ENV_PRIV_DIM), which the policy never does. Given on --resume of a run "
+                        "without it, or with --init, the critic starts fresh (use --critic-warmup)")
     p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
                    help="this invocation's first K iterations train only the value network (after --init, or a reward "
                         "change on --resume)")
@@ -144,6 +152,11 @@ def git_rev():
                               text=True, timeout=10).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+def make_critic(torch, d):
+    return torch.nn.Sequential(torch.nn.Linear(d, 128), torch.nn.ReLU(), torch.nn.Linear(128, 128),
+                               torch.nn.ReLU(), torch.nn.Linear(128, 1))
 
 
 def make_nets(torch, nets, latent):
@@ -201,9 +214,13 @@ def main(args):
             print(e, file=sys.stderr)
             return 2
         pol.load_state_dict(st["policy"])
-        critic.load_state_dict(st["critic"])
         opt_pi.load_state_dict(st["opt_pi"])
-        opt_v.load_state_dict(st["opt_v"])
+        if st.get("priv_critic"):
+            critic = make_critic(torch, N + nets.POLICY_EXTRA + genv.PRIV_DIM)
+            opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
+        if st.get("priv_critic") or not args.priv_critic:
+            critic.load_state_dict(st["critic"])
+            opt_v.load_state_dict(st["opt_v"])
         # the optimisers' states carry the run's rates; a rate given now replaces them
         for opt, given, name in ((opt_pi, args.lr, "policy"), (opt_v, args.critic_lr, "critic")):
             was = opt.param_groups[0]["lr"]
@@ -243,6 +260,28 @@ def main(args):
                 last.weight.mul_(0.01)
                 last.bias.copy_(torch.atanh(a0 / pol.scale))
 
+    # the privileged critic: kept once a run has it; a fresh one when it is asked for on a run without
+    priv_critic = bool(args.resume and st.get("priv_critic")) or args.priv_critic
+    priv_norm = RunningNorm(genv.PRIV_DIM)
+    priv_from = st.get("priv_from", 0) if args.resume and st.get("priv_critic") else it0
+    if priv_critic and args.resume and st.get("priv_critic"):
+        priv_norm.load(st["priv_norm"])
+    elif priv_critic:
+        critic = make_critic(torch, N + nets.POLICY_EXTRA + genv.PRIV_DIM)
+        opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
+        if it0 or args.init:
+            print(f"ppo: a fresh privileged critic from iteration {it0 + 1}")
+    # the ALIP warm-up of episode starts over the run: [{"iter": from_iteration - 1, "steps": K}, ...]
+    alip_starts = list(st.get("alip_starts", [])) if args.resume else []
+    if args.alip_start is not None and args.alip_start < 0:
+        print("ppo: --alip-start takes K >= 0", file=sys.stderr)
+        return 2
+    if args.alip_start is not None and args.alip_start != (alip_starts[-1]["steps"] if alip_starts else 0):
+        if it0:
+            print(f"ppo: ALIP warm-up of episode starts {alip_starts[-1]['steps'] if alip_starts else 0} -> "
+                  f"{args.alip_start} planner steps from iteration {it0 + 1}")
+        alip_starts.append({"iter": it0, "steps": int(args.alip_start)})
+    alip_start = alip_starts[-1]["steps"] if alip_starts else 0
     scale_changes = list(st.get("scale_changes", [])) if args.resume else []
     # the velocity term's width over the run: [{"iter": from_iteration - 1, "v_sigma": S}, ...]
     v_sigmas = list(st.get("v_sigmas", [{"iter": 0, "v_sigma": 1.0}])) if args.resume else []
@@ -278,7 +317,7 @@ def main(args):
     # a PPO run's own policy (a header committed by an earlier session): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
-                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma)
+                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start)
     vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
     B = genv.VX_BINS
 
@@ -295,6 +334,7 @@ def main(args):
         envs.set_vx_weights(cmd_weights())
     env_seed = args.seed * 1000003 + it0 * 7919
     obs = envs.reset(env_seed)
+    priv = envs.priv()[0] if priv_critic else None
     std_t = torch.tensor(std, dtype=torch.float32)
     log_std_sum = float(np.log(std).sum())
 
@@ -302,10 +342,19 @@ def main(args):
         pol.in_mean.copy_(torch.tensor(norm.mean, dtype=torch.float32))
         pol.in_std.copy_(torch.tensor(norm.std(), dtype=torch.float32))
 
-    def value(o):
+    def critic_in(o, p):
+        """The critic's input: the normalised observation, and with --priv-critic the normalised
+        privileged state."""
+        x = (torch.as_tensor(o, dtype=torch.float32) - pol.in_mean) / pol.in_std
+        if not priv_critic:
+            return x
+        pm = torch.tensor(priv_norm.mean, dtype=torch.float32)
+        ps = torch.tensor(priv_norm.std(), dtype=torch.float32)
+        return torch.cat([x, (torch.as_tensor(p, dtype=torch.float32) - pm) / ps], -1)
+
+    def value(o, p=None):
         with torch.no_grad():
-            x = (torch.as_tensor(o, dtype=torch.float32) - pol.in_mean) / pol.in_std
-            return critic(x).squeeze(-1).numpy().astype(np.float64)
+            return critic(critic_in(o, p)).squeeze(-1).numpy().astype(np.float64)
 
     t_start = time.time()
 
@@ -320,8 +369,11 @@ def main(args):
             if not fixed_norm:
                 norm.update(obs)
                 set_norm()
+            if priv_critic and priv_norm.n == 0:
+                priv_norm.update(priv)
             warmup = it - it0 < args.critic_warmup  # this invocation's first K
             O = np.zeros((T, n, obs.shape[1]))
+            PR = np.zeros((T, n, genv.PRIV_DIM)) if priv_critic else None
             A = np.zeros((T, n, 4))
             MU = np.zeros((T, n, 4))
             LP = np.zeros((T, n))
@@ -339,12 +391,17 @@ def main(args):
                 a = mu + std * rng.standard_normal(mu.shape)
                 O[t], A[t], MU[t] = obs, a, mu
                 LP[t] = -0.5 * (((a - mu) / std) ** 2).sum(1) - log_std_sum - 2 * math.log(2 * math.pi)
-                V[t] = value(obs)
+                V[t] = value(obs, priv)
+                if priv_critic:
+                    PR[t] = priv
                 obs, rew, done, fin, info = envs.step(a)
+                fin_priv = None
+                if priv_critic:
+                    priv, fin_priv = envs.priv()
                 R[t] = rew
-                nv = value(obs)
+                nv = value(obs, priv)
                 if done.any():
-                    nv = np.where(done, value(fin), nv)  # bootstrap from the episode's own last state
+                    nv = np.where(done, value(fin, fin_priv), nv)  # bootstrap from the episode's own last state
                 NV[t] = nv
                 TERM[t] = done & (info["fell"] != 0)      # a fall ends without bootstrap; truncation bootstraps
                 verr.append(np.hypot(info["vbar"][:, 0] - info["cmd"][:, 0], info["vbar"][:, 1] - info["cmd"][:, 1])
@@ -373,6 +430,7 @@ def main(args):
             samples += T * n
             # update
             ob = torch.tensor(O.reshape(T * n, -1), dtype=torch.float32)
+            pr = torch.tensor(PR.reshape(T * n, -1), dtype=torch.float32) if priv_critic else None
             ac = torch.tensor(A.reshape(T * n, 4), dtype=torch.float32)
             lp_old = torch.tensor(LP.reshape(-1), dtype=torch.float32)
             mu_old = torch.tensor(MU.reshape(T * n, 4), dtype=torch.float32)
@@ -401,7 +459,7 @@ def main(args):
                         pi_loss.backward()
                         torch.nn.utils.clip_grad_norm_(pol.net.parameters(), 0.5)
                         opt_pi.step()
-                    x = (ob[j] - pol.in_mean) / pol.in_std
+                    x = critic_in(ob[j], pr[j] if priv_critic else None)
                     v_loss = ((critic(x).squeeze(-1) - rett[j]) ** 2).mean()
                     opt_v.zero_grad()
                     v_loss.backward()
@@ -437,6 +495,8 @@ def main(args):
                    "qp_iter": round(float(np.sum(qp_iters) / np.sum(ticks)), 2) if np.sum(ticks) else "",
                    # the command bins' weights this iteration's episodes were drawn with
                    "cmd_w": "/".join(f"{w:.3f}" for w in cmd_weights()) if cur else ""}
+            if priv_critic:  # after the update, which used the statistics its values were computed with
+                priv_norm.update(PR.reshape(T * n, -1))
             if cur:
                 # falls per step in each command bin, averaged over iterations (time constant ~10)
                 rate = bin_falls / np.maximum(bin_steps, 1)
@@ -464,7 +524,12 @@ def main(args):
                                 f"; velocity reward width {c['v_sigma']:g} m/s from iteration {c['iter'] + 1}"
                                 for c in v_sigmas))
                             + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
-                               f"iteration {cur['from_iter'] + 1}" if cur else ""),
+                               f"iteration {cur['from_iter'] + 1}" if cur else "")
+                            + "".join(f"; episodes start after U{{0..{c['steps']}}} ALIP planner steps from iteration "
+                                      f"{c['iter'] + 1}" if c["steps"] else f"; episodes start standing from "
+                                      f"iteration {c['iter'] + 1}" for c in alip_starts)
+                            + (f"; privileged critic (x, step phase, stance) from iteration {priv_from + 1}"
+                               if priv_critic else ""),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1,
                     "lr": opt_pi.param_groups[0]["lr"],
                     "wall_s": round(wall, 1), "device": "cpu",
@@ -480,7 +545,9 @@ def main(args):
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes,
-                  "v_sigmas": v_sigmas, "cmd_curriculum": cur}
+                  "v_sigmas": v_sigmas, "cmd_curriculum": cur, "alip_starts": alip_starts,
+                  "priv_critic": priv_critic, "priv_from": priv_from,
+                  "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")
             os.replace(str(state_path) + ".tmp", state_path)
             if not args.quiet:

@@ -74,6 +74,9 @@ struct gait_env {
   long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
   double last_obs[GAIT_ENV_OBS_MAX];
+  double last_priv[GAIT_ENV_PRIV_DIM]; /* the privileged state of last_obs */
+  long warm_left;              /* ALIP planner steps before the caller's first (init_alip_steps) */
+  int answered;                /* this episode's reset has been answered (its first observation) */
   gait_env_info info;          /* being filled for the step in progress */
 };
 
@@ -95,6 +98,7 @@ static double rng_normal(uint64_t *s) {
 
 size_t gait_env_config_size(void) { return sizeof(gait_env_config); }
 size_t gait_env_info_size(void) { return sizeof(gait_env_info); }
+int gait_env_priv_dim(void) { return GAIT_ENV_PRIV_DIM; }
 
 void gait_env_config_default(gait_env_config *c) {
   if (!c) return;
@@ -193,9 +197,21 @@ static int take_request(gait_env *e, double a[4]) {
 static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   gait_env *e = user;
   gait_env_info *info = &e->info;
+  if (e->warm_left > 0) {  /* the warm-up: ALIP walks, nobody is answered, nothing is counted */
+    e->warm_left--;
+    int rc = gait_alip_plan(&e->alip, in, a);
+    if (rc) return rc;
+    memcpy(e->a_cur, a, sizeof e->a_cur);  /* the first step's a_{k-1} */
+    e->fallbacks = e->ticks = e->qp_iters = 0;
+    return GAIT_OK;
+  }
   double obs[GAIT_ENV_OBS_MAX];
   int rc = gait_latent_state(e->encoder, in, obs);
   if (rc) return rc;
+  memcpy(e->last_priv, in->x, sizeof in->x);
+  e->last_priv[GAIT_NX] = in->T > 0 ? in->t / in->T : 0;
+  e->last_priv[GAIT_NX + 1] = in->stance == GAIT_RIGHT ? 1.0 : -1.0;
+  e->answered = 1;
   info->steps = e->steps;
   info->fallback_ticks = e->fallbacks;
   info->target_clamps = e->clamps;
@@ -263,7 +279,9 @@ static void end_episode(gait_env *e, int rc) {
   publish(e, GAIT_OK, e->last_obs, info);
 }
 
-static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd[2]) {
+/* Returns 1 when the ALIP warm-up fell (or failed) before the reset was answered: the caller then
+ * runs the episode again with warm = 0. Otherwise everything is published from here. */
+static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd[2], int warm) {
   const gait_env_config *c = &e->cfg;
   e->rng = 0x67616974656e76ull ^ (seed * 0x9E3779B97F4A7C15ull);
   e->steps = 0;
@@ -284,11 +302,15 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
   v0[1] = c->init_v_std * rng_normal(&e->rng);
   if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; }
   else draw_command(e);
+  /* drawn only when asked for, so the default keeps every other draw (and trajectory) as it was */
+  e->warm_left = warm && c->init_alip_steps > 0 ? (long)(rng_next(&e->rng) % (uint64_t)(c->init_alip_steps + 1)) : 0;
+  e->answered = 0;
+  const int warming = e->warm_left > 0;
   gait_state s;
   int rc = gait_plant_reset(e->plant, q0, v0);
   if (!rc) rc = gait_plant_state(e->plant, &s);
   if (!rc) rc = gait_reset(e->gm, e->gd, &s);
-  if (rc) { publish(e, rc, NULL, NULL); return; }
+  if (rc) { publish(e, rc, NULL, NULL); return 0; }
   e->running = 1;
   const double dt = gait_model_config(e->gm)->tick_dt;
   const long tick_limit = (long)(10 * gait_model_config(e->gm)->planner_dt / dt) + 10;
@@ -302,20 +324,32 @@ static void run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cm
     gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], 0};
     gait_plant_prepare(e->plant);
     rc = gait_tick_plant(e->gm, e->gd, e->plant, &gc, &out);
-    if (!e->running) return;                      /* truncated at max_steps: published */
-    if (rc == GAIT_E_STATE) return;               /* interrupted by a reset or quit */
-    if (rc && rc != GAIT_E_QP) { end_episode(e, rc); return; }
-    if (out.fallback) e->fallbacks++;
-    e->clamps = out.target_clamps;
-    e->limits = out.retarget_limits;
-    e->ticks++;
-    e->qp_iters += out.qp_iter;
-    since_plan = out.planner_ran ? 0 : since_plan + 1;
-    if (since_plan > tick_limit) { end_episode(e, GAIT_E_STATE); return; }
-    gait_plant_set_torque(e->plant, out.tau);
-    if ((rc = gait_plant_step(e->plant, dt))) { end_episode(e, rc); return; }
-    gait_plant_state(e->plant, &s);
-    if (gait_env_fallen(s.qpos)) { end_episode(e, 0); return; }
+    if (!e->running) return 0;                    /* truncated at max_steps: published */
+    if (rc == GAIT_E_STATE && e->answered) return 0;  /* interrupted by a reset or quit */
+    int end = -1;                                 /* >= 0: the episode ends, with this status (0: a fall) */
+    if (rc && rc != GAIT_E_QP) end = rc;
+    else {
+      if (out.fallback) e->fallbacks++;
+      e->clamps = out.target_clamps;
+      e->limits = out.retarget_limits;
+      e->ticks++;
+      e->qp_iters += out.qp_iter;
+      since_plan = out.planner_ran ? 0 : since_plan + 1;
+      if (since_plan > tick_limit) end = GAIT_E_STATE;
+      else {
+        gait_plant_set_torque(e->plant, out.tau);
+        if ((rc = gait_plant_step(e->plant, dt))) end = rc;
+        else {
+          gait_plant_state(e->plant, &s);
+          if (gait_env_fallen(s.qpos)) end = 0;
+        }
+      }
+    }
+    if (end >= 0) {
+      if (warming && !e->answered) { e->running = 0; return 1; }  /* the warm-up fell: start again standing */
+      end_episode(e, end);
+      return 0;
+    }
   }
 }
 
@@ -329,7 +363,10 @@ static void env_main(unsigned lo, unsigned hi) {
   for (;;) {
     int r = e->req;
     e->req = REQ_NONE;
-    if (r == REQ_RESET) run_episode(e, e->req_seed, e->req_has_cmd, e->req_cmd);  /* publishes */
+    if (r == REQ_RESET) {  /* publishes */
+      if (run_episode(e, e->req_seed, e->req_has_cmd, e->req_cmd, 1))
+        run_episode(e, e->req_seed, e->req_has_cmd, e->req_cmd, 0);
+    }
     else publish(e, GAIT_E_STATE, NULL, NULL);                                    /* no episode */
   }
 }
@@ -377,7 +414,7 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
-  bad |= !vx_weights_ok(c.vx_weights);
+  bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0;
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
@@ -472,6 +509,12 @@ int gait_env_set_command(gait_env *e, const double cmd[2]) {
   return GAIT_OK;
 }
 
+int gait_env_priv(const gait_env *e, double *priv) {
+  if (!e || !priv) return GAIT_E_INVAL;
+  memcpy(priv, e->last_priv, sizeof e->last_priv);
+  return GAIT_OK;
+}
+
 int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]) {
   if (!e || !w || !vx_weights_ok(w)) return GAIT_E_INVAL;
   memcpy(e->cfg.vx_weights, w, sizeof e->cfg.vx_weights);
@@ -492,6 +535,7 @@ struct gait_envs {
   double *obs, *expert, *final_obs, *reward;
   int *done;
   gait_env_info *info;
+  double final_priv[GAIT_ENVS_MAX][GAIT_ENV_PRIV_DIM];  /* of each last step's final_obs */
   int rc[GAIT_ENVS_MAX];
   int next;                    /* atomic: the next environment to take */
   int left;                    /* atomic: environments not finished */
@@ -529,6 +573,7 @@ static void job_step(gait_envs *v, int i) {
   if (v->final_obs) memcpy(v->final_obs + (size_t)i * d, o, sizeof(double) * (size_t)d);
   if (v->info) v->info[i] = inf;
   if (v->expert) memcpy(v->expert + 4 * i, inf.expert, sizeof inf.expert);
+  memcpy(v->final_priv[i], e->last_priv, sizeof e->last_priv);
   if (inf.done) {
     int r = env_reset_here(e, v->next_seed[i], NULL);
     v->next_seed[i] += (uint64_t)v->n;
@@ -653,6 +698,15 @@ int gait_envs_threads(const gait_envs *v) { return v ? v->nthreads : 0; }
 int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]) {
   if (!v || !w || !vx_weights_ok(w)) return GAIT_E_INVAL;
   for (int i = 0; i < v->n; i++) gait_env_set_vx_weights(v->env[i], w);
+  return GAIT_OK;
+}
+
+int gait_envs_priv(const gait_envs *v, double *priv, double *final_priv) {
+  if (!v || !priv) return GAIT_E_INVAL;
+  for (int i = 0; i < v->n; i++) {
+    memcpy(priv + (size_t)i * GAIT_ENV_PRIV_DIM, v->env[i]->last_priv, sizeof v->env[i]->last_priv);
+    if (final_priv) memcpy(final_priv + (size_t)i * GAIT_ENV_PRIV_DIM, v->final_priv[i], sizeof v->final_priv[i]);
+  }
   return GAIT_OK;
 }
 

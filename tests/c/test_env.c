@@ -208,6 +208,61 @@ static void test_vx_weights(void) {
   gait_env_free(e);
 }
 
+/* init_alip_steps: episodes start after an ALIP warm-up at the command; a warm-up that falls is
+ * started again standing; the privileged state comes with each observation. */
+static void test_alip_start(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.init_alip_steps = -1;
+  char err[600] = "";
+  gait_env *e = NULL;
+  CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_E_INVAL && !e, "negative init_alip_steps refused");
+  c.init_alip_steps = 100;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (rc) return;
+  double obs[GAIT_ENV_OBS_MAX], obs2[GAIT_ENV_OBS_MAX], priv[GAIT_ENV_PRIV_DIM];
+  gait_env_info info;
+  const double back[2] = {-0.6, 0};
+  int moving = 0;
+  for (uint64_t seed = 0; seed < 6; seed++) {
+    CHECK(gait_env_reset(e, seed, back, obs, &info) == GAIT_OK, "reset %d", (int)seed);
+    CHECK(info.steps == 0 && info.reward == 0, "the warm-up's steps are not the caller's");
+    if (info.t > 0.6) {
+      moving++;
+      CHECK(info.vbar[0] < -0.25, "after %.2f s of ALIP at -0.6 m/s, vbar %.3f", info.t, info.vbar[0]);
+      CHECK(obs[2 + 4] != 0 || obs[2 + 5] != 0, "a_prev is ALIP's last action, not 0");
+    }
+    CHECK(gait_env_priv(e, priv) == GAIT_OK && priv[GAIT_NX] >= 0 && priv[GAIT_NX] <= 1.0001 &&
+          fabs(fabs(priv[GAIT_NX + 1]) - 1) < 1e-12 && fabs(priv[2] - 1) < 0.15,
+          "privileged state: phase %.3f, stance %g, base height over the foot %.3f", priv[GAIT_NX], priv[GAIT_NX + 1], priv[2]);
+    double a[4];
+    memcpy(a, info.expert, sizeof a);
+    CHECK(gait_env_step(e, a, obs, &info) == GAIT_OK && info.steps == 1 && !info.done, "first step");
+  }
+  CHECK(moving >= 3, "%d of 6 warm-ups longer than 0.6 s (U{0..100} steps)", moving);
+  CHECK(gait_env_reset(e, 4, back, obs, &info) == GAIT_OK && gait_env_reset(e, 4, back, obs2, &info) == GAIT_OK &&
+        !memcmp(obs, obs2, sizeof(double) * 10), "same seed, same warm-up");
+  gait_env_free(e);
+  /* at 3 m/s ALIP falls in a long warm-up: the episode starts standing instead */
+  c.init_alip_steps = 400;
+  CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_OK, "gait_env_make: %s", err);
+  const double fast[2] = {3.0, 0};
+  int standing = 0;
+  for (uint64_t seed = 0; seed < 3; seed++) {
+    CHECK(gait_env_reset(e, seed, fast, obs, &info) == GAIT_OK, "reset at 3 m/s");
+    if (info.t == 0) {
+      standing++;
+      CHECK(obs[6] == 0 && obs[7] == 0 && obs[8] == 0 && obs[9] == 0, "standing restart: a_prev = 0");
+      double a[4];
+      memcpy(a, info.expert, sizeof a);
+      CHECK(gait_env_step(e, a, obs, &info) == GAIT_OK && info.steps == 1, "steps after the restart");
+    }
+  }
+  CHECK(standing >= 1, "a fallen warm-up restarted standing (%d of 3)", standing);
+  gait_env_free(e);
+}
+
 static void test_latent_planner(void) {
   gait_latent lp;
   char err[600] = "";
@@ -417,6 +472,7 @@ int main(void) {
   test_determinism();
   test_truncation_and_batch();
   test_vx_weights();
+  test_alip_start();
   test_batch_threads();
   test_staged_tick();
   return test_report("env");

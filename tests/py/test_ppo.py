@@ -432,3 +432,45 @@ def test_resume_keeps_or_replaces_the_learning_rates(tmp_path):
     assert "policy learning rate 0.0002 -> 5e-05 from iteration 3" in r.stdout
     assert "critic learning rate 0.0006 -> 0.001 from iteration 3" in r.stdout
     assert rates() == (5e-5, 1e-3)
+
+
+@needs_plain_libgait_so
+def test_alip_start_and_privileged_critic(tmp_path):
+    """--alip-start K reaches the environment and is kept on --resume; --priv-critic gives the value
+    network the privileged state (its first layer is N + 8 + PRIV_DIM wide), a run without it gets a
+    fresh one on --resume and keeps it from then on; both are in the metadata."""
+    import torch
+    from train import env as genv
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3"]
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--iters", "1")
+    assert r.returncode == 0, r.stderr
+    st = torch.load(a / "state.pt", weights_only=False)
+    assert not st["priv_critic"] and st["alip_starts"] == []
+    assert st["critic"]["0.weight"].shape[1] == 10
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume", "--priv-critic", "--alip-start", "40")
+    assert r.returncode == 0, r.stderr
+    assert "a fresh privileged critic from iteration 2" in r.stdout
+    assert "ALIP warm-up of episode starts 0 -> 40 planner steps from iteration 2" in r.stdout
+    st = torch.load(a / "state.pt", weights_only=False)
+    assert st["priv_critic"] and st["critic"]["0.weight"].shape[1] == 10 + genv.PRIV_DIM
+    assert st["alip_starts"] == [{"iter": 1, "steps": 40}] and st["priv_norm"]["n"] > 0
+    crit = {k: v.clone() for k, v in st["critic"].items()}
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume")  # no flags: both kept, the critic trained on
+    assert r.returncode == 0, r.stderr
+    st = torch.load(a / "state.pt", weights_only=False)
+    assert st["priv_critic"] and st["alip_starts"][-1]["steps"] == 40
+    assert st["critic"]["0.weight"].shape == crit["0.weight"].shape
+    assert not torch.equal(st["critic"]["0.weight"], crit["0.weight"])
+    h = export(a / "last.pt", tmp_path / "w")
+    assert "episodes start after U{0..40} ALIP planner steps from iteration 2" in h
+    assert "privileged critic (x, step phase, stance) from iteration 2" in h
+    r = ppo(*small, "--out", str(tmp_path / "bad"), "--iters", "1", "--alip-start", "-1")
+    assert r.returncode == 2 and "--alip-start takes K >= 0" in r.stderr
+    # the environment's side: after a warm-up the first observation is in motion
+    e = genv.Env(latent=2, init_alip_steps=100)
+    ts = [e.reset(s, command=[1.0, 0.0])[1]["t"] for s in range(4)]
+    assert sum(t > 0.5 for t in ts) >= 2, ts
+    p = e.priv()
+    assert p.shape == (genv.PRIV_DIM,) and abs(abs(p[-1]) - 1) < 1e-12 and 0 <= p[-2] <= 1

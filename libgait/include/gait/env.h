@@ -18,7 +18,12 @@
  * step's end, a_{k-1} the action before a_k (a_{-1} = 0; actions in the policy's frame). A step that ends in a fall earns 0.
  * Episodes end at a fall (torso pitch or roll > 1 rad, base height < 0.8 m: `gaitctl sim`'s test),
  * a controller error, or after max_steps steps (truncated: s is then the state to bootstrap from).
- * Initial state: the stand keyframe with normal noise on the driven joints and the base velocity.
+ * Initial state: the stand keyframe with normal noise on the driven joints and the base velocity;
+ * with init_alip_steps > 0, the ALIP planner then walks a number of planner steps drawn uniformly
+ * from 0..init_alip_steps at the episode's command before the caller's first step, so episodes
+ * also start at speed (reference-state initialisation; not in the paper, which starts standing).
+ * Those steps are not the caller's: they earn no reward and do not count in steps or max_steps,
+ * and an episode whose warm-up falls is started again standing (same seed, no warm-up).
  * The command is uniform over [vx_min, vx_max] x [vy_min, vy_max] (unless given at reset) and is
  * redrawn with probability cmd_change_prob at each step.
  *
@@ -42,6 +47,10 @@ extern "C" {
 #define GAIT_ENV_OBS_MAX GAIT_POLICY_IN(GAIT_LATENT_MAX)
 #define GAIT_ENVS_MAX 64  /* environments in one batch */
 #define GAIT_ENV_VX_BINS 8 /* equal bins of [vx_min, vx_max] that vx_weights weighs */
+/* The privileged state a critic may see beside the observation (never the policy: deployment has
+ * only s): the encoder's input x (61, gait/features.h), the time into the current step over the step
+ * duration, and the stance side (+1 right stance, -1 left: the policy frame's mirror sign). */
+#define GAIT_ENV_PRIV_DIM (GAIT_NX + 2)
 
 typedef struct {
   const char *model_path;   /* NULL: gait_default_model_path() */
@@ -49,6 +58,8 @@ typedef struct {
   int max_steps;            /* planner steps per episode (600) */
   double init_q_std;        /* rad, noise on the driven joints about the stand keyframe (0.02) */
   double init_v_std;        /* m/s, noise on the base's horizontal velocity (0.05) */
+  int init_alip_steps;      /* 0 (the default): start standing; K > 0: ALIP first walks U{0..K}
+                               planner steps at the command (above) */
   double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
@@ -70,6 +81,7 @@ void gait_env_config_default(gait_env_config *c);
 /* sizeof(gait_env_config) and sizeof(gait_env_info): bindings check their own layouts against these */
 size_t gait_env_config_size(void);
 size_t gait_env_info_size(void);
+int gait_env_priv_dim(void);  /* GAIT_ENV_PRIV_DIM, for bindings */
 
 typedef struct {
   double reward, r_v, r_L, r_a;  /* reward and its unweighted terms */
@@ -109,6 +121,8 @@ int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], double *obs,
 int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info);
 /* Overrides the command from the next step on (evaluation profiles). */
 int gait_env_set_command(gait_env *e, const double cmd[2]);
+/* The privileged state (GAIT_ENV_PRIV_DIM values) of the last observation returned. */
+int gait_env_priv(const gait_env *e, double *priv);
 /* Replaces config.vx_weights for the commands drawn from now on. GAIT_E_INVAL unless every weight is
  * finite and >= 0. */
 int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]);
@@ -125,6 +139,9 @@ int gait_envs_count(const gait_envs *v);
 int gait_envs_threads(const gait_envs *v);
 /* gait_env_set_vx_weights on each environment of the batch (between steps). */
 int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]);
+/* The privileged state (n x GAIT_ENV_PRIV_DIM) of each observation the last reset or step returned
+ * in obs, and (final_priv, may be NULL) of each last step's final_obs. */
+int gait_envs_priv(const gait_envs *v, double *priv, double *final_priv);
 /* obs: n x (N+8). seed: environment i starts from seed + i. expert (n x 4, may be NULL): the ALIP
  * planner's action for each returned observation (imitation data, baselines). */
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert);
