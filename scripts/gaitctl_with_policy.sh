@@ -1,0 +1,42 @@
+#!/bin/bash
+# A gaitctl whose compiled-in policy_nN is a candidate checkpoint or header, the rest of weights/ as
+# committed, built beside build/ without touching it or weights/: to try a training run's snapshot in
+# gaitctl (the tracking profile, pushes) before deciding to deploy it with `make weights`.
+#   scripts/gaitctl_with_policy.sh N CKPT_OR_HEADER OUTDIR   ->  OUTDIR/gaitctl
+# It reuses build/'s objects (run `make` first) and the Makefile's own compile and link commands
+# (make -n), with weights.o compiled against OUTDIR/weights instead of weights/.
+set -euo pipefail
+[ $# -eq 3 ] || { echo "usage: $0 N CKPT_OR_HEADER OUTDIR" >&2; exit 2; }
+n=$1 cand=$2 out=$3
+case $n in 2|4|8) ;; *) echo "$0: N must be 2, 4 or 8" >&2; exit 2 ;; esac
+[ -f "$cand" ] || { echo "$0: $cand not found" >&2; exit 2; }
+top=$(cd "$(dirname "$0")/.." && pwd)
+cand=$(realpath "$cand")
+mkdir -p "$out"
+out=$(realpath "$out")
+cd "$top"
+[ -f build/libgait.a ] || { echo "$0: build/libgait.a missing: run make first" >&2; exit 2; }
+rm -rf "$out/weights" "$out/export" "$out/obj"
+mkdir -p "$out/weights" "$out/obj"
+cp weights/*.h "$out/weights/"
+if [[ $cand == *.h ]]; then
+  grep -q "policy_n$n" "$cand" || { echo "$0: $cand is not a policy_n$n header" >&2; exit 2; }
+  cp "$cand" "$out/weights/policy_n$n.h"
+else
+  .venv/bin/python -m train export --out "$out/export" --quiet "$cand"
+  [ -f "$out/export/policy_n$n.h" ] || { echo "$0: $cand did not export a policy_n$n" >&2; exit 2; }
+  cp "$out/export/policy_n$n.h" "$out/weights/policy_n$n.h"
+fi
+# the Makefile's commands for weights.o and gaitctl, pointed at the candidate's files
+cc_cmd=$(make -s -n -W libgait/src/weights.c build/obj/libgait/src/weights.o | grep -- '-c libgait/src/weights.c')
+cc_cmd=${cc_cmd//-Iweights/-I$out/weights}
+cc_cmd=${cc_cmd//-o build\/obj\/libgait\/src\/weights.o/-o $out/obj/weights.o}
+cc_cmd=${cc_cmd//-MMD -MP/}
+eval "$cc_cmd"
+cp build/libgait.a "$out/libgait.a"
+ar r "$out/libgait.a" "$out/obj/weights.o"  # replaces the member weights.o
+ld_cmd=$(make -s -n -W libgait/src/weights.c build/gaitctl | grep -E -- '-o build/gaitctl ')
+ld_cmd=${ld_cmd//-o build\/gaitctl/-o $out/gaitctl}
+ld_cmd=${ld_cmd//build\/libgait.a/$out/libgait.a}
+eval "$ld_cmd"
+"$out/gaitctl" info | grep "policy_n$n"
