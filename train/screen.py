@@ -124,7 +124,9 @@ def plot(rows, t_end, path, profile, seeds, marks=()):
             fell = bool(r["gate_fall_s"])
             series.setdefault(Path(r["name"]).parent.name, []).append(
                 (r["iter"], float(r["gate_fall_s"]) if fell else t_end, not fell))
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    many = len(series) > 1
+    # with several runs the legend goes under the axes, a row per two runs, so it hides no points
+    fig, ax = plt.subplots(figsize=(8, 3.5 + (0.35 * ((len(series) + 1) // 2) if many else 0)))
     for i, (run, pts) in enumerate(series.items()):
         color = f"C{i % 10}"
         for ok, style, label in ((False, "x", "fell"), (True, "o", "walked every gate seed")):
@@ -139,8 +141,10 @@ def plot(rows, t_end, path, profile, seeds, marks=()):
     ax.set_ylabel("s walked before the first fall")
     ax.set_title(f"{Path(profile).name}, seeds {','.join(map(str, seeds))} in order", fontsize=10)
     ax.set_ylim(0, t_end * 1.05)
-    ax.legend(loc="lower left" if len(series) > 1 else "lower right", fontsize=7 if len(series) > 1 else 8,
-              ncol=3 if len(series) > 1 else 1)
+    if many:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=7, ncol=2, frameon=False)
+    else:
+        ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
