@@ -87,6 +87,10 @@ def add_args(p):
     p.add_argument("--v-sigma", type=float, default=None, metavar="S",
                    help="width of the reward's velocity term, m/s: exp(-|vbar - v^d|^2 / S^2) (the paper's: 1; "
                         "default 1, or the resumed run's). A change on --resume is recorded in the metadata")
+    p.add_argument("--clamp-penalty", type=float, default=None, metavar="W",
+                   help="take W off a step's reward for each landing target the controller moved during it to keep "
+                        "the feet from crossing (gait_env_config.w_clamp; 0: the paper's reward, and the default). "
+                        "Kept on --resume unless given; a change is recorded in the metadata")
     p.add_argument("--cmd-curriculum", type=float, default=None, metavar="FLOOR",
                    help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
                         "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
@@ -200,6 +204,9 @@ def main(args):
     if args.v_sigma is not None and not args.v_sigma > 0:
         print("ppo: --v-sigma must be positive", file=sys.stderr)
         return 2
+    if args.clamp_penalty is not None and not 0 <= args.clamp_penalty < 1e6:
+        print("ppo: --clamp-penalty takes W >= 0", file=sys.stderr)
+        return 2
     if args.action_scale is not None and not (args.resume or args.init):
         pol.scale.copy_(torch.tensor(args.action_scale, dtype=torch.float32))  # before --init-action uses it
     lr = args.lr or 1e-4
@@ -292,6 +299,15 @@ def main(args):
         v_sigmas.append({"iter": it0, "v_sigma": float(args.v_sigma)})
         best = -math.inf  # returns under another reward do not compare
     v_sigma = v_sigmas[-1]["v_sigma"]
+    # the clamp penalty over the run: [{"iter": from_iteration - 1, "w_clamp": W}, ...] (empty: never one)
+    w_clamps = list(st.get("w_clamps", [])) if args.resume else []
+    if args.clamp_penalty is not None and args.clamp_penalty != (w_clamps[-1]["w_clamp"] if w_clamps else 0.0):
+        if it0:
+            print(f"ppo: clamp penalty {w_clamps[-1]['w_clamp'] if w_clamps else 0.0:g} -> {args.clamp_penalty:g} "
+                  f"per moved landing target from iteration {it0 + 1}")
+        w_clamps.append({"iter": it0, "w_clamp": float(args.clamp_penalty)})
+        best = -math.inf  # returns under another reward do not compare
+    w_clamp = w_clamps[-1]["w_clamp"] if w_clamps else 0.0
     # the command curriculum: {"floor", "hazard" (falls per step per bin, averaged), "from_iter"}
     cur = dict(st["cmd_curriculum"]) if args.resume and st.get("cmd_curriculum") else None
     if args.cmd_curriculum is not None and args.cmd_curriculum < 1:
@@ -317,7 +333,8 @@ def main(args):
     # a PPO run's own policy (a header committed by an earlier session): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
-                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start)
+                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
+                     w_clamp=w_clamp)
     vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
     B = genv.VX_BINS
 
@@ -523,6 +540,8 @@ def main(args):
                             + ("" if v_sigmas == [{"iter": 0, "v_sigma": 1.0}] else "".join(
                                 f"; velocity reward width {c['v_sigma']:g} m/s from iteration {c['iter'] + 1}"
                                 for c in v_sigmas))
+                            + "".join(f"; clamp penalty {c['w_clamp']:g} per moved landing target from iteration "
+                                      f"{c['iter'] + 1}" for c in w_clamps)
                             + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
                                f"iteration {cur['from_iter'] + 1}" if cur else "")
                             + "".join(f"; episodes start after U{{0..{c['steps']}}} ALIP planner steps from iteration "
@@ -545,7 +564,7 @@ def main(args):
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes,
-                  "v_sigmas": v_sigmas, "cmd_curriculum": cur, "alip_starts": alip_starts,
+                  "v_sigmas": v_sigmas, "w_clamps": w_clamps, "cmd_curriculum": cur, "alip_starts": alip_starts,
                   "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")

@@ -70,6 +70,7 @@ struct gait_env {
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
   long clamps;                 /* landing targets moved by min_step_y this episode */
+  long clamps_at_step;         /* ... when the step in progress began (w_clamp's count is the difference) */
   long limits;                 /* retargets shortened by retarget_accel this episode */
   long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
@@ -232,6 +233,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
     double terms[3];
     info->reward = gait_env_reward(&e->cfg, in->vbar, in->cmd_v, in->L_com, e->a_cur, e->a_prev, terms);
     info->r_v = terms[0]; info->r_L = terms[1]; info->r_a = terms[2];
+    info->reward -= e->cfg.w_clamp * (double)(e->clamps - e->clamps_at_step);
   }
   memcpy(e->last_obs, obs, sizeof obs);
   if (e->steps >= e->cfg.max_steps) {
@@ -253,6 +255,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   if ((rc = gait_latent_to_action(in, u, a))) return rc;
   memcpy(e->a_prev, e->a_cur, sizeof e->a_prev);
   memcpy(e->a_cur, a, sizeof e->a_cur);  /* the reward's a_k - a_{k-1}: the controller's actions */
+  e->clamps_at_step = e->clamps;  /* a_k's own clamp is counted in the ticks after this hook returns */
   e->steps++;
   e->redraw = 1;
   return GAIT_OK;
@@ -287,6 +290,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   e->steps = 0;
   e->fallbacks = 0;
   e->clamps = 0;
+  e->clamps_at_step = 0;
   e->limits = 0;
   e->ticks = 0;
   e->qp_iters = 0;
@@ -412,7 +416,8 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   gait_env_config c;
   if (cfg) c = *cfg; else gait_env_config_default(&c);
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
-            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0);
+            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0) ||
+            !(c.w_clamp >= 0 && c.w_clamp < 1e6);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
   bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0;
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;

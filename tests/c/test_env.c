@@ -263,6 +263,47 @@ static void test_alip_start(void) {
   gait_env_free(e);
 }
 
+/* w_clamp takes w_clamp off a step's reward for each landing target the controller moved during it
+ * (info.target_clamps' increase over the step) and changes nothing else */
+static void test_clamp_penalty(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  CHECK(c.w_clamp == 0, "the paper's reward has no clamp penalty");
+  c.w_clamp = -0.1;
+  char err[600] = "";
+  gait_env *e0 = NULL, *e1 = NULL;
+  CHECK(gait_env_make(&c, &e1, err, sizeof err) == GAIT_E_INVAL && !e1, "negative w_clamp refused");
+  c.w_clamp = 0;
+  int rc = gait_env_make(&c, &e0, err, sizeof err);
+  c.w_clamp = 0.25;
+  rc |= gait_env_make(&c, &e1, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (rc) { gait_env_free(e0); gait_env_free(e1); return; }
+  double o0[GAIT_ENV_OBS_MAX], o1[GAIT_ENV_OBS_MAX];
+  gait_env_info i0, i1;
+  const double cmd[2] = {0.3, 0};
+  CHECK(gait_env_reset(e0, 3, cmd, o0, &i0) == GAIT_OK && gait_env_reset(e1, 3, cmd, o1, &i1) == GAIT_OK, "resets");
+  long prev = 0, clamped_steps = 0, penalised = 0;
+  for (int k = 0; k < STEPS; k++) {
+    double a[4];
+    memcpy(a, i0.expert, sizeof a);
+    if (k % 10 >= 4 && k % 10 < 7) a[1] = -0.05;  /* a landing point across the stance foot */
+    if (gait_env_step(e0, a, o0, &i0) || gait_env_step(e1, a, o1, &i1)) { CHECK(0, "step %d", k); break; }
+    CHECK(!memcmp(o0, o1, sizeof(double) * 10) && i0.target_clamps == i1.target_clamps &&
+          !memcmp(i0.base, i1.base, sizeof i0.base), "step %d: the penalty changes only the reward", k);
+    const long d = i0.target_clamps - prev;
+    prev = i0.target_clamps;
+    if (i0.done) break;
+    clamped_steps += d > 0;
+    penalised += i0.reward - i1.reward > 0.2;
+    CHECK_NEAR(i0.reward - i1.reward, 0.25 * (double)d, 1e-12);
+  }
+  CHECK(clamped_steps >= 3, "%ld steps with a clamped landing target", clamped_steps);
+  CHECK(penalised == clamped_steps, "every clamped step penalised (%ld of %ld)", penalised, clamped_steps);
+  gait_env_free(e0);
+  gait_env_free(e1);
+}
+
 static void test_latent_planner(void) {
   gait_latent lp;
   char err[600] = "";
@@ -473,6 +514,7 @@ int main(void) {
   test_truncation_and_batch();
   test_vx_weights();
   test_alip_start();
+  test_clamp_penalty();
   test_batch_threads();
   test_staged_tick();
   return test_report("env");

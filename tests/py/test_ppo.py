@@ -476,6 +476,49 @@ def test_alip_start_and_privileged_critic(tmp_path):
     assert p.shape == (genv.PRIV_DIM,) and abs(abs(p[-1]) - 1) < 1e-12 and 0 <= p[-2] <= 1
 
 
+@needs_plain_libgait_so
+def test_clamp_penalty(tmp_path):
+    """--clamp-penalty W reaches the environment (the reward is W lower per moved landing target, the
+    trajectory the same), is kept on --resume unless given, and is in the metadata."""
+    import numpy as np
+    import torch
+    from train import env as genv
+    e0, e1 = genv.Env(latent=2), genv.Env(latent=2, w_clamp=0.5)
+    _, i0 = e0.reset(5, command=[0.3, 0.0])
+    e1.reset(5, command=[0.3, 0.0])
+    clamped, prev = 0, 0
+    for k in range(30):
+        a = i0["expert"].copy()
+        if k % 10 in (4, 5, 6):
+            a[1] = -0.05  # across the stance foot: the controller moves it
+        o0, i0 = e0.step(a)
+        o1, i1 = e1.step(a)
+        assert np.array_equal(o0, o1)
+        d = int(i0["target_clamps"]) - prev
+        prev = int(i0["target_clamps"])
+        if i0["done"]:
+            break
+        clamped += d > 0
+        assert float(i0["reward"]) - float(i1["reward"]) == pytest.approx(0.5 * d, abs=1e-12)
+    assert clamped >= 2
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3"]
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--iters", "1")
+    assert r.returncode == 0, r.stderr
+    assert torch.load(a / "state.pt", weights_only=False)["w_clamps"] == []
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume", "--clamp-penalty", "0.2")
+    assert r.returncode == 0, r.stderr
+    assert "clamp penalty 0 -> 0.2 per moved landing target from iteration 2" in r.stdout
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert "clamp penalty" not in r.stdout
+    assert torch.load(a / "state.pt", weights_only=False)["w_clamps"] == [{"iter": 1, "w_clamp": 0.2}]
+    assert "clamp penalty 0.2 per moved landing target from iteration 2" in export(a / "last.pt", tmp_path / "w")
+    r = ppo(*small, "--out", str(tmp_path / "bad"), "--iters", "1", "--clamp-penalty", "-1")
+    assert r.returncode == 2 and "--clamp-penalty takes W >= 0" in r.stderr
+
+
 def test_gaitctl_with_policy(tmp_path):
     """scripts/gaitctl_with_policy.sh builds a gaitctl with a candidate policy header compiled in (here
     weights/scratch/policy_n2.h), leaving build/ and weights/ as they were; bad arguments are refused."""

@@ -13,7 +13,9 @@
  * computes. Reward (the paper's):
  *   r_k = w_v exp(-|vbar - v^d|^2) + w_L exp(-|L_CoM|^2) + w_a exp(-|a_k - a_{k-1}|^2)
  * (v_sigma, 1 m/s by default, widens or narrows the velocity term: exp(-|vbar - v^d|^2 / v_sigma^2);
- * the paper's is 1, under which a 0.3 m/s error costs only 9 % of the term)
+ * the paper's is 1, under which a 0.3 m/s error costs only 9 % of the term; w_clamp > 0, not in the
+ * paper, also subtracts w_clamp for each landing target of the step that the controller had to move
+ * so that the feet do not cross)
  * with vbar, v^d and L_CoM (centroidal angular momentum) as the planner input has them at the
  * step's end, a_{k-1} the action before a_k (a_{-1} = 0; actions in the policy's frame). A step that ends in a fall earns 0.
  * Episodes end at a fall (torso pitch or roll > 1 rad, base height < 0.8 m: `gaitctl sim`'s test),
@@ -68,6 +70,9 @@ typedef struct {
                                it (a command curriculum: train/ppo.py --cmd-curriculum) */
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
   double v_sigma;           /* m/s, width of the velocity term (1: the paper's) */
+  double w_clamp;           /* subtracted from a step's reward for each landing target the controller
+                               moved during it to keep the feet from crossing (gait_config.min_step_y);
+                               0, the default, is the paper's reward */
   double action_bound[4];   /* actions (policy frame) are clipped to +-bound (0.8, 0.8, 0.5, 0.5:
                                nets.py's scale) */
   double wait_spin_us;      /* a batch's pool threads poll this long for the next batch before
