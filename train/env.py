@@ -22,7 +22,9 @@ class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
-                ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8), ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
+                ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8),
+                ("height_min", C.c_double), ("height_max", C.c_double), ("height_rate", C.c_double),
+                ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
                 ("v_sigma", C.c_double), ("w_clamp", C.c_double),
                 ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double), ("threads", C.c_int)]
 

@@ -91,6 +91,11 @@ def add_args(p):
                    help="take W off a step's reward for each landing target the controller moved during it to keep "
                         "the feet from crossing (gait_env_config.w_clamp; 0: the paper's reward, and the default). "
                         "Kept on --resume unless given; a change is recorded in the metadata")
+    p.add_argument("--height-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="also command base heights: each command draw draws a goal uniform over [LO, HI] m (within "
+                        "(0.5, 1.3)), which the commanded height approaches at 0.1 m/s (gait_env_config.height_min/"
+                        "max; 0 0: the controller's 1.0 m, the paper's and the default). Kept on --resume unless "
+                        "given; a change is recorded in the metadata")
     p.add_argument("--cmd-curriculum", type=float, default=None, metavar="FLOOR",
                    help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
                         "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
@@ -204,6 +209,10 @@ def main(args):
     if args.v_sigma is not None and not args.v_sigma > 0:
         print("ppo: --v-sigma must be positive", file=sys.stderr)
         return 2
+    if args.height_range is not None and tuple(args.height_range) != (0, 0) and not (
+            0.5 < args.height_range[0] <= args.height_range[1] < 1.3):
+        print("ppo: --height-range takes 0.5 < LO <= HI < 1.3 m (or 0 0)", file=sys.stderr)
+        return 2
     if args.clamp_penalty is not None and not 0 <= args.clamp_penalty < 1e6:
         print("ppo: --clamp-penalty takes W >= 0", file=sys.stderr)
         return 2
@@ -308,6 +317,15 @@ def main(args):
         w_clamps.append({"iter": it0, "w_clamp": float(args.clamp_penalty)})
         best = -math.inf  # returns under another reward do not compare
     w_clamp = w_clamps[-1]["w_clamp"] if w_clamps else 0.0
+    # commanded base heights over the run: [{"iter": from_iteration - 1, "range": [LO, HI]}, ...]
+    heights = list(st.get("heights", [])) if args.resume else []
+    if args.height_range is not None and list(args.height_range) != (heights[-1]["range"] if heights else [0, 0]):
+        if it0:
+            print(f"ppo: commanded base heights {heights[-1]['range'] if heights else [0, 0]} -> "
+                  f"{list(args.height_range)} m from iteration {it0 + 1}")
+        heights.append({"iter": it0, "range": [float(x) for x in args.height_range]})
+        best = -math.inf
+    height_range = heights[-1]["range"] if heights else [0.0, 0.0]
     # the command curriculum: {"floor", "hazard" (falls per step per bin, averaged), "from_iter"}
     cur = dict(st["cmd_curriculum"]) if args.resume and st.get("cmd_curriculum") else None
     if args.cmd_curriculum is not None and args.cmd_curriculum < 1:
@@ -334,7 +352,7 @@ def main(args):
     from_ppo = bool(init_info and str(init_info["what"]).startswith("train/ppo.py PPO"))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps,
                      action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
-                     w_clamp=w_clamp)
+                     w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1])
     vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
     B = genv.VX_BINS
 
@@ -542,6 +560,9 @@ def main(args):
                                 for c in v_sigmas))
                             + "".join(f"; clamp penalty {c['w_clamp']:g} per moved landing target from iteration "
                                       f"{c['iter'] + 1}" for c in w_clamps)
+                            + "".join(f"; commanded base heights U[{c['range'][0]:g}, {c['range'][1]:g}] m from "
+                                      f"iteration {c['iter'] + 1}" if c["range"][1] else f"; base height 1.0 m from "
+                                      f"iteration {c['iter'] + 1}" for c in heights)
                             + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
                                f"iteration {cur['from_iter'] + 1}" if cur else "")
                             + "".join(f"; episodes start after U{{0..{c['steps']}}} ALIP planner steps from iteration "
@@ -564,7 +585,7 @@ def main(args):
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "rng_seed_next": int(rng.integers(2 ** 31)), "args": vars(args), "scale_changes": scale_changes,
-                  "v_sigmas": v_sigmas, "w_clamps": w_clamps, "cmd_curriculum": cur, "alip_starts": alip_starts,
+                  "v_sigmas": v_sigmas, "w_clamps": w_clamps, "heights": heights, "cmd_curriculum": cur, "alip_starts": alip_starts,
                   "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")

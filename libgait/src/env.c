@@ -66,6 +66,7 @@ struct gait_env {
   int running;                 /* an episode is live: the thread waits in the hook for an action */
   uint64_t rng;
   double cmd[2];
+  double height, height_goal;  /* commanded base height and where it is going (height_max > 0) */
   int redraw;                  /* draw the command again before the next tick (with cmd_change_prob) */
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
@@ -111,6 +112,7 @@ void gait_env_config_default(gait_env_config *c) {
   c->vx_min = -0.75; c->vx_max = 1.4;
   c->vy_min = -0.2; c->vy_max = 0.2;
   c->cmd_change_prob = 1.0 / 150.0;
+  c->height_rate = 0.1;
   c->w_v = 0.6; c->w_L = 0.3; c->w_a = 0.1;
   c->v_sigma = 1.0;
   c->action_bound[0] = 0.8; c->action_bound[1] = 0.8; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
@@ -142,6 +144,12 @@ static int vx_weights_ok(const double w[GAIT_ENV_VX_BINS]) {
   return 1;
 }
 
+/* a base-height goal (height_max > 0 only: one draw more than the paper's environment) */
+static void draw_height(gait_env *e) {
+  const gait_env_config *c = &e->cfg;
+  if (c->height_max > 0) e->height_goal = c->height_min + (c->height_max - c->height_min) * rng_uniform(&e->rng);
+}
+
 static void draw_command(gait_env *e) {
   const gait_env_config *c = &e->cfg;
   double sum = 0;
@@ -159,6 +167,7 @@ static void draw_command(gait_env *e) {
     e->cmd[0] = c->vx_min + (c->vx_max - c->vx_min) * rng_uniform(&e->rng);
   }
   e->cmd[1] = c->vy_min + (c->vy_max - c->vy_min) * rng_uniform(&e->rng);
+  draw_height(e);
 }
 
 /* --- the coroutine's side ------------------------------------------------------------------------- */
@@ -304,7 +313,8 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   for (int i = 0; i < GAIT_NU; i++) q0[GAIT_QPOS_J(DRIVEN[i])] += c->init_q_std * rng_normal(&e->rng);
   v0[0] = c->init_v_std * rng_normal(&e->rng);
   v0[1] = c->init_v_std * rng_normal(&e->rng);
-  if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; }
+  e->height = e->height_goal = 1.0;
+  if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; draw_height(e); }
   else draw_command(e);
   /* drawn only when asked for, so the default keeps every other draw (and trajectory) as it was */
   e->warm_left = warm && c->init_alip_steps > 0 ? (long)(rng_next(&e->rng) % (uint64_t)(c->init_alip_steps + 1)) : 0;
@@ -325,7 +335,11 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
       e->redraw = 0;
       if (rng_uniform(&e->rng) < c->cmd_change_prob) draw_command(e);
     }
-    gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], 0};
+    if (c->height_max > 0) {  /* ramp the commanded height towards its goal */
+      const double step = c->height_rate * dt, gap = e->height_goal - e->height;
+      e->height = fabs(gap) <= step ? e->height_goal : e->height + (gap > 0 ? step : -step);
+    }
+    gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], c->height_max > 0 ? e->height : 0};
     gait_plant_prepare(e->plant);
     rc = gait_tick_plant(e->gm, e->gd, e->plant, &gc, &out);
     if (!e->running) return 0;                    /* truncated at max_steps: published */
@@ -417,7 +431,9 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   if (cfg) c = *cfg; else gait_env_config_default(&c);
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0) ||
-            !(c.w_clamp >= 0 && c.w_clamp < 1e6);
+            !(c.w_clamp >= 0 && c.w_clamp < 1e6) ||
+            !(c.height_min == 0 && c.height_max == 0 ? 1 : c.height_min > 0.5 && c.height_max < 1.3 &&
+              c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
   bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0;
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;

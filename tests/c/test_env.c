@@ -304,6 +304,43 @@ static void test_clamp_penalty(void) {
   gait_env_free(e1);
 }
 
+/* height_min..height_max: the commanded base height ramps at height_rate to a drawn goal, and the
+ * controller follows it; bad ranges are refused */
+static void test_height_commands(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  CHECK(c.height_min == 0 && c.height_max == 0 && c.height_rate == 0.1, "the paper's fixed height by default");
+  char err[600] = "";
+  gait_env *e = NULL;
+  const double bad[][3] = {{0, 0.9, 0.1}, {0.9, 0.85, 0.1}, {0.4, 0.9, 0.1}, {0.9, 1.4, 0.1}, {0.85, 0.9, 0}};
+  for (int i = 0; i < 5; i++) {
+    c.height_min = bad[i][0]; c.height_max = bad[i][1]; c.height_rate = bad[i][2];
+    CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_E_INVAL && !e, "bad height range %d refused", i);
+  }
+  c.height_min = c.height_max = 0.85;  /* a single goal: the ramp 1.0 -> 0.85 m takes 1.5 s */
+  c.height_rate = 0.1;
+  c.cmd_change_prob = 0;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (rc) return;
+  double obs[GAIT_ENV_OBS_MAX];
+  gait_env_info info;
+  const double cmd[2] = {0.3, 0};
+  CHECK(gait_env_reset(e, 1, cmd, obs, &info) == GAIT_OK, "reset");
+  double z_half = 0, z_end = 0;
+  for (int k = 0; k < 150 && !info.done; k++) {
+    double a[4];
+    memcpy(a, info.expert, sizeof a);
+    CHECK(gait_env_step(e, a, obs, &info) == GAIT_OK, "step %d", k);
+    if (k == 37) z_half = info.base[2];  /* 0.76 s: a goal of about 0.92 m */
+    z_end = info.base[2];
+  }
+  CHECK(!info.done, "walked 3 s while lowering the base (fell at step %ld)", info.steps);
+  CHECK(z_half < 0.96 && z_half > 0.88, "base at %.3f m half-way down the ramp", z_half);
+  CHECK(fabs(z_end - 0.85) < 0.03, "base at %.3f m after the ramp to 0.85 m", z_end);
+  gait_env_free(e);
+}
+
 static void test_latent_planner(void) {
   gait_latent lp;
   char err[600] = "";
@@ -515,6 +552,7 @@ int main(void) {
   test_vx_weights();
   test_alip_start();
   test_clamp_penalty();
+  test_height_commands();
   test_batch_threads();
   test_staged_tick();
   return test_report("env");

@@ -519,6 +519,36 @@ def test_clamp_penalty(tmp_path):
     assert r.returncode == 2 and "--clamp-penalty takes W >= 0" in r.stderr
 
 
+@needs_plain_libgait_so
+def test_height_range(tmp_path):
+    """--height-range LO HI reaches the environment (the base follows the drawn goals), is kept on
+    --resume unless given, and is in the metadata; a bad range is refused."""
+    import numpy as np
+    import torch
+    from train import env as genv
+    e = genv.Env(latent=2, height_min=0.9, height_max=1.1, cmd_change_prob=0.05)
+    _, info = e.reset(2, command=[0.3, 0.0])
+    zs = []
+    for _ in range(400):
+        _, info = e.step(info["expert"])
+        if info["done"]:
+            break
+        zs.append(float(info["base"][2]))
+    assert not info["done"] and np.ptp(zs) > 0.05 and min(zs) > 0.87 and max(zs) < 1.13, (min(zs), max(zs))
+    small = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8", "--epochs", "1",
+             "--seed", "3"]
+    a = tmp_path / "a"
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--height-range", "0.85", "1.1")
+    assert r.returncode == 0, r.stderr
+    r = ppo(*small, "--out", str(a), "--iters", "1", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert torch.load(a / "state.pt", weights_only=False)["heights"] == [{"iter": 0, "range": [0.85, 1.1]}]
+    assert "commanded base heights U[0.85, 1.1] m from iteration 1" in export(a / "last.pt", tmp_path / "w")
+    for bad in (["0.4", "1.0"], ["1.0", "0.9"], ["0", "1.0"]):
+        r = ppo(*small, "--out", str(tmp_path / "bad"), "--iters", "1", "--height-range", *bad)
+        assert r.returncode == 2 and "--height-range takes" in r.stderr, bad
+
+
 def test_gaitctl_with_policy(tmp_path):
     """scripts/gaitctl_with_policy.sh builds a gaitctl with a candidate policy header compiled in (here
     weights/scratch/policy_n2.h), leaving build/ and weights/ as they were; bad arguments are refused."""

@@ -27,7 +27,8 @@
  * Those steps are not the caller's: they earn no reward and do not count in steps or max_steps,
  * and an episode whose warm-up falls is started again standing (same seed, no warm-up).
  * The command is uniform over [vx_min, vx_max] x [vy_min, vy_max] (unless given at reset) and is
- * redrawn with probability cmd_change_prob at each step.
+ * redrawn with probability cmd_change_prob at each step; with height_max > 0 (not in the paper) each
+ * draw also moves the commanded base height to a new goal, in ramps of height_rate.
  *
  * Each environment owns its gait_model, gait_data and plant. Its simulation runs as a coroutine on
  * a stack of its own (the controller calls the planner from inside gait_tick, so the simulation
@@ -68,6 +69,11 @@ typedef struct {
   double vx_weights[GAIT_ENV_VX_BINS]; /* all 0 (the default): v_x^d uniform over its range; else a
                                drawn v_x^d falls in bin b with probability w_b / sum w, uniform within
                                it (a command curriculum: train/ppo.py --cmd-curriculum) */
+  double height_min, height_max; /* m; both 0 (the default): the controller's base height (1.0 m)
+                               throughout, the paper's; else each command draw also draws a base-height
+                               goal uniform over [height_min, height_max] (within (0.5, 1.3)), which the
+                               commanded height approaches from 1.0 m at height_rate */
+  double height_rate;       /* m/s (0.1) */
   double w_v, w_L, w_a;     /* reward weights (0.6, 0.3, 0.1) */
   double v_sigma;           /* m/s, width of the velocity term (1: the paper's) */
   double w_clamp;           /* subtracted from a step's reward for each landing target the controller
