@@ -2,7 +2,7 @@
 # A gaitctl whose compiled-in policy_nN is a candidate checkpoint or header, the rest of weights/ as
 # committed, built beside build/ without touching it or weights/: to try a training run's snapshot in
 # gaitctl (the tracking profile, pushes) before deciding to deploy it with `make weights`.
-#   scripts/gaitctl_with_policy.sh N CKPT_OR_HEADER OUTDIR   ->  OUTDIR/gaitctl
+#   scripts/gaitctl_with_policy.sh N CKPT_OR_HEADER OUTDIR   ->  OUTDIR/gaitctl, OUTDIR/log_features
 # It reuses build/'s objects (run `make` first) and the Makefile's own compile and link commands
 # (make -n), with weights.o compiled against OUTDIR/weights instead of weights/.
 set -euo pipefail
@@ -39,4 +39,9 @@ ld_cmd=$(make -s -n -W libgait/src/weights.c build/gaitctl | grep -E -- '-o buil
 ld_cmd=${ld_cmd//-o build\/gaitctl/-o $out/gaitctl}
 ld_cmd=${ld_cmd//build\/libgait.a/$out/libgait.a}
 eval "$ld_cmd"
+# and log_features beside it, which `python -m train evaluate --gaitctl OUTDIR/gaitctl` needs
+lf_cmd=$(make -s -n -W libgait/src/weights.c build/log_features | grep -E -- '-o build/log_features ')
+lf_cmd=${lf_cmd//-o build\/log_features/-o $out/log_features}
+lf_cmd=${lf_cmd//build\/libgait.a/$out/libgait.a}
+eval "$lf_cmd"
 "$out/gaitctl" info | grep "policy_n$n"

@@ -201,13 +201,18 @@ def controllers(gaitctl, latents, tmp):
     """[(name, sim args, status)] -- status "ok" or why it is not run. A latent policy is run only if
     gaitctl itself accepts it (a 0.02 s probe run); its refusal message is kept."""
     out = [{"name": "ALIP", "args": ["--planner", "alip"], "status": "ok", "n": None}]
+    # the headers gaitctl was built from: a candidate's (scripts/gaitctl_with_policy.sh puts them in
+    # weights/ beside it), else the repository's
+    wdir = os.path.join(os.path.dirname(os.path.abspath(gaitctl)), "weights")
+    if not os.path.isdir(wdir):
+        wdir = os.path.join(TOP, "weights")
     for n in latents:
         args = ["--planner", "latent", "--latent", str(n)]
         r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
                            text=True, timeout=120, cwd=tmp)
         msg = (r.stderr.strip().splitlines() or [""])[-1]
-        pol = header_meta(os.path.join(TOP, "weights", f"policy_n{n}.h"))
-        enc = header_meta(os.path.join(TOP, "weights", f"encoder_n{n}.h"))
+        pol = header_meta(os.path.join(wdir, f"policy_n{n}.h"))
+        enc = header_meta(os.path.join(wdir, f"encoder_n{n}.h"))
         if r.returncode == 0:
             status = "ok"
         elif "untrained" in msg:

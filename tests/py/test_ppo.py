@@ -560,6 +560,7 @@ def test_gaitctl_with_policy(tmp_path):
     r = subprocess.run(["bash", str(script), "2", str(cand), str(tmp_path / "c")], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
+    assert os.access(tmp_path / "c" / "log_features", os.X_OK)  # what train.evaluate needs beside gaitctl
     sha = re.search(r'GAIT_W_POLICY_N2_SHA256 "([0-9a-f]{16})', cand.read_text()).group(1)
     info = subprocess.run([str(tmp_path / "c" / "gaitctl"), "info"], capture_output=True, text=True, timeout=60).stdout
     assert re.search(rf"policy_n2 .* sha256 {sha}", info), info
