@@ -197,6 +197,13 @@ def header_meta(path):
     return {k.lower(): v.strip('"') for k, v in defs.items()}
 
 
+def trained_heights(pol):
+    """[lo, hi] when a policy's metadata says it was trained with commanded base heights
+    (train/ppo.py --height-range), else None."""
+    m = re.findall(r"commanded base heights U\[([0-9.]+), ([0-9.]+)\] m", (pol or {}).get("data", ""))
+    return [float(m[-1][0]), float(m[-1][1])] if m else None
+
+
 def controllers(gaitctl, latents, tmp):
     """[(name, sim args, status)] -- status "ok" or why it is not run. A latent policy is run only if
     gaitctl itself accepts it (a 0.02 s probe run); its refusal message is kept."""
@@ -857,7 +864,10 @@ def report(R, args, cfg, files, prof, info):
     A("![height](eval_height.png)\n")
     A(f"Profile `height.txt`: {HEIGHT_SPEED} m/s throughout; commanded base height 1.0 m, ramp to 0.85 m "
       "(4–6 s), hold, ramp to 1.1 m (10–13 s), hold, back to 1.0 m (18–20 s). Training data (the paper's and "
-      "ours) is at 1.0 m only.\n")
+      "ours) is at 1.0 m only" + ("".join(
+          f"; except that the {c['name']} policy was trained with commanded base heights U[{h[0]:g}, {h[1]:g}] m "
+          "(its header's metadata), so for it only the heights outside that range are out of distribution"
+          for c in R["controllers"] if (h := trained_heights(c.get("policy")))) or "") + ".\n")
     A("| controller | result | RMS vel. error, whole run | at 1.0 m (2.5–4 s): v, z | at 0.85 m (7–10 s): v, z | "
       "at 1.1 m (14–18 s): v, z |")
     A("|---|---|---|---|---|---|")
@@ -995,7 +1005,9 @@ def claims(R, okc, status):
                            + (" Claim met on this grid." if n_ok == len(rows) else " Claim **not met**."))
             h = R["height"].get(c)
             if h:
-                out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m") + ".")
+                th = next((trained_heights(x.get("policy")) for x in R["controllers"] if x["name"] == c), None)
+                out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m")
+                           + (f" (its policy trained on {th[0]:g}..{th[1]:g} m)" if th else "") + ".")
     rows = [r for r in R["push"].get(a, []) if not r["extra"]]
     if rows:
         ext = [r for r in R["push"].get(a, []) if r["extra"]]
