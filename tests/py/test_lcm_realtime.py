@@ -3,7 +3,8 @@ fresh pair of processes in a private network namespace: 20 s at 0.5 m/s, five in
 fall, (a) with the default options (a stall past the hold window may latch damping, no other fault),
 (b) with a CPU-bound process per core beside them and the real-time options on both, (c) with a 2 ms
 one-way delay on the motor commands (applied in the robot's receive path: this kernel has no netem) and
-the real-time options; (b) and (c) also without any damping or fault."""
+the real-time options; (b) and (c) also without any damping or fault. (a) is skipped on a machine whose
+load average is over twice its CPU count: plain processes get no real-time guarantee there."""
 import json
 import os
 
@@ -14,6 +15,7 @@ import lcm_netns as ns
 RUNS = 5
 DURATION = 20.0
 SPEED = 0.5
+OVERLOAD = 2.0  # the default-options variant runs only below this load average per CPU
 
 _why = ns.netns_problem() or ns.bindings_problem()
 pytestmark = pytest.mark.skipif(_why is not None, reason=f"LCM tests need a private network namespace: {_why}")
@@ -31,6 +33,12 @@ def summary(r):
 @pytest.mark.parametrize("name,hogs,delay_ms,rt", [("default", 0, 0, 0), ("cpu_hogs_rt", 1, 0, 1),
                                                   ("delay_2ms_rt", 0, 2, 1)])
 def test_realtime_walks(tmp_path, name, hogs, delay_ms, rt):
+    load, ncpu = os.getloadavg()[0], os.cpu_count() or 1
+    if not rt and load > OVERLOAD * ncpu:
+        # without SCHED_FIFO the robot side is one runnable process among many, so it wakes up as late as the
+        # scheduler pleases: what that measures is the machine's load, not the loop.
+        pytest.skip(f"load average {load:.1f} on {ncpu} CPUs: plain processes have no real-time guarantee on an "
+                    f"oversubscribed machine (the real-time variants are the test under load)")
     out = str(tmp_path / f"rt_{name}.json")
     r = ns.run_driver("rt", out, str(RUNS), str(DURATION), str(SPEED), str(hogs), str(delay_ms), str(rt),
                       timeout=RUNS * (DURATION * 5 + 90))
