@@ -18,6 +18,16 @@ static void print_weights(void) {
            n->source);
     printf("    producer: %s\n    data: %s\n    training: %s; final loss: %s\n", n->producer, n->data, n->training,
            n->final_loss);
+    if (n->in_clip > 0) printf("    input clip: normalised inputs clipped to +-%g\n", n->in_clip);
+    else printf("    input clip: none\n");
+    if (n->kind == GAIT_NET_POLICY) {
+      const gait_cmd_envelope *e = &n->envelope;
+      if (!e->known) printf("    command envelope: not recorded (the latent planner clamps nothing)\n");
+      else
+        printf("    command envelope: vx %g..%g m/s, vy %g..%g m/s (clamped); height %g..%g m (not clamped)\n"
+               "      determined: %s\n", e->lo[GAIT_CMD_VX], e->hi[GAIT_CMD_VX], e->lo[GAIT_CMD_VY], e->hi[GAIT_CMD_VY],
+               e->lo[GAIT_CMD_HEIGHT], e->hi[GAIT_CMD_HEIGHT], e->source);
+    }
     if (n->kind != GAIT_NET_ENCODER) {
       const gait_net *e;
       int pair = gait_net_find(GAIT_NET_ENCODER, n->latent_n, &e) ? GAIT_E_INVAL : gait_net_check_pair(e, n);

@@ -24,6 +24,8 @@ static const char *USAGE =
   "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
   "marked untrained (one-line message, exit 2) unless --allow-untrained. Without --planner, untrained\n"
   "weights make it walk with ALIP instead and say so (gaitctl info shows which are trained).\n"
+  "A velocity command outside the ranges the policy was trained on (its envelope: gaitctl info) is clamped\n"
+  "to them for the latent planner; the summary's 'commands:' line counts the planner steps it clamped.\n"
   "--stand uses no planner.\n"
   "\n--profile FILE: lines 'time vx vy [height]' (s, m/s, m/s, m; spaces or commas; '#' starts a\n"
   "comment; times non-decreasing). The command is PIECEWISE LINEAR between points, held constant\n"
@@ -632,6 +634,15 @@ static int sim_step(const sim_opts *o, sim_run *r, long k) {
   return 0;
 }
 
+/* The latent policy's command envelope and the planner steps whose command it clamped (gait/latent.h). */
+static void print_envelope(const gait_net *pol, long clamps) {
+  const gait_cmd_envelope *e = &pol->envelope;
+  if (!e->known) { printf("commands: %s records no envelope: not clamped\n", pol->name); return; }
+  printf("commands: %s envelope vx %g..%g, vy %g..%g m/s (height %g..%g m, not clamped); clamped at %ld planner "
+         "steps\n", pol->name, e->lo[GAIT_CMD_VX], e->hi[GAIT_CMD_VX], e->lo[GAIT_CMD_VY], e->hi[GAIT_CMD_VY],
+         e->lo[GAIT_CMD_HEIGHT], e->hi[GAIT_CMD_HEIGHT], clamps);
+}
+
 /* The summary on stdout (and a fall on stderr). Returns the exit status. */
 static int sim_report(const sim_opts *o, sim_run *r, double wall) {
   const double tsim = gait_plant_time(r->plant);
@@ -665,6 +676,9 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
   printf("feet: lateral sole-centre distance min %.3f m (mean %.3f m); landing targets clamped: %ld; "
          "retargets limited: %ld\n",
          ticks ? r->feet_min : 0.0, ticks ? r->feet_sum / ticks : 0.0, out->target_clamps, out->retarget_limits);
+  const gait_net *pol;
+  if (!o->stand && r->kind == GAIT_PLANNER_LATENT && !gait_net_find(GAIT_NET_POLICY, o->latent_n, &pol))
+    print_envelope(pol, out->cmd_clamps);
   if (ticks > 0) {
     float *tick_us = r->tick_us;
     qsort(tick_us, (size_t)ticks, sizeof *tick_us, cmp_float);

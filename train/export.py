@@ -10,10 +10,27 @@ a header already marked trained is kept (checkpoints are not committed, so a fre
 turn trained weights back into noise; --replace-trained overrides). `make weights` runs exactly
 this, so "retrain, then `make weights`" regenerates the headers.
 
-Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, output scale, the
-tensors, a sha256 of the tensors and metadata strings) and weights/vectors/<kind>_n<N>.h (inputs and
-torch's outputs for them, computed in float64 and rounded to float32, which tests/c/test_mlp.c checks
-the C inference against). The output depends
+    python -m train export HEADER [...]            (a header again, from its own contents: the same
+                                                     numbers, with the metadata fields this export writes)
+
+Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, the clip of the
+normalised inputs, output scale, the tensors, a sha256 of the tensors, metadata strings and, for a policy,
+the command envelope it was trained on) and weights/vectors/<kind>_n<N>.h (inputs and torch's outputs
+for them, computed in float64 and rounded to float32, which tests/c/test_mlp.c checks the C inference
+against; a second set of inputs lies past the input clip). A trained header that --all keeps (no
+checkpoint) is written again from its own contents, so its numbers stay byte for byte and only the
+metadata fields are brought up to date.
+
+The input clip (IN_CLIP) is the one the network was trained with: a policy's normalised inputs are
+clamped to +-C in PPO (train/ppo --obs-clip; recorded as meta "obs_clip", or in the data string as
+"normalised inputs clipped to +-C in training"); 0 (no clip) for the autoencoder and imitation.
+
+The command envelope (CMD_*: v_x, v_y, base height; gait_cmd_envelope) is the ranges the training
+environment drew commands from: meta "command_envelope" ({"vx": [lo, hi], "vy": ..., "height": ...})
+when the run recorded it. A checkpoint or header without it gets the envelope inferred from its
+metadata, and its CMD_SOURCE says so: v_x and v_y from LEGACY_DRAW (the environment's draw ranges,
+which no option of train/ppo or train/imitate set), the height from DEFAULT_HEIGHT and every
+"commanded base heights U[lo, hi] m" phase its data string records. The output depends
 only on the checkpoint: the same checkpoint gives byte-identical files (no dates, no absolute paths of
 the checkpoint, fixed number formatting, test inputs seeded from the weights' hash).
 """
@@ -28,12 +45,24 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KINDS = ("encoder", "decoder", "policy")
 N_VECTORS = 16
+N_CLIP_VECTORS = 4
+# the clip the past-the-clip test vectors are computed with when the network itself has none (the
+# C test applies it to a copy of the network): train/ppo's default --obs-clip
+TEST_CLIP = 10.0
+# the command axes of a policy's envelope, in gait_cmd_axis order (gait/mlp.h), with their units
+CMD_AXES = (("vx", "m/s"), ("vy", "m/s"), ("height", "m"))
+# gait_env_config_default's command draw ranges (libgait/env/env.c) at every commit that trained a
+# policy without a recorded envelope: no option of train/ppo or train/imitate changed them
+LEGACY_DRAW = {"vx": (-0.75, 1.4), "vy": (-0.2, 0.2)}
+# gait_config.height: the base height of a training command that sets none
+DEFAULT_HEIGHT = 1.0
 
 
 # ---------------------------------------------------------------------------------------------
 # a network to write: tensors in the C layout plus metadata strings
 class Spec:
-    def __init__(self, kind, n, mlp, in_mean, in_std, out_scale, out_bias, meta, trained, source, encoder_sha256=""):
+    def __init__(self, kind, n, mlp, in_mean, in_std, out_scale, out_bias, meta, trained, source, encoder_sha256="",
+                 in_clip=0.0, envelope=None):
         import torch
         from train import nets
         self.kind, self.n = kind, int(n)
@@ -64,6 +93,12 @@ class Spec:
         self.source = source
         # the encoder this network goes with (policy: trained on its z; decoder: same autoencoder)
         self.encoder_sha256 = encoder_sha256 or ""
+        # the clip of the normalised inputs the network was trained with (0: none)
+        self.in_clip = float(np.float32(in_clip))
+        if not (np.isfinite(self.in_clip) and self.in_clip >= 0):
+            raise ValueError(f"{kind} N={n}: input clip {in_clip} must be >= 0")
+        # (ranges {axis: (lo, hi)}, how they were determined) for a policy, None otherwise
+        self.envelope = envelope
         self.sha256 = hashlib.sha256(b"".join(a.tobytes() for _, a in self.tensors())).hexdigest()
 
     @property
@@ -79,7 +114,8 @@ class Spec:
 
     def reference(self):
         from train import nets
-        return nets.Normalised(self.mlp, self.in_mean, self.in_std, self.out_scale, self.out_bias, self.out_act)
+        return nets.Normalised(self.mlp, self.in_mean, self.in_std, self.out_scale, self.out_bias, self.out_act,
+                               in_clip=self.in_clip)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -156,6 +192,36 @@ def _encoder_sha(meta):
     return m.group(1) if m else ""
 
 
+_CLIP_TEXT = re.compile(r"normalised inputs clipped to \+-([0-9.eE+-]+) in training")
+_HEIGHTS_TEXT = re.compile(r"commanded base heights U\[([0-9.]+), ([0-9.]+)\] m")
+
+
+def input_clip(meta):
+    """The clip of the normalised inputs a policy was trained with: meta["obs_clip"], else the one its
+    data string records (train/ppo's wording), else 0 (none)."""
+    if meta.get("obs_clip") is not None:
+        return float(meta["obs_clip"])
+    m = _CLIP_TEXT.findall(str(meta.get("data", "")))
+    return float(m[-1]) if m else 0.0
+
+
+def command_envelope(meta):
+    """({axis: (lo, hi)}, how it was determined) for a policy's metadata (see the module doc)."""
+    rec = meta.get("command_envelope")
+    if rec:
+        env = {a: (float(rec[a][0]), float(rec[a][1])) for a, _ in CMD_AXES}
+        return env, "recorded by the training run"
+    lo = hi = DEFAULT_HEIGHT
+    phases = _HEIGHTS_TEXT.findall(str(meta.get("data", "")))
+    for a, b in phases:
+        lo, hi = min(lo, float(a)), max(hi, float(b))
+    env = {"vx": LEGACY_DRAW["vx"], "vy": LEGACY_DRAW["vy"], "height": (lo, hi)}
+    return env, ("inferred from the metadata, which records no envelope: v_x and v_y are the training environment's "
+                 "draw ranges, which no option of train/ppo or train/imitate changed; the height is the default "
+                 f"{DEFAULT_HEIGHT:g} m" + "".join(f" and U[{a}, {b}] m" for a, b in phases)
+                 + (" (its commanded base heights)" if phases else ", the only one it was commanded"))
+
+
 def from_checkpoint(path):
     import torch
     from train import nets
@@ -182,10 +248,50 @@ def from_checkpoint(path):
     if ck["kind"] == "policy":
         pol = nets.Policy(n)
         pol.load_state_dict(ck["state_dict"])
-        meta, trained = _meta_strings(ck.get("meta"), "policy checkpoint")
+        raw = ck.get("meta") or {}
+        meta, trained = _meta_strings(raw, "policy checkpoint")
         return [Spec("policy", n, pol.net, pol.in_mean, pol.in_std, pol.scale, np.zeros(4, np.float32),
-                     meta, trained, src, _encoder_sha(ck.get("meta") or {}))]
+                     meta, trained, src, _encoder_sha(raw), in_clip=input_clip(raw), envelope=command_envelope(raw))]
     raise ValueError(f"{path}: unknown checkpoint kind {ck['kind']!r}")
+
+
+def from_header(path):
+    """The Spec of a header this module wrote: its tensors as they are (the sha256 must come out the same),
+    its metadata strings, and its input clip and envelope, inferred from the metadata (command_envelope,
+    input_clip) where the header has none."""
+    import torch
+    from train.runfiles import _c_string_value
+    defs, arrays = read_header(path)
+    kinds = [k[:-len("_KIND")] for k, v in defs.items() if k.endswith("_KIND") and k.startswith("GAIT_W_")]
+    if len(kinds) != 1:
+        raise ValueError(f"{path}: not a weight header of train/export.py")
+    P = kinds[0]
+    name = _c_string_value(defs[f"{P}_NAME"])
+    kind, n = name.rsplit("_n", 1)
+    p = f"gait_w_{name}"
+    st = lambda k, d="": _c_string_value(defs[f"{P}_{k}"]) if f"{P}_{k}" in defs else d
+    meta = dict(producer=st("PRODUCER"), data=st("DATA"), training=st("TRAINING"), final_loss=st("FINAL_LOSS"))
+    mod = module_from_header(path)
+    if f"{P}_IN_CLIP" in defs:
+        clip = float(defs[f"{P}_IN_CLIP"].rstrip("f"))
+    else:
+        clip = input_clip({"data": meta["data"]}) if kind == "policy" else 0.0
+    env = None
+    if kind == "policy":
+        if f"{P}_CMD_SOURCE" in defs:
+            env = ({a: (float(defs[f"{P}_CMD_{a.upper()}_MIN"]), float(defs[f"{P}_CMD_{a.upper()}_MAX"]))
+                    for a, _ in CMD_AXES}, st("CMD_SOURCE"))
+        else:
+            env = command_envelope({"data": meta["data"]})
+    with torch.no_grad():
+        sp = Spec(kind, int(n), mod.mlp, arrays[f"{p}_in_mean"], arrays[f"{p}_in_std"], arrays[f"{p}_out_scale"],
+                  arrays[f"{p}_out_bias"], meta, defs[f"{P}_TRAINED"].strip() == "1", st("SOURCE"),
+                  st("ENCODER_SHA256"), in_clip=clip, envelope=env)
+    if sp.sha256 != st("SHA256"):
+        raise ValueError(f"{path}: its tensors hash to {sp.sha256}, not its SHA256 {st('SHA256')}")
+    if f"{P}_RECIPE" in defs:
+        sp.recipe = st("RECIPE")
+    return sp
 
 
 def random_spec(kind, n, seed):
@@ -240,6 +346,18 @@ def c_array(name, a, per_line=8):
     return f"static const float {name}[] GAIT_ALIGNED(64) = {{\n  " + ",\n  ".join(lines) + "\n};\n"
 
 
+def c_double(v):
+    return repr(float(v))  # the shortest text that reads back as the same double, in C too
+
+
+def envelope_text(sp):
+    """"vx -0.75..1.4 m/s, vy -0.2..0.2 m/s, height 0.9..1.05 m" ("" without an envelope)."""
+    if not sp.envelope:
+        return ""
+    env = sp.envelope[0]
+    return ", ".join(f"{a} {env[a][0]:g}..{env[a][1]:g} {u}" for a, u in CMD_AXES)
+
+
 def comment_safe(s):
     return str(s).replace("*/", "* /")
 
@@ -258,6 +376,10 @@ def header_text(sp):
          f" * final loss: {comment_safe(sp.meta['final_loss'])}",
          f" * source:     {comment_safe(sp.source)}",
          f" * goes with:  encoder sha256 {sp.encoder_sha256 or '(not recorded)'}",
+         f" * input clip: " + (f"normalised inputs clipped to +-{sp.in_clip:g}, as in training" if sp.in_clip
+                               else "none (training did not clip the normalised inputs)"),
+         *([f" * commands:   {envelope_text(sp) or 'not recorded'}"
+            + (f" ({comment_safe(sp.envelope[1])})" if sp.envelope else "")] if sp.kind == "policy" else []),
          *([f" * recipe:     sha256 {hashlib.sha256(sp.recipe.encode()).hexdigest()} (the text: {P}_RECIPE)"]
            if getattr(sp, "recipe", None) else []),
          " * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).",
@@ -277,7 +399,18 @@ def header_text(sp):
           f"#define {P}_DATA {c_string(sp.meta['data'])}",
           f"#define {P}_TRAINING {c_string(sp.meta['training'])}",
           f"#define {P}_FINAL_LOSS {c_string(sp.meta['final_loss'])}",
-          f"#define {P}_SOURCE {c_string(sp.source)}"]
+          f"#define {P}_SOURCE {c_string(sp.source)}",
+          f"#define {P}_IN_CLIP {c_float(sp.in_clip)}"]
+    if sp.kind == "policy":
+        # the commands it was trained on, in gait_cmd_axis order (gait_cmd_envelope)
+        env = sp.envelope[0] if sp.envelope else {a: (0.0, 0.0) for a, _ in CMD_AXES}
+        for a, _ in CMD_AXES:
+            o += [f"#define {P}_CMD_{a.upper()}_MIN {c_double(env[a][0])}",
+                  f"#define {P}_CMD_{a.upper()}_MAX {c_double(env[a][1])}"]
+        o += [f"#define {P}_CMD_SOURCE {c_string(sp.envelope[1] if sp.envelope else 'not recorded')}",
+              f"#define {P}_CMD_ENVELOPE {{{1 if sp.envelope else 0}, "
+              f"{{{', '.join(f'{P}_CMD_{a.upper()}_MIN' for a, _ in CMD_AXES)}}}, "
+              f"{{{', '.join(f'{P}_CMD_{a.upper()}_MAX' for a, _ in CMD_AXES)}}}, {P}_CMD_SOURCE}}"]
     if getattr(sp, "recipe", None):
         # the whole recipe that produced it (train/recipe.py), and its sha256
         o += [f"#define {P}_RECIPE_SHA256 {c_string(hashlib.sha256(sp.recipe.encode()).hexdigest())}",
@@ -306,18 +439,44 @@ def vectors(sp):
     return u, y
 
 
+def clip_vectors(sp):
+    """(clip, inputs, torch's outputs) with normalised inputs past the clip: the network's own clip, or
+    TEST_CLIP when it has none (the C test then clips a copy of it). Outputs as in vectors()."""
+    import torch
+    clip = sp.in_clip or TEST_CLIP
+    rng = np.random.default_rng(int(sp.sha256[12:24], 16))
+    d = sp.dims[0]
+    z = rng.standard_normal((N_CLIP_VECTORS, d))
+    z[0, rng.integers(d)] = 3 * clip                          # one component far past the clip
+    z[1] = np.where(np.arange(d) % 2, 1, -1) * (clip + 5)     # every component past it, both signs
+    z[2] = rng.standard_normal(d) * 2 * clip                   # some past it
+    z[3, :] = 0
+    z[3, rng.integers(d)] = -100 * clip                       # the issue's ~1000 standard deviations
+    u = (sp.in_mean.astype(np.float64) + sp.in_std.astype(np.float64) * z).astype(np.float32)
+    ref = copy.deepcopy(sp.reference()).double()
+    ref.in_clip = clip
+    with torch.no_grad():
+        y = ref(torch.from_numpy(u.astype(np.float64))).numpy().astype(np.float32)
+    return clip, u, y
+
+
 def vectors_text(sp):
     u, y = vectors(sp)
+    clip, cu, cy = clip_vectors(sp)
     P = f"GAIT_TV_{sp.name.upper()}"
     p = f"gait_tv_{sp.name}"
     return "\n".join([
         f"/* Test vectors for weights/{sp.name}.h: {len(u)} inputs and torch's outputs (float64 forward pass of",
         " * the float32 weights, rounded to float32). Generated by `python -m train export` with the header;",
-        " * do not edit. */",
+        " * do not edit. CLIP_*: inputs whose normalised values lie past +-CLIP and torch's outputs with the",
+        " * normalised inputs clipped there (the header's IN_CLIP, or train/export.py's TEST_CLIP when it has none). */",
         f"#ifndef {P}_H", f"#define {P}_H", '#include "gait/mlp.h"', "",
         f"#define {P}_COUNT {len(u)}",
-        f"#define {P}_SHA256 {c_string(sp.sha256)}", "",
-        c_array(f"{p}_in", u), c_array(f"{p}_out", y), "#endif", ""])
+        f"#define {P}_SHA256 {c_string(sp.sha256)}",
+        f"#define {P}_CLIP {c_float(clip)}",
+        f"#define {P}_CLIP_COUNT {len(cu)}", "",
+        c_array(f"{p}_in", u), c_array(f"{p}_out", y),
+        c_array(f"{p}_clip_in", cu), c_array(f"{p}_clip_out", cy), "#endif", ""])
 
 
 def write(sp, out):
@@ -343,7 +502,8 @@ def _pairs(items, what):
 
 
 def add_args(p):
-    p.add_argument("checkpoints", nargs="*", help="checkpoints to export (without --all: only these)")
+    p.add_argument("checkpoints", nargs="*", help="checkpoints (or headers, written again from themselves) to export "
+                                                  "(without --all: only these)")
     p.add_argument("--all", action="store_true", help="write every registered network (see the module doc)")
     p.add_argument("--ae", action="append", metavar="N=CKPT", help="autoencoder checkpoint for latent N")
     p.add_argument("--policy", action="append", metavar="N=CKPT", help="policy checkpoint for latent N")
@@ -362,7 +522,7 @@ def main(args):
     specs = []
     try:
         for path in args.checkpoints:
-            specs += from_checkpoint(path)
+            specs += [from_header(path)] if str(path).endswith(".h") else from_checkpoint(path)
         if args.all:
             ae, pol = _pairs(args.ae, "ae"), _pairs(args.policy, "policy")
             have = {(s.kind, s.n) for s in specs}
@@ -378,9 +538,13 @@ def main(args):
                     if n in given:
                         raise ValueError(f"{path}: no such checkpoint")
                     for k, m in want:
-                        if trained_header(os.path.join(args.out, f"{k}_n{m}.h")) and not args.replace_trained:
-                            # checkpoints are not committed: never downgrade a trained header to noise
-                            print(f"export: kept {k}_n{m}.h (trained; no checkpoint here to regenerate it from)")
+                        kept = os.path.join(args.out, f"{k}_n{m}.h")
+                        if trained_header(kept) and not args.replace_trained:
+                            # checkpoints are not committed: never downgrade a trained header to noise; it is
+                            # written again from itself (the same numbers, this export's metadata fields)
+                            specs.append(from_header(kept))
+                            if not args.quiet:
+                                print(f"export: kept {k}_n{m}.h (trained; no checkpoint here to regenerate it from)")
                         else:
                             specs.append(random_spec(k, m, args.seed))
         elif not args.checkpoints:
@@ -391,7 +555,8 @@ def main(args):
         return 1
     recipe = open(args.recipe, encoding="utf-8").read() if getattr(args, "recipe", None) else None
     for sp in specs:
-        sp.recipe = recipe
+        if recipe is not None or not getattr(sp, "recipe", None):
+            sp.recipe = recipe
         path = write(sp, args.out)
         if not args.quiet:
             print(f"{os.path.relpath(path)}: {sp.kind} N={sp.n} {'trained' if sp.trained else 'UNTRAINED'} "
@@ -437,8 +602,9 @@ def module_from_header(path):
         if l < nl - 1:
             layers.append(torch.nn.ReLU())
     act = "tanh" if defs[f"{P}_OUT_ACT"] == "GAIT_ACT_TANH" else "linear"
+    clip = float(defs[f"{P}_IN_CLIP"].rstrip("f")) if f"{P}_IN_CLIP" in defs else 0.0
     return nets.Normalised(torch.nn.Sequential(*layers), arrays[f"{p}_in_mean"], arrays[f"{p}_in_std"],
-                           arrays[f"{p}_out_scale"], arrays[f"{p}_out_bias"], act).eval()
+                           arrays[f"{p}_out_scale"], arrays[f"{p}_out_bias"], act, in_clip=clip).eval()
 
 
 def nn_linear(nin, nout, w, b):

@@ -99,8 +99,8 @@ class Policy(nn.Module):
         self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
 
     def forward(self, s, clip=None):
-        """clip: PPO's training clips the normalised input to +-clip; None computes what the C planner
-        does (libgait/src/mlp.c: no clip)."""
+        """clip: PPO's training clips the normalised input to +-clip, and so does the C inference
+        (libgait/src/mlp.c) with the clip its header records (IN_CLIP); None: no clip."""
         x = (s - self.in_mean) / self.in_std
         if clip:
             x = x.clamp(-clip, clip)
@@ -113,17 +113,22 @@ def linears(seq):
 
 
 class Normalised(nn.Module):
-    """What the C code computes: y = out_bias + out_scale * act(mlp((u - in_mean) / in_std))."""
+    """What the C code computes: y = out_bias + out_scale * act(mlp(clip((u - in_mean) / in_std))), the clip
+    to +-in_clip as Policy.forward's (0: none)."""
 
-    def __init__(self, mlp, in_mean, in_std, out_scale, out_bias, out_act):
+    def __init__(self, mlp, in_mean, in_std, out_scale, out_bias, out_act, in_clip=0.0):
         super().__init__()
         self.mlp = mlp
         self.out_act = out_act
+        self.in_clip = float(in_clip)
         for k, v in (("in_mean", in_mean), ("in_std", in_std), ("out_scale", out_scale), ("out_bias", out_bias)):
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
 
     def forward(self, u):
-        h = self.mlp((u - self.in_mean) / self.in_std)
+        x = (u - self.in_mean) / self.in_std
+        if self.in_clip:
+            x = x.clamp(-self.in_clip, self.in_clip)
+        h = self.mlp(x)
         if self.out_act == "tanh":
             h = torch.tanh(h)
         return self.out_bias + self.out_scale * h

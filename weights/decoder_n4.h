@@ -7,6 +7,7 @@
  * final loss: held-out MSE 0.062156
  * source:     train/runs/ae_n4/model.pt (sha256 dd0e271466cfb2fd)
  * goes with:  encoder sha256 c719c58132bc1c5e2ca40394107d71c0c7b9d565d33fcb02a49aa74d46326d31
+ * input clip: none (training did not clip the normalised inputs)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_DECODER_N4_H
@@ -32,6 +33,7 @@
 #define GAIT_W_DECODER_N4_TRAINING "400/400 epochs, batch 128, lr 0.001, 2537.55 s wall, on cpu"
 #define GAIT_W_DECODER_N4_FINAL_LOSS "held-out MSE 0.062156"
 #define GAIT_W_DECODER_N4_SOURCE "train/runs/ae_n4/model.pt (sha256 dd0e271466cfb2fd)"
+#define GAIT_W_DECODER_N4_IN_CLIP 0.0f
 
 static const float gait_w_decoder_n4_w0[] GAIT_ALIGNED(64) = {
   -0.259630799f, 0.437287062f, 0.159120768f, -0.0800527409f, 0.375050396f, 0.0975758061f, -0.567935228f, 0.293388963f,

@@ -7,6 +7,7 @@
  * final loss: held-out MSE 0.030651
  * source:     train/runs/ae_n8/model.pt (sha256 804b50445e3c2469)
  * goes with:  encoder sha256 478d62a94f0b0006ee42fadf261f3a1a80304e9c6dc97c71a9aef2d7ca7cf98b
+ * input clip: none (training did not clip the normalised inputs)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_DECODER_N8_H
@@ -32,6 +33,7 @@
 #define GAIT_W_DECODER_N8_TRAINING "400/400 epochs, batch 128, lr 0.001, 2563.21 s wall, on cpu"
 #define GAIT_W_DECODER_N8_FINAL_LOSS "held-out MSE 0.030651"
 #define GAIT_W_DECODER_N8_SOURCE "train/runs/ae_n8/model.pt (sha256 804b50445e3c2469)"
+#define GAIT_W_DECODER_N8_IN_CLIP 0.0f
 
 static const float gait_w_decoder_n8_w0[] GAIT_ALIGNED(64) = {
   0.099059552f, 0.023088323f, -0.0319259912f, 0.0145650208f, 0.103978172f, -0.247178644f, -0.0579547845f, -0.255944401f,

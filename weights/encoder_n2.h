@@ -7,6 +7,7 @@
  * final loss: held-out MSE 0.123452
  * source:     train/runs/ae_n2/model.pt (sha256 108d451f642595fa)
  * goes with:  encoder sha256 (not recorded)
+ * input clip: none (training did not clip the normalised inputs)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_ENCODER_N2_H
@@ -32,6 +33,7 @@
 #define GAIT_W_ENCODER_N2_TRAINING "400/400 epochs, batch 128, lr 0.001, 2628.87 s wall, on cpu"
 #define GAIT_W_ENCODER_N2_FINAL_LOSS "held-out MSE 0.123452"
 #define GAIT_W_ENCODER_N2_SOURCE "train/runs/ae_n2/model.pt (sha256 108d451f642595fa)"
+#define GAIT_W_ENCODER_N2_IN_CLIP 0.0f
 
 static const float gait_w_encoder_n2_w0[] GAIT_ALIGNED(64) = {
   0.0463363789f, -0.20546332f, -0.352987945f, -0.304909945f, 0.735504746f, 0.102102228f, 0.138766512f, -0.0766609162f,

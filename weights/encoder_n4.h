@@ -7,6 +7,7 @@
  * final loss: held-out MSE 0.062156
  * source:     train/runs/ae_n4/model.pt (sha256 dd0e271466cfb2fd)
  * goes with:  encoder sha256 (not recorded)
+ * input clip: none (training did not clip the normalised inputs)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_ENCODER_N4_H
@@ -32,6 +33,7 @@
 #define GAIT_W_ENCODER_N4_TRAINING "400/400 epochs, batch 128, lr 0.001, 2537.55 s wall, on cpu"
 #define GAIT_W_ENCODER_N4_FINAL_LOSS "held-out MSE 0.062156"
 #define GAIT_W_ENCODER_N4_SOURCE "train/runs/ae_n4/model.pt (sha256 dd0e271466cfb2fd)"
+#define GAIT_W_ENCODER_N4_IN_CLIP 0.0f
 
 static const float gait_w_encoder_n4_w0[] GAIT_ALIGNED(64) = {
   -0.151346013f, -0.062132474f, 0.381046623f, -0.0651937425f, -0.102983743f, -0.0241910033f, 0.253102154f, -0.084993057f,

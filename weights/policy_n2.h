@@ -7,6 +7,8 @@
  * final loss: mean episode return 368.7 (iteration 2360)
  * source:     train/runs/ppo_n2_scratch_s15_clampH/model_i2360.pt (sha256 55c470604e1de194)
  * goes with:  encoder sha256 e699ba0656d272a0e422c3c16bad8f0b5d473d9a0dad46ffdccbf4d1e4fbbbcd
+ * input clip: none (training did not clip the normalised inputs)
+ * commands:   vx -0.75..1.4 m/s, vy -0.2..0.2 m/s, height 0.9..1.05 m (inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m and U[0.9, 1.05] m (its commanded base heights))
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N2_H
@@ -31,6 +33,15 @@
 #define GAIT_W_POLICY_N2_TRAINING "2360 iterations, lr 0.0003, 24537.3 s wall, on cpu"
 #define GAIT_W_POLICY_N2_FINAL_LOSS "mean episode return 368.7 (iteration 2360)"
 #define GAIT_W_POLICY_N2_SOURCE "train/runs/ppo_n2_scratch_s15_clampH/model_i2360.pt (sha256 55c470604e1de194)"
+#define GAIT_W_POLICY_N2_IN_CLIP 0.0f
+#define GAIT_W_POLICY_N2_CMD_VX_MIN -0.75
+#define GAIT_W_POLICY_N2_CMD_VX_MAX 1.4
+#define GAIT_W_POLICY_N2_CMD_VY_MIN -0.2
+#define GAIT_W_POLICY_N2_CMD_VY_MAX 0.2
+#define GAIT_W_POLICY_N2_CMD_HEIGHT_MIN 0.9
+#define GAIT_W_POLICY_N2_CMD_HEIGHT_MAX 1.05
+#define GAIT_W_POLICY_N2_CMD_SOURCE "inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m and U[0.9, 1.05] m (its commanded base heights)"
+#define GAIT_W_POLICY_N2_CMD_ENVELOPE {1, {GAIT_W_POLICY_N2_CMD_VX_MIN, GAIT_W_POLICY_N2_CMD_VY_MIN, GAIT_W_POLICY_N2_CMD_HEIGHT_MIN}, {GAIT_W_POLICY_N2_CMD_VX_MAX, GAIT_W_POLICY_N2_CMD_VY_MAX, GAIT_W_POLICY_N2_CMD_HEIGHT_MAX}, GAIT_W_POLICY_N2_CMD_SOURCE}
 
 static const float gait_w_policy_n2_w0[] GAIT_ALIGNED(64) = {
   -0.31507355f, -0.0777963772f, 0.0833773538f, -0.273385346f, 0.0341636464f, 0.083745949f, 0.0180304721f, -0.335543633f,

@@ -7,6 +7,8 @@
  * final loss: held-out action RMSE 0.07539 (bound units)
  * source:     train/runs/refit_n4_s5_s3/model.pt (sha256 f6d09fc922e4caf2)
  * goes with:  encoder sha256 c719c58132bc1c5e2ca40394107d71c0c7b9d565d33fcb02a49aa74d46326d31
+ * input clip: none (training did not clip the normalised inputs)
+ * commands:   vx -0.75..1.4 m/s, vy -0.2..0.2 m/s, height 1..1 m (inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N4_H
@@ -31,6 +33,15 @@
 #define GAIT_W_POLICY_N4_TRAINING "30 epochs, lr 0.001, 16.3 s wall, on cpu"
 #define GAIT_W_POLICY_N4_FINAL_LOSS "held-out action RMSE 0.07539 (bound units)"
 #define GAIT_W_POLICY_N4_SOURCE "train/runs/refit_n4_s5_s3/model.pt (sha256 f6d09fc922e4caf2)"
+#define GAIT_W_POLICY_N4_IN_CLIP 0.0f
+#define GAIT_W_POLICY_N4_CMD_VX_MIN -0.75
+#define GAIT_W_POLICY_N4_CMD_VX_MAX 1.4
+#define GAIT_W_POLICY_N4_CMD_VY_MIN -0.2
+#define GAIT_W_POLICY_N4_CMD_VY_MAX 0.2
+#define GAIT_W_POLICY_N4_CMD_HEIGHT_MIN 1.0
+#define GAIT_W_POLICY_N4_CMD_HEIGHT_MAX 1.0
+#define GAIT_W_POLICY_N4_CMD_SOURCE "inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded"
+#define GAIT_W_POLICY_N4_CMD_ENVELOPE {1, {GAIT_W_POLICY_N4_CMD_VX_MIN, GAIT_W_POLICY_N4_CMD_VY_MIN, GAIT_W_POLICY_N4_CMD_HEIGHT_MIN}, {GAIT_W_POLICY_N4_CMD_VX_MAX, GAIT_W_POLICY_N4_CMD_VY_MAX, GAIT_W_POLICY_N4_CMD_HEIGHT_MAX}, GAIT_W_POLICY_N4_CMD_SOURCE}
 
 static const float gait_w_policy_n4_w0[] GAIT_ALIGNED(64) = {
   -0.099637337f, -0.121176355f, -0.0446630083f, 0.00407818053f, 0.0137263099f, 0.0461817011f, -0.0525492616f, 0.019188853f,

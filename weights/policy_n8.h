@@ -7,6 +7,8 @@
  * final loss: mean episode return 308.3 (iteration 20)
  * source:     train/runs/ppo_n8_s4kl/model_i20.pt (sha256 f38fcececf47bc24)
  * goes with:  encoder sha256 478d62a94f0b0006ee42fadf261f3a1a80304e9c6dc97c71a9aef2d7ca7cf98b
+ * input clip: none (training did not clip the normalised inputs)
+ * commands:   vx -0.75..1.4 m/s, vy -0.2..0.2 m/s, height 1..1 m (inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N8_H
@@ -31,6 +33,15 @@
 #define GAIT_W_POLICY_N8_TRAINING "20 iterations, lr 3e-05, 1636.9 s wall, on cpu"
 #define GAIT_W_POLICY_N8_FINAL_LOSS "mean episode return 308.3 (iteration 20)"
 #define GAIT_W_POLICY_N8_SOURCE "train/runs/ppo_n8_s4kl/model_i20.pt (sha256 f38fcececf47bc24)"
+#define GAIT_W_POLICY_N8_IN_CLIP 0.0f
+#define GAIT_W_POLICY_N8_CMD_VX_MIN -0.75
+#define GAIT_W_POLICY_N8_CMD_VX_MAX 1.4
+#define GAIT_W_POLICY_N8_CMD_VY_MIN -0.2
+#define GAIT_W_POLICY_N8_CMD_VY_MAX 0.2
+#define GAIT_W_POLICY_N8_CMD_HEIGHT_MIN 1.0
+#define GAIT_W_POLICY_N8_CMD_HEIGHT_MAX 1.0
+#define GAIT_W_POLICY_N8_CMD_SOURCE "inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded"
+#define GAIT_W_POLICY_N8_CMD_ENVELOPE {1, {GAIT_W_POLICY_N8_CMD_VX_MIN, GAIT_W_POLICY_N8_CMD_VY_MIN, GAIT_W_POLICY_N8_CMD_HEIGHT_MIN}, {GAIT_W_POLICY_N8_CMD_VX_MAX, GAIT_W_POLICY_N8_CMD_VY_MAX, GAIT_W_POLICY_N8_CMD_HEIGHT_MAX}, GAIT_W_POLICY_N8_CMD_SOURCE}
 
 static const float gait_w_policy_n8_w0[] GAIT_ALIGNED(64) = {
   -0.0384468548f, 0.0700530857f, -0.0979870111f, -0.0461369529f, 0.0212378856f, -0.0845839158f, 0.100572661f, -0.0065989187f,

@@ -37,6 +37,8 @@ struct gait_data {
   long fallbacks;
   long target_clamps;               /* landing targets moved by cfg.min_step_y since reset */
   long retarget_limits;             /* retargets shortened by cfg.retarget_accel since reset */
+  long cmd_clamps;                  /* planner steps with a clamped command (gait_latent_clamp) since reset */
+  int cmd_clamped;                  /* this tick's command was clamped */
   long ticks;
   gait_robot *robot;
   gait_tsc *tsc;
@@ -327,6 +329,7 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->reset_done = 1;
   d->fallbacks = 0;
   d->target_clamps = 0;
+  d->cmd_clamps = 0;
   d->retarget_limits = 0;
   d->ticks = 0;
   d->walking = 0;
@@ -449,6 +452,7 @@ static int planner_step(const gait_model *m, gait_data *d, const gait_command *c
   double a[4];
   int rc = run_planner(m, d, &d->pin, a);
   if (rc) return rc;
+  if (d->cmd_clamped) d->cmd_clamps++;
   for (int k = 0; k < 4; k++) if (!isfinite(a[k])) return GAIT_E_NONFINITE;
   memcpy(d->a_prev, d->action, sizeof d->a_prev);
   memcpy(d->action, a, sizeof d->action);
@@ -569,6 +573,17 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   if (rc) return rc;
   d->s_now = s;
   d->ticks++;
+  /* the latent planner's policy reads, and the controller tracks, only commands inside its envelope */
+  gait_command clamped;
+  double cv[GAIT_CMD_AXES] = {cmd->vx, cmd->vy, height};
+  d->cmd_clamped = m->cfg.planner == GAIT_PLANNER_LATENT && !d->plan_fn &&
+                   gait_latent_clamp(&m->latent, d->terms.yaw, cv);
+  if (d->cmd_clamped) {
+    clamped = *cmd;
+    clamped.vx = cv[GAIT_CMD_VX];
+    clamped.vy = cv[GAIT_CMD_VY];
+    cmd = &clamped;
+  }
 
   if (cmd->mode == GAIT_MODE_DAMP || cmd->mode == GAIT_MODE_STOP) {
     for (int i = 0; i < GAIT_NU; i++) {
@@ -579,6 +594,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
     out->stance = d->stance;
     out->fallbacks = d->fallbacks;
     out->target_clamps = d->target_clamps;
+    out->cmd_clamps = d->cmd_clamps;
     out->retarget_limits = d->retarget_limits;
     return GAIT_OK;
   }
@@ -664,6 +680,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   out->vbar[1] = d->vbar[1];
   out->fallbacks = d->fallbacks;
   out->target_clamps = d->target_clamps;
+  out->cmd_clamps = d->cmd_clamps;
   out->retarget_limits = d->retarget_limits;
   {
     const double *fl = d->terms.foot_pos[GAIT_LEFT], *fr = d->terms.foot_pos[GAIT_RIGHT];

@@ -108,7 +108,10 @@ INLINE void forward(const gait_net *net, const float *restrict in, float *restri
                     const int tanh_out) {
   float a[GAIT_NET_MAX_WIDTH] GAIT_ALIGNED(64), c[GAIT_NET_MAX_WIDTH] GAIT_ALIGNED(64);
   const float *restrict mean = net->in_mean, *restrict sd = net->in_std;
+  const float clip = net->in_clip;
   for (int i = 0; i < d0; i++) a[i] = (in[i] - mean[i]) / sd[i];
+  if (clip > 0.0f) /* training's clamp(-clip, clip) of the normalised input */
+    for (int i = 0; i < d0; i++) a[i] = a[i] > clip ? clip : (a[i] < -clip ? -clip : a[i]);
   dense(net->w[0], net->b[0], a, c, d0, d1, 1);
   dense(net->w[1], net->b[1], c, a, d1, d2, 1);
   const float *last;
@@ -151,6 +154,7 @@ static fwd_fn kernel_for(const gait_net *net) {
   for (int l = 0; l < net->n_layers; l++)
     if (!net->w[l] || !net->b[l]) return NULL;
   if (!net->in_mean || !net->in_std || !net->out_scale || !net->out_bias) return NULL;
+  if (!(net->in_clip >= 0.0f && net->in_clip <= FLT_MAX)) return NULL;
   switch (net->kind) {
     case GAIT_NET_ENCODER:
       if (net->n_layers != 4 || d[0] != GAIT_NX || d[1] != GAIT_AE_H1 || d[2] != GAIT_AE_H2 ||

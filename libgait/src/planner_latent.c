@@ -96,3 +96,27 @@ int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double
   if ((rc = gait_net_forward_d(lp->policy, s, out))) return rc;
   return gait_latent_to_action(in, out, a);
 }
+
+int gait_latent_clamp(const gait_latent *lp, double yaw, double cmd[GAIT_CMD_AXES]) {
+  if (!lp || !lp->policy || !cmd || !isfinite(yaw)) return 0;
+  const gait_cmd_envelope *e = &lp->policy->envelope;
+  if (!e->known) return 0;
+  const double tol = 1e-9, c = cos(yaw), sn = sin(yaw);
+  /* the heading-frame command: the policy's v^d up to the stance mirror of v_y (training draws v_y
+   * symmetrically) */
+  double h[GAIT_CMD_AXES];
+  memcpy(h, cmd, sizeof h);
+  h[GAIT_CMD_VX] = c * cmd[GAIT_CMD_VX] + sn * cmd[GAIT_CMD_VY];
+  h[GAIT_CMD_VY] = -sn * cmd[GAIT_CMD_VX] + c * cmd[GAIT_CMD_VY];
+  int mask = 0;
+  for (int k = 0; k < GAIT_CMD_AXES; k++) {
+    if (!(GAIT_LATENT_CLAMPED & (1 << k))) continue;
+    if (h[k] < e->lo[k] - tol) { h[k] = e->lo[k]; mask |= 1 << k; }
+    else if (h[k] > e->hi[k] + tol) { h[k] = e->hi[k]; mask |= 1 << k; }
+  }
+  if (mask) {
+    cmd[GAIT_CMD_VX] = c * h[GAIT_CMD_VX] - sn * h[GAIT_CMD_VY];
+    cmd[GAIT_CMD_VY] = sn * h[GAIT_CMD_VX] + c * h[GAIT_CMD_VY];
+  }
+  return mask;
+}

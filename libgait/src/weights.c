@@ -62,15 +62,17 @@ POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
-#define NORM(p) p##_in_mean, p##_in_std, p##_out_scale, p##_out_bias
+#define NORM(P, p) p##_in_mean, p##_in_std, p##_out_scale, p##_out_bias, P##_IN_CLIP
+/* the autoencoder halves have no command envelope; a policy's is its header's CMD_ENVELOPE */
+#define NO_ENVELOPE {0, {0}, {0}, ""}
 #define NET4(P, p)                                                                            \
   {P##_NAME, P##_KIND, P##_LATENT, 4, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, P##_DIM4},      \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, p##_w3}, {p##_b0, p##_b1, p##_b2, p##_b3}, \
-   NORM(p), META(P)}
+   NORM(P, p), META(P), NO_ENVELOPE}
 #define NET3(P, p)                                                                            \
   {P##_NAME, P##_KIND, P##_LATENT, 3, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, 0},             \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, NULL}, {p##_b0, p##_b1, p##_b2, NULL}, \
-   NORM(p), META(P)}
+   NORM(P, p), META(P), P##_CMD_ENVELOPE}
 
 static const gait_net registry[] = {
   NET4(GAIT_W_ENCODER_N2, gait_w_encoder_n2), NET4(GAIT_W_ENCODER_N4, gait_w_encoder_n4),
@@ -110,6 +112,15 @@ int gait_net_check_pair(const gait_net *encoder, const gait_net *net) {
   if (!encoder || !net || encoder->kind != GAIT_NET_ENCODER || !encoder->sha256) return GAIT_E_INVAL;
   if (!net->encoder_sha256 || !net->encoder_sha256[0]) return GAIT_OK;
   return strcmp(net->encoder_sha256, encoder->sha256) ? GAIT_E_MODEL : GAIT_OK;
+}
+
+const char *gait_cmd_axis_name(int axis) {
+  switch (axis) {
+    case GAIT_CMD_VX: return "vx";
+    case GAIT_CMD_VY: return "vy";
+    case GAIT_CMD_HEIGHT: return "height";
+  }
+  return "?";
 }
 
 const char *gait_net_kind_name(gait_net_kind kind) {

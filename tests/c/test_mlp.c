@@ -1,7 +1,8 @@
 /* MLP inference against torch: the test vectors that `python -m train export` writes next to each
  * weight header (inputs and torch's outputs, float64 pass rounded to float32) must be reproduced to
  * 1e-5 absolute, by every instruction-set path (make test-mlp-isa). Also: the registry, encoder
- * pairing, bad input, the trained flag, and zero heap allocations during inference. */
+ * pairing, bad input, the trained flag, and zero heap allocations during inference. And the clip of
+ * the normalised inputs against torch's, on inputs past it. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -23,9 +24,13 @@ typedef struct {
   int n, count;
   const char *sha256;
   const float *in, *out;
+  float clip;        /* the clip the past-the-clip vectors were computed with */
+  int clip_count;
+  const float *clip_in, *clip_out;
 } vecset;
 
-#define VS(kind, n, P, p) {kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out}
+#define VS(kind, n, P, p) {kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out, P##_CLIP, P##_CLIP_COUNT, p##_clip_in, \
+                           p##_clip_out}
 static const vecset sets[] = {
   VS(GAIT_NET_ENCODER, 2, GAIT_TV_ENCODER_N2, gait_tv_encoder_n2),
   VS(GAIT_NET_ENCODER, 4, GAIT_TV_ENCODER_N4, gait_tv_encoder_n4),
@@ -65,6 +70,50 @@ static void test_vectors(void) {
     }
   }
   printf("test_mlp: worst |C - torch| over %d networks: %.3g\n", NSETS, worst);
+}
+
+/* Normalised inputs past the clip: the C inference clamps them as torch's training does
+ * (clamp(-clip, clip) of (u - in_mean) / in_std), for a network with the clip and, through a copy
+ * given it, for one without. Without the clip the same inputs give other outputs (the check bites). */
+static void test_clip(void) {
+  double worst = 0;
+  for (int s = 0; s < NSETS; s++) {
+    const vecset *v = &sets[s];
+    const gait_net *net = NULL;
+    if (gait_net_find(v->kind, v->n, &net) || strcmp(net->sha256, v->sha256)) continue; /* test_vectors says */
+    CHECK(v->clip > 0 && (net->in_clip == 0 || net->in_clip == v->clip), "%s: clip vectors at %g, header's %g",
+          net->name, v->clip, net->in_clip);
+    gait_net clipped = *net, bare = *net;
+    clipped.in_clip = v->clip;
+    bare.in_clip = 0;
+    const int nin = net->dims[0], nout = net->dims[net->n_layers];
+    double moved = 0;
+    for (int k = 0; k < v->clip_count; k++) {
+      float y[GAIT_NET_MAX_WIDTH], y0[GAIT_NET_MAX_WIDTH];
+      CHECK(gait_net_forward(&clipped, v->clip_in + k * nin, y) == GAIT_OK, "%s clipped forward", net->name);
+      CHECK(gait_net_forward(&bare, v->clip_in + k * nin, y0) == GAIT_OK, "%s forward", net->name);
+      for (int o = 0; o < nout; o++) {
+        const double ref = v->clip_out[k * nout + o], e = fabs(y[o] - ref);
+        if (e > worst) worst = e;
+        CHECK(e <= 1e-5 * fmax(1.0, fabs(ref)), "%s clip vector %d output %d: C %.9g torch %.9g", net->name, k, o,
+              y[o], ref);
+        moved = fmax(moved, fabs(y0[o] - ref));
+      }
+    }
+    CHECK(moved > 1e-3, "%s: the clip changes no output (max %.3g)", net->name, moved);
+  }
+  printf("test_mlp: worst |C - torch| past the input clip: %.3g\n", worst);
+  /* a clip that is not a clip */
+  const gait_net *pol;
+  gait_net_find(GAIT_NET_POLICY, 2, &pol);
+  gait_net bad = *pol;
+  float in[GAIT_NET_MAX_WIDTH] = {0}, out[GAIT_NET_MAX_WIDTH];
+  bad.in_clip = -1.0f;
+  CHECK(gait_net_forward(&bad, in, out) == GAIT_E_INVAL, "negative clip");
+  bad.in_clip = NAN;
+  CHECK(gait_net_forward(&bad, in, out) == GAIT_E_INVAL, "NaN clip");
+  bad.in_clip = INFINITY;
+  CHECK(gait_net_forward(&bad, in, out) == GAIT_E_INVAL, "infinite clip");
 }
 
 static void test_registry(void) {
@@ -200,6 +249,7 @@ static void test_no_alloc(void) {
 int main(void) {
   test_registry();
   test_vectors();
+  test_clip();
   test_trained_flag();
   test_pairing();
   test_bad_input();

@@ -10,6 +10,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from conftest import needs_plain_libgait_so  # noqa: E402
 from train import export, nets  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -171,3 +172,135 @@ def test_non_finite_checkpoint_is_refused(tmp_path, capsys):
     assert run_export(str(ck), "--out", str(tmp_path / "o")) == 1
     assert "non-finite" in capsys.readouterr().err
     assert not (tmp_path / "o" / "encoder_n2.h").exists()
+
+
+def test_clip_and_envelope_recorded(tmp_path):
+    """A policy checkpoint's input clip and command envelope reach its header (IN_CLIP, CMD_*); without them
+    the clip is the one its data string records and the envelope is inferred, and CMD_SOURCE says so. The
+    header's network clips normalised inputs as PPO's training does (Policy.forward(clip=...))."""
+    torch.manual_seed(1)
+    pol = nets.Policy(2)
+    env = {"vx": [-0.5, 1.2], "vy": [-0.15, 0.25], "height": [0.95, 1.0]}
+    ck = tmp_path / "a.pt"
+    nets.save_policy_checkpoint(ck, pol, {"what": "ppo", "iterations_done": 5, "trained": True, "obs_clip": 10.0,
+                                          "command_envelope": env})
+    assert run_export(str(ck), "--out", str(tmp_path / "a")) == 0
+    h = tmp_path / "a" / "policy_n2.h"
+    d = defines(h)
+    assert d["GAIT_W_POLICY_N2_IN_CLIP"] == "10.0f"
+    got = {a: (float(d[f"GAIT_W_POLICY_N2_CMD_{a.upper()}_MIN"]), float(d[f"GAIT_W_POLICY_N2_CMD_{a.upper()}_MAX"]))
+           for a in ("vx", "vy", "height")}
+    assert got == {a: tuple(v) for a, v in env.items()}
+    assert d["GAIT_W_POLICY_N2_CMD_SOURCE"] == '"recorded by the training run"'
+    assert d["GAIT_W_POLICY_N2_CMD_ENVELOPE"].startswith("{1, {GAIT_W_POLICY_N2_CMD_VX_MIN")
+    # the header computes the training's clipped forward pass, which differs from the unclipped one there
+    m = export.module_from_header(h)
+    s = pol.in_mean + pol.in_std * torch.tensor([[30.0, -25, 0, 0.5, -11, 12, 0, 0, 3, 1000]])
+    with torch.no_grad():
+        assert torch.allclose(m(s), pol(s, clip=10.0), atol=1e-6)
+        assert not torch.allclose(m(s), pol(s), atol=1e-3)
+    # an older checkpoint: the clip from the data string, the envelope inferred (heights from the data too)
+    old = tmp_path / "b.pt"
+    nets.save_policy_checkpoint(old, pol, {"what": "ppo", "iterations_done": 5, "trained": True,
+                                           "data": "env; normalised inputs clipped to +-7.5 in training; commanded "
+                                                   "base heights U[0.9, 1.05] m from iteration 3"})
+    assert run_export(str(old), "--out", str(tmp_path / "b")) == 0
+    d = defines(tmp_path / "b" / "policy_n2.h")
+    assert d["GAIT_W_POLICY_N2_IN_CLIP"] == "7.5f"
+    assert (float(d["GAIT_W_POLICY_N2_CMD_VX_MIN"]), float(d["GAIT_W_POLICY_N2_CMD_VX_MAX"])) == export.LEGACY_DRAW["vx"]
+    assert (float(d["GAIT_W_POLICY_N2_CMD_HEIGHT_MIN"]), float(d["GAIT_W_POLICY_N2_CMD_HEIGHT_MAX"])) == (0.9, 1.05)
+    assert "inferred" in d["GAIT_W_POLICY_N2_CMD_SOURCE"]
+    # no clip recorded: none; the autoencoder halves have no clip and no envelope
+    nets.save_policy_checkpoint(old, pol, {"what": "imitate", "epochs_done": 5, "trained": True})
+    assert run_export(str(old), "--out", str(tmp_path / "c")) == 0
+    d = defines(tmp_path / "c" / "policy_n2.h")
+    assert d["GAIT_W_POLICY_N2_IN_CLIP"] == "0.0f"
+    assert (float(d["GAIT_W_POLICY_N2_CMD_HEIGHT_MIN"]), float(d["GAIT_W_POLICY_N2_CMD_HEIGHT_MAX"])) == (1.0, 1.0)
+    ae_checkpoint(tmp_path / "ae.pt")
+    assert run_export(str(tmp_path / "ae.pt"), "--out", str(tmp_path / "d")) == 0
+    d = defines(tmp_path / "d" / "encoder_n2.h")
+    assert d["GAIT_W_ENCODER_N2_IN_CLIP"] == "0.0f" and not any("_CMD_" in k for k in d)
+
+
+@pytest.mark.parametrize("name", [f"policy_n{n}" for n in nets.LATENTS])
+def test_header_rewritten_from_itself(tmp_path, name):
+    """A committed header exported again from its own contents is the same file: the tensors byte for byte and
+    every metadata field (what `make weights` does to a trained header it has no checkpoint for). A header
+    without the clip and envelope fields gets them, and only them."""
+    src = os.path.join(WEIGHTS, f"{name}.h")
+    assert run_export(src, "--out", str(tmp_path)) == 0
+    assert (tmp_path / f"{name}.h").read_bytes() == open(src, "rb").read()
+    # the same header with the fields taken out: they come back, nothing else changes
+    P = f"GAIT_W_{name.upper()}"
+    lines = open(src).read().split("\n")
+    stripped = [ln for ln in lines if not ln.startswith((f"#define {P}_IN_CLIP", f"#define {P}_CMD_"))
+                and not ln.startswith((" * input clip:", " * commands:"))]
+    old = tmp_path / "old" / f"{name}.h"
+    old.parent.mkdir()
+    old.write_text("\n".join(stripped))
+    assert run_export(str(old), "--out", str(tmp_path / "again")) == 0
+    d_new, a_new = export.read_header(tmp_path / "again" / f"{name}.h")
+    d_src, a_src = export.read_header(src)
+    assert d_new[f"{P}_SHA256"] == d_src[f"{P}_SHA256"]
+    assert all(np.array_equal(a_new[k], a_src[k]) for k in a_src)
+    for k in (f"{P}_IN_CLIP", *[f"{P}_CMD_{a.upper()}_{e}" for a in ("vx", "vy", "height") for e in ("MIN", "MAX")]):
+        assert d_new[k] == d_src[k], k
+
+
+@needs_plain_libgait_so
+def test_c_clips_as_torch(tmp_path):
+    """The C inference (libgait.so's gait_net_forward, called on the registry's policy_n2 with the clip set to
+    10) agrees with torch's clipped forward pass (the training's rule, Policy.forward(clip=10)) on inputs whose
+    normalised values lie far past the clip; without the clip both give the unclipped output."""
+    import ctypes as C
+    lib = os.path.join(os.environ.get("GAIT_BUILD", os.path.join(REPO, "build")), "libgait.so")
+    if not os.path.exists(lib):
+        pytest.skip(f"{lib} not built")
+    L = C.CDLL(lib)
+
+    class Envelope(C.Structure):  # gait_cmd_envelope (gait/mlp.h)
+        _fields_ = [("known", C.c_int), ("lo", C.c_double * 3), ("hi", C.c_double * 3), ("source", C.c_char_p)]
+
+    class Net(C.Structure):  # gait_net (gait/mlp.h)
+        _fields_ = [("name", C.c_char_p), ("kind", C.c_int), ("latent_n", C.c_int), ("n_layers", C.c_int),
+                    ("dims", C.c_int * 5), ("hidden_act", C.c_int), ("out_act", C.c_int), ("w", C.c_void_p * 4),
+                    ("b", C.c_void_p * 4), ("in_mean", C.c_void_p), ("in_std", C.c_void_p),
+                    ("out_scale", C.c_void_p), ("out_bias", C.c_void_p), ("in_clip", C.c_float),
+                    ("sha256", C.c_char_p), ("trained", C.c_int), ("producer", C.c_char_p), ("data", C.c_char_p),
+                    ("training", C.c_char_p), ("final_loss", C.c_char_p), ("source", C.c_char_p),
+                    ("encoder_sha256", C.c_char_p), ("envelope", Envelope)]
+
+    L.gait_net_find.argtypes = [C.c_int, C.c_int, C.POINTER(C.POINTER(Net))]
+    L.gait_net_forward.argtypes = [C.POINTER(Net), C.POINTER(C.c_float), C.POINTER(C.c_float)]
+    p = C.POINTER(Net)()
+    assert L.gait_net_find(2, 2, C.byref(p)) == 0
+    net = p.contents
+    d = defines(os.path.join(WEIGHTS, "policy_n2.h"))
+    # the mirror reads the registry as the header has it (so the layout is the C one, envelope included)
+    assert net.name == b"policy_n2" and list(net.dims)[:4] == [10, 128, 128, 4]
+    assert net.sha256.decode() == d["GAIT_W_POLICY_N2_SHA256"].strip('"')
+    assert net.in_clip == float(d["GAIT_W_POLICY_N2_IN_CLIP"].rstrip("f"))
+    assert net.envelope.known == 1 and net.envelope.hi[1] == float(d["GAIT_W_POLICY_N2_CMD_VY_MAX"])
+    assert net.envelope.source.decode() in d["GAIT_W_POLICY_N2_CMD_SOURCE"]
+    ref = export.module_from_header(os.path.join(WEIGHTS, "policy_n2.h"))
+    z = np.array([[30.0, -25, 0, 0.5, -11, 12, 0, 0, 3, 1000], [-1000, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+                  [11, -11, 10.5, -10.5, 50, -50, 1, -1, 9.9, -9.9]], dtype=np.float64)
+    u = (ref.in_mean.numpy().astype(np.float64) + ref.in_std.numpy().astype(np.float64) * z).astype(np.float32)
+    pol = nets.Policy(2)
+    pol.net = ref.mlp
+    pol.in_mean.copy_(ref.in_mean)
+    pol.in_std.copy_(ref.in_std)
+    pol.scale.copy_(ref.out_scale)
+    for clip in (10.0, 0.0):
+        cp = Net.from_buffer_copy(net)
+        cp.in_clip = clip
+        with torch.no_grad():
+            want = pol(torch.from_numpy(u), clip=clip or None).numpy()
+        for k in range(len(u)):
+            x = np.ascontiguousarray(u[k])
+            y = np.zeros(4, np.float32)
+            assert L.gait_net_forward(C.byref(cp), x.ctypes.data_as(C.POINTER(C.c_float)),
+                                      y.ctypes.data_as(C.POINTER(C.c_float))) == 0
+            assert np.allclose(y, want[k], atol=1e-5), (clip, k, y, want[k])
+    with torch.no_grad():
+        assert not np.allclose(pol(torch.from_numpy(u), clip=10.0).numpy(), pol(torch.from_numpy(u)).numpy(), atol=1e-3)

@@ -135,7 +135,7 @@ def add_args(p):
                    help="PPO samples after which a run from scratch counts as trained")
     p.add_argument("--obs-clip", type=float, default=None, metavar="C",
                    help="clip the normalised observation (policy and critic inputs) to +-C in training (default 10, "
-                        "or the resumed run's; 0: no clip). The exported header and the C planner do not clip")
+                        "or the resumed run's; 0: no clip). Recorded in the checkpoint: the exported header's C planner clips the same")
     p.add_argument("--progress", action="store_true", help="a progress bar with ETA (tqdm) even when stderr is not a terminal")
     p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
                    help="also keep the policy of every K-th iteration as model_iK.pt (0: none), to evaluate later")
@@ -339,12 +339,13 @@ def main(args):
     fixed_norm = init_info is not None
     # a PPO run's own policy (e.g. its committed header): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith(("train/ppo.py PPO", WHAT)))
-    # the clip of the normalised inputs (training only: the C planner does not clip): kept on --resume
+    # the clip of the normalised inputs (the exported header records it; the C planner clips the same): kept on --resume
     obs_clip = float(args.obs_clip if args.obs_clip is not None else (st.get("obs_clip", 10.0) if args.resume else 10.0))
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps, threads=args.threads,
                      action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
                      w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1])
     vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
+    from train.export import DEFAULT_HEIGHT
     B = genv.VX_BINS
 
     def vx_bin(vx):
@@ -475,7 +476,12 @@ def main(args):
                     "lr": opt_pi.param_groups[0]["lr"],
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
-                    "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained}
+                    "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained,
+                    # what the header records: the input clip and the commands drawn (train/export.py)
+                    "obs_clip": obs_clip, "command_envelope": {
+                        "vx": [envs.cfg.vx_min, envs.cfg.vx_max], "vy": [envs.cfg.vy_min, envs.cfg.vy_max],
+                        "height": [min([DEFAULT_HEIGHT] + [c["range"][0] for c in heights if c["range"][1]]),
+                                   max([DEFAULT_HEIGHT] + [c["range"][1] for c in heights if c["range"][1]])]}}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
             if args.snapshot_every and (it + 1) % args.snapshot_every == 0:
                 nets.save_policy_checkpoint(out / f"model_i{it + 1}.pt", pol, meta)

@@ -7,6 +7,8 @@
  * final loss: mean episode return 398.3 (iteration 2370)
  * source:     train/runs/ppo_n2_scratch_s15_clampA/model_i2370.pt (sha256 ef5b8246a1bd6c4a)
  * goes with:  encoder sha256 e699ba0656d272a0e422c3c16bad8f0b5d473d9a0dad46ffdccbf4d1e4fbbbcd
+ * input clip: none (training did not clip the normalised inputs)
+ * commands:   vx -0.75..1.4 m/s, vy -0.2..0.2 m/s, height 1..1 m (inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded)
  * Layout: w<l> is dims[l] x dims[l+1] input-major (w[i*dims[l+1] + o], torch's weight transposed).
  * SHA256 covers the float32 little-endian bytes of w0 b0 ... in_mean in_std out_scale out_bias. */
 #ifndef GAIT_W_POLICY_N2_H
@@ -31,6 +33,15 @@
 #define GAIT_W_POLICY_N2_TRAINING "2370 iterations, lr 0.0003, 24640.3 s wall, on cpu"
 #define GAIT_W_POLICY_N2_FINAL_LOSS "mean episode return 398.3 (iteration 2370)"
 #define GAIT_W_POLICY_N2_SOURCE "train/runs/ppo_n2_scratch_s15_clampA/model_i2370.pt (sha256 ef5b8246a1bd6c4a)"
+#define GAIT_W_POLICY_N2_IN_CLIP 0.0f
+#define GAIT_W_POLICY_N2_CMD_VX_MIN -0.75
+#define GAIT_W_POLICY_N2_CMD_VX_MAX 1.4
+#define GAIT_W_POLICY_N2_CMD_VY_MIN -0.2
+#define GAIT_W_POLICY_N2_CMD_VY_MAX 0.2
+#define GAIT_W_POLICY_N2_CMD_HEIGHT_MIN 1.0
+#define GAIT_W_POLICY_N2_CMD_HEIGHT_MAX 1.0
+#define GAIT_W_POLICY_N2_CMD_SOURCE "inferred from the metadata, which records no envelope: v_x and v_y are the training environment's draw ranges, which no option of train/ppo or train/imitate changed; the height is the default 1 m, the only one it was commanded"
+#define GAIT_W_POLICY_N2_CMD_ENVELOPE {1, {GAIT_W_POLICY_N2_CMD_VX_MIN, GAIT_W_POLICY_N2_CMD_VY_MIN, GAIT_W_POLICY_N2_CMD_HEIGHT_MIN}, {GAIT_W_POLICY_N2_CMD_VX_MAX, GAIT_W_POLICY_N2_CMD_VY_MAX, GAIT_W_POLICY_N2_CMD_HEIGHT_MAX}, GAIT_W_POLICY_N2_CMD_SOURCE}
 
 static const float gait_w_policy_n2_w0[] GAIT_ALIGNED(64) = {
   -0.287037998f, -0.080640763f, 0.106601126f, -0.217134282f, 0.0699666813f, 0.0776937902f, 0.100213245f, -0.315383613f,

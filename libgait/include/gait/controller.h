@@ -115,6 +115,8 @@ typedef struct {
   long target_clamps;        /* landing targets that cfg.min_step_y moved, since reset (one per step
                               * start or retarget that moved it) */
   long retarget_limits;      /* retargets that cfg.retarget_accel shortened, since reset */
+  long cmd_clamps;           /* planner steps whose command lay outside the latent policy's envelope and
+                              * was clamped to it (gait_latent_clamp), since reset */
   double feet_dy;            /* lateral distance of the left sole centre from the right one in the
                               * heading frame, m, this tick's state: negative when the legs cross */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */

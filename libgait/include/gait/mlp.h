@@ -8,7 +8,8 @@
  * shapes are fixed at compile time and checked by static asserts there.
  *
  * One forward pass, for input u (n_in) and output y (n_out):
- *   h0 = (u - in_mean) / in_std
+ *   h0 = clip((u - in_mean) / in_std, +-in_clip)   (in_clip 0: no clip; the training's own clip of
+ *                                                  the normalised input, recorded in the header)
  *   h_{l+1} = relu(W_l h_l + b_l) for hidden layers, then a = act_out(W_L h_L + b_L)
  *   y = out_bias + out_scale * a          (act_out: identity, or tanh for the policy)
  * The encoder's input is the feature vector of gait/features.h; the decoder's out_scale/out_bias
@@ -47,6 +48,23 @@ extern "C" {
 #endif
 
 typedef enum { GAIT_NET_ENCODER = 0, GAIT_NET_DECODER = 1, GAIT_NET_POLICY = 2 } gait_net_kind;
+
+/* The commands a policy was trained on, per axis of the command: the ranges the training environment
+ * drew them from (train/export.py writes them from the training run's metadata). The latent planner
+ * keeps the commands its policy reads inside them (gait/latent.h). A new command axis takes the next
+ * index and one more pair of header fields. */
+typedef enum {
+  GAIT_CMD_VX = 0,     /* v_x^d, m/s (world frame, as gait_command.vx) */
+  GAIT_CMD_VY = 1,     /* v_y^d, m/s */
+  GAIT_CMD_HEIGHT = 2, /* commanded base height, m (gait_command.height <= 0 is the controller's default) */
+  GAIT_CMD_AXES = 3
+} gait_cmd_axis;
+
+typedef struct {
+  int known;                   /* 0: not recorded (no envelope: nothing is clamped) */
+  double lo[GAIT_CMD_AXES], hi[GAIT_CMD_AXES];
+  const char *source;          /* how the ranges were determined (recorded by the run, or inferred) */
+} gait_cmd_envelope;
 typedef enum { GAIT_ACT_LINEAR = 0, GAIT_ACT_RELU = 1, GAIT_ACT_TANH = 2 } gait_act;
 
 typedef struct {
@@ -62,6 +80,7 @@ typedef struct {
   const float *b[GAIT_NET_MAX_LAYERS];
   const float *in_mean, *in_std;     /* n_in */
   const float *out_scale, *out_bias; /* n_out */
+  float in_clip;               /* normalised inputs are clipped to +-in_clip (0: not clipped) */
   /* sha256 (hex) of the float32 little-endian bytes of w0 b0 w1 b1 ... in_mean in_std out_scale
    * out_bias, in the header's layout */
   const char *sha256;
@@ -74,6 +93,7 @@ typedef struct {
   /* sha256 of the encoder this network goes with: for a policy the encoder whose z it was trained
    * on, for a decoder its autoencoder's encoder; "" when not recorded */
   const char *encoder_sha256;
+  gait_cmd_envelope envelope;  /* a policy's training commands; known = 0 for the autoencoder halves */
 } gait_net;
 
 /* Number of networks in the registry (a count, not a status). */
@@ -91,12 +111,15 @@ GAIT_API int gait_net_require_trained(const gait_net *net, int allow_untrained);
  * GAIT_E_MODEL if it was trained with another encoder (its inputs would mean something else);
  * GAIT_E_INVAL for NULL or an encoder that is not an encoder. */
 GAIT_API int gait_net_check_pair(const gait_net *encoder, const gait_net *net);
+/* "vx", "vy", "height" (a static string; "?" for an unknown axis). */
+GAIT_API const char *gait_cmd_axis_name(int axis);
 /* "encoder", "decoder", "policy" (a static string; "?" for an unknown kind). */
 GAIT_API const char *gait_net_kind_name(gait_net_kind kind);
 
 /* One forward pass: in has dims[0] values, out receives dims[n_layers]. GAIT_E_NONFINITE if in holds
- * NaN or inf (out untouched); GAIT_E_INVAL for NULL or a network whose shape is not one of the
- * compiled architectures. Never allocates; uses under 2 KiB of stack. */
+ * NaN or inf (out untouched); GAIT_E_INVAL for NULL, a network whose shape is not one of the
+ * compiled architectures, or an in_clip that is negative or not finite. Never allocates; uses under
+ * 2 KiB of stack. */
 GAIT_API int gait_net_forward(const gait_net *net, const float *in, float *out);
 /* The same in double at the interface (the computation is float32). Values beyond float range
  * count as non-finite. */

@@ -1,0 +1,66 @@
+"""The latent planner's command envelope end to end: `gaitctl sim --lateral 0.3` (the N = 2 policy was
+trained on v_y^d in +-0.2 m/s) is clamped to 0.2, counted at every planner step and reported in the
+summary, and walks what --lateral 0.2 walks; a command inside is not clamped; ALIP is not clamped;
+`gaitctl info` shows each policy's envelope and input clip."""
+import os
+import re
+import subprocess
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+GAITCTL = os.environ.get("GAITCTL", os.path.join(ROOT, "build", "gaitctl"))
+DUR = 4.0
+
+
+def sim(*args):
+    r = subprocess.run([GAITCTL, "sim", "--duration", str(DUR), "--seed", "0", *args], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, (r.returncode, r.stdout, r.stderr)
+    return r.stdout
+
+
+def distance(out):
+    m = re.search(r"^distance: [0-9.]+ m \(x ([-0-9.]+), y ([-0-9.]+)\), ([0-9]+) steps$", out, re.M)
+    assert m, out
+    return float(m.group(1)), float(m.group(2)), int(m.group(3))
+
+
+def clamps(out):
+    m = re.search(r"^commands: policy_n2 envelope vx -0.75\.\.1.4, vy -0.2\.\.0.2 m/s \(height 0.9\.\.1.05 m, not "
+                  r"clamped\); clamped at ([0-9]+) planner steps$", out, re.M)
+    assert m, out
+    return int(m.group(1))
+
+
+def test_lateral_past_the_envelope_is_clamped_counted_and_reported():
+    out = sim("--planner", "latent", "--latent", "2", "--lateral", "0.3")
+    edge = sim("--planner", "latent", "--latent", "2", "--lateral", "0.2")
+    inside = sim("--planner", "latent", "--latent", "2", "--lateral", "0.1")
+    assert "result: walked" in out
+    x, y, steps = distance(out)
+    # every planner step of the walk (one per 20 ms, and one more at each touchdown) had its command clamped
+    n = clamps(out)
+    assert DUR / 0.02 <= n <= DUR / 0.02 + steps + 1, (n, steps)
+    assert clamps(edge) == 0 and clamps(inside) == 0
+    # the clamped command is the envelope's edge: the robot does what --lateral 0.2 makes it do (not the same
+    # bits: the clamp works in the heading frame, whose yaw is not exactly 0)
+    xe, ye, _ = distance(edge)
+    assert abs(x - xe) < 0.05 and abs(y - ye) < 0.05, ((x, y), (xe, ye))
+
+
+def test_alip_is_not_clamped():
+    out = sim("--planner", "alip", "--lateral", "0.3")
+    assert "commands:" not in out and "result: walked" in out
+    _, y, _ = distance(out)
+    assert y > 0.6, y  # ALIP walks the 0.3 m/s it is given (about 3.5 s of it)
+
+
+def test_info_shows_each_envelope():
+    r = subprocess.run([GAITCTL, "info"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    env = re.findall(r"^    command envelope: vx ([-0-9.]+)\.\.([-0-9.]+) m/s, vy ([-0-9.]+)\.\.([-0-9.]+) m/s \(clamped\); "
+                     r"height ([0-9.]+)\.\.([0-9.]+) m \(not clamped\)$", r.stdout, re.M)
+    assert len(env) == 3, r.stdout
+    assert env[0] == ("-0.75", "1.4", "-0.2", "0.2", "0.9", "1.05")  # policy_n2: trained with heights
+    assert env[1] == env[2] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")
+    assert len(re.findall(r"^      determined: inferred from the metadata", r.stdout, re.M)) == 3
+    assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 9
