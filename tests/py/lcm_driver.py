@@ -47,7 +47,7 @@ def status_dict(s):
                                         "states_received", "states_accepted", "states_skipped", "states_missing",
                                         "udp_drops", "motor_commands_sent", "damping_sent", "deadline_misses",
                                         "late_us_max", "tick_us_worst", "qp_iter_max", "qp_fallbacks",
-                                        "faults_seen", "planner", "latent_n", "tick_us_mean")} | {
+                                        "faults_seen", "planner", "latent_n", "tick_us_mean", "cmd_clamps")} | {
         "fault_count": list(s.fault_count), "late_hist": list(s.late_hist)}
 
 
@@ -56,7 +56,7 @@ def motor_dict(m):
             "kd": list(m.kd), "q_target": list(m.q_target), "qd_target": list(m.qd_target)}
 
 
-def scenario_loop(out, duration, planner, realtime, speed=None):
+def scenario_loop(out, duration, planner, realtime, speed=None, vy=None):
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
     # hold windows sized for a shared, loaded machine (the defaults, 50 ms, are a robot's own timeout)
     ctl = start_controller("--hold-ms", "100" if realtime else "2000", "--planner", planner)
@@ -65,6 +65,7 @@ def scenario_loop(out, duration, planner, realtime, speed=None):
     args = [GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet", "--json", sim_json,
             "--hold-ms", "100"] + ([] if realtime else ["--lockstep"])
     args += ["--speed", str(speed)] if speed is not None else ["--stand"]
+    args += ["--vy", str(vy)] if vy is not None else []
     sim = subprocess.run(args, capture_output=True, text=True, timeout=duration * 10 + 60)
     t_sim_end = time.monotonic() - 0.01  # the controller times out once the robot is gone
     alive = ctl.poll() is None
@@ -395,7 +396,7 @@ if __name__ == "__main__":
     which, out = sys.argv[1], sys.argv[2]
     if which == "loop":
         scenario_loop(out, float(sys.argv[3]), sys.argv[4], sys.argv[5] == "realtime",
-                      float(sys.argv[6]) if len(sys.argv) > 6 else None)
+                      float(sys.argv[6]) if len(sys.argv) > 6 else None, float(sys.argv[7]) if len(sys.argv) > 7 else None)
     elif which == "inject":
         scenario_inject(out)
     elif which == "replay":

@@ -64,3 +64,25 @@ def test_info_shows_each_envelope():
     assert env[1] == env[2] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")
     assert len(re.findall(r"^      determined: inferred from the metadata", r.stdout, re.M)) == 3
     assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 9
+
+
+def test_status_t_counts_clamps_over_lcm(tmp_path):
+    """gaitctl lcm with the latent planner, the robot (gaitctl sim --lcm --lockstep) commanding v_y 0.3 m/s on a
+    real LCM bus: status_t.cmd_clamps counts the clamped planner steps; with ALIP it stays 0."""
+    import lcm_netns as ns
+    why = ns.netns_problem() or ns.bindings_problem()
+    if why:
+        import pytest
+        pytest.skip(f"LCM tests need a private network namespace: {why}")
+    import json
+    got = {}
+    for planner in ("latent", "alip"):
+        out = str(tmp_path / f"{planner}.json")
+        r = ns.run_driver("loop", out, "2.0", planner, "lockstep", "0.0", "0.3", timeout=300)
+        assert r.returncode == 0 and os.path.exists(out), r.stdout + r.stderr
+        res = json.load(open(out))
+        assert res["sim"] and not res["sim"]["fell"], res["sim_stdout"] + res["sim_stderr"]
+        got[planner] = res["status_last"]["cmd_clamps"]
+    # 2 s of walking is ~100 planner steps (the robot's first commands arrive after it has started)
+    assert 50 <= got["latent"] <= 2.0 / 0.02 + 20, got
+    assert got["alip"] == 0, got
