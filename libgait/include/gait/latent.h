@@ -48,13 +48,15 @@ GAIT_API int gait_latent_from_action(const gait_planner_input *in, const double 
 
 /* The commands the latent planner acts on lie inside its policy's envelope (gait_cmd_envelope, the
  * header's CMD_*: what the training environment drew): a command outside is clamped to it, because
- * what a policy does with a v^d it never saw is unknown. cmd[GAIT_CMD_AXES] holds v^d (world frame, m/s) and the
- * commanded base height (m, the one in force); the velocity is clamped per axis in the heading frame
- * (world axes rotated by yaw, rad), which is the frame the policy reads v^d in, and rotated back. The
- * height is not clamped (GAIT_LATENT_CLAMPED): the policy reads no height, and the paper's claim is
- * that it walks base heights it was not trained on. Returns the bitmask (1 << axis) of the axes that
- * lay outside by more than 1e-9 and were clamped; 0 when the command is inside (cmd untouched), when
- * the policy records no envelope, or for NULL arguments or a non-finite yaw. */
+ * what a policy does with a v^d it never saw is unknown. cmd[GAIT_CMD_AXES] holds v^d (world frame,
+ * m/s) and the commanded base height (m, the one in force); the velocity is clamped per axis in the
+ * heading frame (world axes rotated by yaw, rad), which is the frame the policy reads v^d in, and
+ * rotated back. The height is not clamped (GAIT_LATENT_CLAMPED): the policy reads no height, and the
+ * paper's claim is that it walks base heights it was not trained on. Returns the bitmask (1 << axis)
+ * of the axes that lay outside by more than 1e-9 and were clamped; 0 when the command is inside (cmd
+ * untouched), when the policy records no envelope, or for NULL arguments or a non-finite yaw. The
+ * controller calls it on every tick of the latent planner (not with a planner hook, nor with ALIP)
+ * and counts the planner steps it clamped (gait_output.cmd_clamps). */
 #define GAIT_LATENT_CLAMPED ((1 << GAIT_CMD_VX) | (1 << GAIT_CMD_VY))
 GAIT_API int gait_latent_clamp(const gait_latent *lp, double yaw, double cmd[GAIT_CMD_AXES]);
 

@@ -54,8 +54,8 @@ typedef enum { GAIT_NET_ENCODER = 0, GAIT_NET_DECODER = 1, GAIT_NET_POLICY = 2 }
  * keeps the commands its policy reads inside them (gait/latent.h). A new command axis takes the next
  * index and one more pair of header fields. */
 typedef enum {
-  GAIT_CMD_VX = 0,     /* v_x^d, m/s (world frame, as gait_command.vx) */
-  GAIT_CMD_VY = 1,     /* v_y^d, m/s */
+  GAIT_CMD_VX = 0,     /* v_x^d, m/s, in the heading frame (the policy's; training walks at yaw ~ 0) */
+  GAIT_CMD_VY = 1,     /* v_y^d, m/s, likewise */
   GAIT_CMD_HEIGHT = 2, /* commanded base height, m (gait_command.height <= 0 is the controller's default) */
   GAIT_CMD_AXES = 3
 } gait_cmd_axis;
@@ -65,6 +65,7 @@ typedef struct {
   double lo[GAIT_CMD_AXES], hi[GAIT_CMD_AXES];
   const char *source;          /* how the ranges were determined (recorded by the run, or inferred) */
 } gait_cmd_envelope;
+
 typedef enum { GAIT_ACT_LINEAR = 0, GAIT_ACT_RELU = 1, GAIT_ACT_TANH = 2 } gait_act;
 
 typedef struct {
