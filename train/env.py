@@ -32,6 +32,32 @@ class World(C.Structure):
                 ("ground_extent", C.c_double), ("ground_cell", C.c_double)]
 
 
+class Range(C.Structure):
+    """gait_env_range: [lo, hi] of a per-episode draw (both 0: not drawn)."""
+    _fields_ = [("lo", C.c_double), ("hi", C.c_double)]
+
+
+# gait_env_rand's ranges, in its order (libgait/include/gait/env.h)
+RAND_PUSH = ["push_force", "push_dir", "push_onset", "push_dur", "push_phase"]
+RAND_WORLD = ["mass_scale", "mass_rand", "com_rand", "friction", "delay_ticks", "enc_noise", "enc_bias",
+              "gyro_noise", "gyro_bias", "vel_noise", "vel_bias", "ori_noise", "ori_bias", "slope_pitch",
+              "slope_roll", "rough_amplitude"]
+RAND_RANGES = RAND_PUSH + RAND_WORLD
+
+
+class Rand(C.Structure):
+    """gait_env_rand: per-episode pushes and worlds, and the curriculum's scale."""
+    _fields_ = ([("scale", C.c_double), ("ramp_samples", C.c_double), ("push_prob", C.c_double)] +
+                [(f, Range) for f in RAND_RANGES])
+
+
+class Draw(C.Structure):
+    """gait_env_draw: what an episode drew."""
+    _fields_ = [("scale", C.c_double), ("push", C.c_int), ("push_force", C.c_double * 2),
+                ("push_onset", C.c_double), ("push_dur", C.c_double), ("push_phase", C.c_double),
+                ("push_start", C.c_double), ("world", World)]
+
+
 class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int),
@@ -41,7 +67,7 @@ class EnvConfig(C.Structure):
                 ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
                 ("v_sigma", C.c_double), ("w_clamp", C.c_double),
                 ("action_bound", C.c_double * 4), ("wait_spin_us", C.c_double), ("threads", C.c_int),
-                ("plant_path", C.c_char_p), ("world", World)]
+                ("plant_path", C.c_char_p), ("world", World), ("rand", Rand)]
 
 
 class EnvInfo(C.Structure):
@@ -95,8 +121,12 @@ def load(lib=None):
     L.gait_env_reward.restype = C.c_double
     L.gait_fall_test.argtypes = [D, C.c_double]
     L.gait_strerror.restype = C.c_char_p
-    L.gait_env_config_size.restype = L.gait_env_info_size.restype = C.c_size_t
-    for name, py in (("config", EnvConfig), ("info", EnvInfo)):
+    L.gait_envs_set_rand_scale.argtypes = [C.c_void_p, C.c_double]
+    L.gait_env_set_rand_scale.argtypes = [C.c_void_p, C.c_double]
+    L.gait_envs_drawn.argtypes = [C.c_void_p, P(Draw), P(Draw)]
+    L.gait_env_drawn.argtypes = [C.c_void_p, P(Draw)]
+    L.gait_env_config_size.restype = L.gait_env_info_size.restype = L.gait_env_draw_size.restype = C.c_size_t
+    for name, py in (("config", EnvConfig), ("info", EnvInfo), ("draw", Draw)):
         n = getattr(L, f"gait_env_{name}_size")()
         if n != C.sizeof(py):
             raise RuntimeError(f"{path}: gait_env_{name} is {n} bytes, train/env.py's mirror {C.sizeof(py)}: "
@@ -111,10 +141,40 @@ def _dp(a):
     return a.ctypes.data_as(C.POINTER(C.c_double))
 
 
-def config(lib=None, **kw):
+def set_rand(c, rand):
+    """config.rand from a dict: scale, ramp_samples, push_prob, and each range of RAND_RANGES as [lo, hi]
+    (a single number x: [-x, x] for push_dir and the biases and slopes, [0, x] otherwise). Unknown keys
+    are refused."""
+    for k, v in (rand or {}).items():
+        if k in ("scale", "ramp_samples", "push_prob"):
+            setattr(c.rand, k, float(v))
+        elif k in RAND_RANGES:
+            if isinstance(v, (int, float)):
+                sym = k == "push_dir" or k.endswith("_bias") or k.startswith("slope_")
+                v = (-v, v) if sym else (0, v)
+            lo, hi = (float(x) for x in v)
+            setattr(c.rand, k, Range(lo, hi))
+        else:
+            raise ValueError(f"rand: unknown field {k!r} (known: scale, ramp_samples, push_prob, "
+                             f"{', '.join(RAND_RANGES)})")
+    return c
+
+
+def rand_dict(c):
+    """config.rand as set_rand's dict (ranges as [lo, hi]; those not drawn left out)."""
+    d = {"scale": c.rand.scale, "ramp_samples": c.rand.ramp_samples, "push_prob": c.rand.push_prob}
+    for k in RAND_RANGES:
+        r = getattr(c.rand, k)
+        if r.lo or r.hi:
+            d[k] = [r.lo, r.hi]
+    return d
+
+
+def config(lib=None, rand=None, **kw):
     L = load(lib)
     c = EnvConfig()
     L.gait_env_config_default(C.byref(c))
+    set_rand(c, rand)
     for k, v in kw.items():
         if k == "action_bound":
             c.action_bound = (C.c_double * 4)(*v)
@@ -122,9 +182,29 @@ def config(lib=None, **kw):
             c.vx_weights = (C.c_double * VX_BINS)(*v)
         elif k in ("model_path", "plant_path"):
             setattr(c, k, (v if isinstance(v, bytes) else str(v).encode()) if v else None)
+        elif k == "world":
+            for f, x in v.items():
+                if f not in WORLD_FIELDS:
+                    raise ValueError(f"world: unknown field {f!r}")
+                setattr(c.world, f, (C.c_double * 3)(*x) if f in ("ori_bias", "gyro_bias", "vel_bias") else x)
         else:
             setattr(c, k, v)
     return c
+
+
+WORLD_FIELDS = [f for f, _ in World._fields_]
+
+
+def draw_dict(draws):
+    """Array of Draw -> dict of numpy arrays, one row per environment: scale, push, push_force (n, 2),
+    push_onset, push_dur, push_phase, push_start, and world_<field> for each gait_world field."""
+    out = {f: np.array([getattr(d, f) for d in draws]) for f in ("scale", "push", "push_onset", "push_dur",
+                                                                  "push_phase", "push_start")}
+    out["push_force"] = np.array([d.push_force[:] for d in draws])
+    for f, t in World._fields_:
+        vals = [getattr(d.world, f) for d in draws]
+        out["world_" + f] = np.array([v[:] for v in vals] if issubclass(t, C.Array) else vals)
+    return out
 
 
 def _info_dtype():
@@ -218,6 +298,20 @@ class Envs(_Handle):
             raise RuntimeError("gait_envs_priv failed")
         return p, f
 
+    def set_rand_scale(self, s):
+        """The randomisation curriculum's scale (0..1) for the episodes started from now on (stops the
+        ramp of config rand.ramp_samples)."""
+        if self.L.gait_envs_set_rand_scale(self.h, float(s)):
+            raise ValueError(f"set_rand_scale: {s} is not in 0..1")
+
+    def drawn(self):
+        """(current, final): draw_dict of the episodes in progress, and of the episodes the last step
+        ended (where done; else the one in progress)."""
+        cur, fin = (Draw * self.n)(), (Draw * self.n)()
+        if self.L.gait_envs_drawn(self.h, cur, fin):
+            raise RuntimeError("gait_envs_drawn failed")
+        return draw_dict(cur), draw_dict(fin)
+
     def set_vx_weights(self, w):
         """Weights of the VX_BINS equal bins of [vx_min, vx_max] for the commands drawn from now on
         (all 0: uniform)."""
@@ -267,6 +361,16 @@ class Env(_Handle):
     def set_command(self, command):
         c = np.asarray(command, dtype=np.float64)
         self.L.gait_env_set_command(self.h, _dp(c))
+
+    def drawn(self):
+        """draw_dict (one row) of the episode in progress."""
+        d = Draw()
+        self.L.gait_env_drawn(self.h, C.byref(d))
+        return {k: v[0] for k, v in draw_dict([d]).items()}
+
+    def set_rand_scale(self, s):
+        if self.L.gait_env_set_rand_scale(self.h, float(s)):
+            raise ValueError(f"set_rand_scale: {s} is not in 0..1")
 
     def priv(self):
         """The privileged state (PRIV_DIM) of the last observation returned."""

@@ -10,6 +10,7 @@
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -79,6 +80,17 @@ struct gait_env {
   long warm_left;              /* ALIP planner steps before the caller's first (init_alip_steps) */
   int answered;                /* this episode's reset has been answered (its first observation) */
   gait_env_info info;          /* being filled for the step in progress */
+  /* per-episode randomisation (config.rand) */
+  int randomise;               /* config.rand draws anything */
+  const mjModel *plant_src;    /* the plant's parse, gait_plant_set_world's source (read only; a batch's
+                                  environments share it) */
+  mjModel *own_src;            /* ... when this environment owns it (gait_env_make) */
+  uint64_t world_seed;         /* config.world.seed + the index in the batch */
+  double friction0;            /* the model's sole friction: rand.friction's nominal without world.friction */
+  int batch_n;                 /* environments in the batch (the ramp counts the batch's samples) */
+  long samples;                /* the caller's steps over all episodes */
+  gait_env_draw draw;          /* the episode's */
+  int push_on;                 /* the push is being applied */
 };
 
 /* --- the pieces that are pure functions ----------------------------------------------------------- */
@@ -103,6 +115,169 @@ void gait_env_config_default(gait_env_config *c) {
   c->action_bound[0] = 0.8; c->action_bound[1] = 0.8; c->action_bound[2] = 0.5; c->action_bound[3] = 0.5;
   c->wait_spin_us = 2000;
   gait_world_default(&c->world);
+  c->rand.scale = 1;
+}
+
+size_t gait_env_draw_size(void) { return sizeof(gait_env_draw); }
+
+static double sole_friction(const mjModel *m);
+
+static int range_on(gait_env_range r) { return r.lo != 0 || r.hi != 0; }
+
+/* the world ranges, with the field each one draws (a bias: all three axes) */
+typedef struct { const char *name; size_t range, field; int axes, is_int; } rand_field;
+#define RF(f, axes, is_int) {#f, offsetof(gait_env_rand, f), offsetof(gait_world, f), axes, is_int}
+static const rand_field RAND_FIELDS[] = {
+  RF(mass_scale, 1, 0), RF(mass_rand, 1, 0), RF(com_rand, 1, 0), RF(friction, 1, 0), RF(delay_ticks, 1, 1),
+  RF(enc_noise, 1, 0), RF(enc_bias, 1, 0), RF(gyro_noise, 1, 0), RF(gyro_bias, 3, 0), RF(vel_noise, 1, 0),
+  RF(vel_bias, 3, 0), RF(ori_noise, 1, 0), RF(ori_bias, 3, 0), RF(slope_pitch, 1, 0), RF(slope_roll, 1, 0),
+  RF(rough_amplitude, 1, 0),
+};
+#undef RF
+#define NRAND_FIELDS (sizeof RAND_FIELDS / sizeof RAND_FIELDS[0])
+
+static gait_env_range rand_range(const gait_env_rand *r, const rand_field *f) {
+  return *(const gait_env_range *)((const char *)r + f->range);
+}
+static double world_get(const gait_world *w, const rand_field *f, int k) {
+  return f->is_int ? *(const int *)((const char *)w + f->field) : ((const double *)((const char *)w + f->field))[k];
+}
+static void world_put(gait_world *w, const rand_field *f, int k, double v) {
+  if (f->is_int) *(int *)((char *)w + f->field) = (int)lround(v);
+  else ((double *)((char *)w + f->field))[k] = v;
+}
+
+static int rand_any(const gait_env_rand *r) {
+  if (r->push_prob > 0) return 1;
+  for (size_t i = 0; i < NRAND_FIELDS; i++) if (range_on(rand_range(r, &RAND_FIELDS[i]))) return 1;
+  return 0;
+}
+
+/* The world with every drawn field at its range's lo (hi = 0) or hi (1): with config.world, the corners
+ * that every drawn world lies between, field by field. */
+static gait_world rand_corner(const gait_env_config *c, int hi) {
+  gait_world w = c->world;
+  for (size_t i = 0; i < NRAND_FIELDS; i++) {
+    const rand_field *f = &RAND_FIELDS[i];
+    const gait_env_range r = rand_range(&c->rand, f);
+    if (range_on(r)) for (int k = 0; k < f->axes; k++) world_put(&w, f, k, hi ? r.hi : r.lo);
+  }
+  return w;
+}
+
+/* The widest world of the ranges, the one the plant is made in (gait_plant_set_world's bounds): the
+ * longest delay, and the ground's largest slopes and rough amplitude (its heightfield's range). */
+static gait_world rand_widest(const gait_env_config *c) {
+  gait_world w = c->world;
+  const gait_env_rand *r = &c->rand;
+  if (range_on(r->delay_ticks)) w.delay_ticks = (int)fmax(w.delay_ticks, lround(fmax(r->delay_ticks.lo, r->delay_ticks.hi)));
+  if (range_on(r->slope_pitch)) w.slope_pitch = fmax(fabs(w.slope_pitch), fmax(fabs(r->slope_pitch.lo), fabs(r->slope_pitch.hi)));
+  if (range_on(r->slope_roll)) w.slope_roll = fmax(fabs(w.slope_roll), fmax(fabs(r->slope_roll.lo), fabs(r->slope_roll.hi)));
+  if (range_on(r->rough_amplitude)) w.rough_amplitude = fmax(w.rough_amplitude, fmax(r->rough_amplitude.hi, r->rough_amplitude.lo));
+  return w;
+}
+
+static int rand_check(const gait_env_config *c, char *err, int errlen) {
+  const gait_env_rand *r = &c->rand;
+  const gait_env_range *pr[] = {&r->push_force, &r->push_dir, &r->push_onset, &r->push_dur, &r->push_phase};
+  const char *pn[] = {"push_force", "push_dir", "push_onset", "push_dur", "push_phase"};
+  for (int i = 0; i < 5; i++)
+    if (!(isfinite(pr[i]->lo) && isfinite(pr[i]->hi) && pr[i]->lo <= pr[i]->hi)) {
+      if (err && errlen > 0) snprintf(err, (size_t)errlen, "rand.%s: lo and hi must be finite, lo <= hi", pn[i]);
+      return GAIT_E_INVAL;
+    }
+  const char *bad = NULL;
+  if (!(r->scale >= 0 && r->scale <= 1)) bad = "rand.scale must be in 0..1";
+  else if (!(r->ramp_samples >= 0 && r->ramp_samples < 1e18)) bad = "rand.ramp_samples must be >= 0";
+  else if (!(r->push_prob >= 0 && r->push_prob <= 1)) bad = "rand.push_prob must be in 0..1";
+  else if (!(r->push_onset.lo >= 0 && r->push_dur.lo >= 0)) bad = "rand.push_onset and push_dur must be >= 0";
+  else if (!(r->push_phase.lo >= 0 && r->push_phase.hi <= 1)) bad = "rand.push_phase must be within 0..1";
+  else if (fabs(r->push_force.lo) > 1e5 || fabs(r->push_force.hi) > 1e5) bad = "rand.push_force must be within +-1e5 N";
+  if (bad) {
+    if (err && errlen > 0) snprintf(err, (size_t)errlen, "%s", bad);
+    return GAIT_E_INVAL;
+  }
+  for (size_t i = 0; i < NRAND_FIELDS; i++) {
+    const gait_env_range g = rand_range(r, &RAND_FIELDS[i]);
+    if (!(isfinite(g.lo) && isfinite(g.hi) && g.lo <= g.hi)) {
+      if (err && errlen > 0) snprintf(err, (size_t)errlen, "rand.%s: lo and hi must be finite, lo <= hi", RAND_FIELDS[i].name);
+      return GAIT_E_INVAL;
+    }
+  }
+  if (!rand_any(r)) return GAIT_OK;
+  for (int hi = 0; hi < 2; hi++) {
+    const gait_world w = rand_corner(c, hi);
+    char why[200] = "";
+    if (gait_world_check(&w, why, sizeof why)) {
+      if (err && errlen > 0) snprintf(err, (size_t)errlen, "rand: its ranges' %s ends: %s", hi ? "upper" : "lower", why);
+      return GAIT_E_INVAL;
+    }
+  }
+  const gait_world w = rand_widest(c);
+  return gait_world_check(&w, err, errlen);
+}
+
+/* The curriculum's s now. */
+static double rand_scale(const gait_env *e) {
+  const gait_env_rand *r = &e->cfg.rand;
+  if (!(r->ramp_samples > 0)) return r->scale;
+  const double s = (double)e->samples * e->batch_n / r->ramp_samples;
+  return s < 1 ? s : 1;
+}
+
+/* nominal + s (U(g) - nominal) */
+static double draw_in(uint64_t *rng, gait_env_range g, double nominal, double s) {
+  return nominal + s * (g.lo + (g.hi - g.lo) * gait_rng_uniform(rng) - nominal);
+}
+
+/* The episode's draws (e->draw) from its own stream of the seed. */
+static void draw_episode(gait_env *e, uint64_t seed) {
+  const gait_env_config *c = &e->cfg;
+  const gait_env_rand *r = &c->rand;
+  uint64_t rng = 0x72616e646f6dull ^ (seed * 0xC2B2AE3D27D4EB4Full);  /* "random" */
+  gait_env_draw *d = &e->draw;
+  const double s = rand_scale(e);
+  memset(d, 0, sizeof *d);
+  d->scale = s;
+  d->push_phase = d->push_start = -1;
+  gait_world w = c->world;
+  w.seed = e->world_seed ^ gait_rng_next(&rng);
+  for (size_t i = 0; i < NRAND_FIELDS; i++) {
+    const rand_field *f = &RAND_FIELDS[i];
+    const gait_env_range g = rand_range(r, f);
+    if (!range_on(g)) continue;
+    for (int k = 0; k < f->axes; k++) {
+      double nominal = world_get(&c->world, f, k);
+      if (f->field == offsetof(gait_world, friction) && nominal == 0) nominal = e->friction0;
+      const double v = draw_in(&rng, g, nominal, s);
+      if (s > 0) world_put(&w, f, k, v);  /* s = 0: config.world itself (friction 0 stays the model's) */
+    }
+  }
+  d->world = w;
+  if (r->push_prob > 0 && gait_rng_uniform(&rng) < r->push_prob) {
+    d->push = 1;
+    const double f = draw_in(&rng, r->push_force, 0, s), dir = draw_in(&rng, r->push_dir, 0, 1);
+    d->push_force[0] = f * cos(dir);
+    d->push_force[1] = f * sin(dir);
+    d->push_onset = draw_in(&rng, r->push_onset, 0, 1);
+    d->push_dur = draw_in(&rng, r->push_dur, 0, 1);
+    if (r->push_phase.hi > 0) d->push_phase = draw_in(&rng, r->push_phase, 0, 1);
+  }
+}
+
+/* The push at tick time t with the controller's step phase: starts and ends it on the plant. */
+static void push_update(gait_env *e, double t, double phase) {
+  gait_env_draw *d = &e->draw;
+  if (!e->push_on) {
+    if (d->push_start >= 0 || t < d->push_onset || (d->push_phase >= 0 && phase < d->push_phase)) return;
+    d->push_start = t;
+    e->push_on = 1;
+    gait_plant_set_push(e->plant, d->push_force[0], d->push_force[1], 0);
+  }
+  if (t >= d->push_start + d->push_dur) {
+    e->push_on = 0;
+    gait_plant_set_push(e->plant, 0, 0, 0);
+  }
 }
 
 double gait_env_reward(const gait_env_config *c, const double vbar[2], const double vd[2], const double L_com[3],
@@ -250,6 +425,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   memcpy(e->a_cur, a, sizeof e->a_cur);  /* the reward's a_k - a_{k-1}: the controller's actions */
   e->clamps_at_step = e->clamps;  /* a_k's own clamp is counted in the ticks after this hook returns */
   e->steps++;
+  e->samples++;
   e->redraw = 1;
   return GAIT_OK;
 }
@@ -299,9 +475,16 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   e->answered = 0;
   const int warming = e->warm_left > 0;
   gait_state s;
+  int rc = GAIT_OK;
+  e->push_on = 0;
+  if (e->randomise) {  /* the episode's world on the plant (the push is applied in the loop) */
+    draw_episode(e, seed);
+    rc = gait_plant_set_world(e->plant, e->plant_src, &e->draw.world, NULL, 0);
+    if (rc) { publish(e, rc, NULL, NULL); return 0; }
+  }
   /* the plant's noise from the episode's seed (draws nothing in a world without noise) */
   gait_plant_reseed(e->plant, gait_plant_world(e->plant)->seed ^ (seed * 0xD1B54A32D192ED03ull));
-  int rc = gait_plant_reset(e->plant, q0, v0);
+  rc = gait_plant_reset(e->plant, q0, v0);
   if (!rc) rc = gait_plant_state(e->plant, &s);
   if (!rc) rc = gait_reset(e->gm, e->gd, &s);
   if (rc) { publish(e, rc, NULL, NULL); return 0; }
@@ -335,6 +518,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
       since_plan = out.planner_ran ? 0 : since_plan + 1;
       if (since_plan > tick_limit) end = GAIT_E_STATE;
       else {
+        if (e->draw.push) push_update(e, gait_plant_time(e->plant), out.phase);
         gait_plant_set_torque(e->plant, out.tau);
         if ((rc = gait_plant_step(e->plant, dt))) end = rc;
         else {
@@ -417,7 +601,8 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
     return GAIT_E_INVAL;
   }
-  return gait_world_check(&c.world, err, errlen);
+  int rc = gait_world_check(&c.world, err, errlen);
+  return rc ? rc : rand_check(&c, err, errlen);
 }
 
 /* One environment on mj and plant_mj, the models its caller parsed once (copied into the controller and
@@ -425,7 +610,7 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
 static int env_make(const gait_env_config *cfg, const mjModel *mj, const mjModel *plant_mj, int index, gait_env **out,
                     char *err, int errlen) {
   const gait_env_config c = *cfg;
-  gait_world world = c.world;
+  gait_world world = rand_any(&c.rand) ? rand_widest(&c) : c.world;
   world.seed += (uint64_t)index;
   gait_env *e = calloc(1, sizeof *e);
   if (!e) return GAIT_E_NOMEM;
@@ -470,30 +655,56 @@ static int env_make(const gait_env_config *cfg, const mjModel *mj, const mjModel
   e->ctx.uc_stack.ss_sp = e->stack;
   e->ctx.uc_stack.ss_size = ENV_STACK;
   e->ctx.uc_link = NULL;  /* env_main never returns */
+  e->world_seed = world.seed;
+  e->batch_n = 1;
+  e->randomise = rand_any(&c.rand);
+  e->draw.world = world;
+  e->draw.scale = rand_scale(e);
+  e->draw.push_phase = e->draw.push_start = -1;
+  if (e->randomise) {
+    e->plant_src = plant_mj;
+    e->friction0 = sole_friction(plant_mj);
+  }
   const uintptr_t ep = (uintptr_t)e;
   makecontext(&e->ctx, (void (*)(void))env_main, 2, (unsigned)(ep & 0xffffffffu), (unsigned)(ep >> 32));
   *out = e;
   return GAIT_OK;
 }
 
-/* The controller's model and the plant's (the same parse unless the plant has its own MJCF or ground). */
+/* The model's sole friction: that of the first contact pair of a sole sphere (the world's rule: a
+ * sphere geom whose name holds "sole"), else the sphere's own. */
+static double sole_friction(const mjModel *m) {
+  int sole = -1;
+  for (int g = 0; g < m->ngeom && sole < 0; g++) {
+    const char *name = mj_id2name(m, mjOBJ_GEOM, g);
+    if (name && strstr(name, "sole") && m->geom_type[g] == mjGEOM_SPHERE) sole = g;
+  }
+  if (sole < 0) return 1;
+  for (int i = 0; i < m->npair; i++)
+    if (m->pair_geom1[i] == sole || m->pair_geom2[i] == sole) return m->pair_friction[5 * i];
+  return m->geom_friction[3 * sole];
+}
+
+/* The controller's model and the plant's (the same parse unless the plant has its own MJCF or ground;
+ * with randomisation, the ground of the widest world). */
 static int load_models(const gait_env_config *c, mjModel **mj, mjModel **plant_mj, char *err, int errlen) {
   *mj = *plant_mj = NULL;
   int rc = gait_mjcf_load(c->model_path, mj, err, errlen);
   if (rc) return rc;
+  const gait_world wide = rand_any(&c->rand) ? rand_widest(c) : c->world;
   gait_world ground;  /* the parse depends on the ground only */
   gait_world_default(&ground);
-  ground.slope_pitch = c->world.slope_pitch;
-  ground.slope_roll = c->world.slope_roll;
-  ground.step_height = c->world.step_height;
-  ground.step_distance = c->world.step_distance;
-  ground.rough_amplitude = c->world.rough_amplitude;
-  ground.rough_wavelength = c->world.rough_wavelength;
-  ground.ground_extent = c->world.ground_extent;
-  ground.ground_cell = c->world.ground_cell;
-  ground.seed = c->world.seed;
+  ground.slope_pitch = wide.slope_pitch;
+  ground.slope_roll = wide.slope_roll;
+  ground.step_height = wide.step_height;
+  ground.step_distance = wide.step_distance;
+  ground.rough_amplitude = wide.rough_amplitude;
+  ground.rough_wavelength = wide.rough_wavelength;
+  ground.ground_extent = wide.ground_extent;
+  ground.ground_cell = wide.ground_cell;
+  ground.seed = wide.seed;
   if (!c->plant_path && gait_world_is_default(&ground)) return GAIT_OK;
-  return gait_world_load(c->plant_path ? c->plant_path : c->model_path, &c->world, plant_mj, err, errlen);
+  return gait_world_load(c->plant_path ? c->plant_path : c->model_path, &wide, plant_mj, err, errlen);
 }
 
 static void free_models(mjModel *mj, mjModel *plant_mj) {
@@ -510,6 +721,10 @@ int gait_env_make(const gait_env_config *cfg, gait_env **out, char *err, int err
   int rc = check_config(&c, err, errlen);
   if (!rc) rc = load_models(&c, &mj, &plant_mj, err, errlen);
   if (!rc) rc = env_make(&c, mj, plant_mj ? plant_mj : mj, 0, out, err, errlen);
+  if (!rc && (*out)->randomise) {  /* the plant's parse stays, the per-episode worlds' source */
+    (*out)->own_src = plant_mj ? plant_mj : mj;
+    if (plant_mj) plant_mj = NULL; else mj = NULL;
+  }
   free_models(mj, plant_mj);
   return rc;
 }
@@ -523,6 +738,7 @@ void gait_env_free(gait_env *e) {
   gait_data_free(e->gd);
   gait_plant_free(e->plant);
   gait_model_free(e->gm);
+  if (e->own_src) mj_deleteModel(e->own_src);
   free(e);
 }
 
@@ -567,6 +783,21 @@ int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]) {
   return GAIT_OK;
 }
 
+int gait_env_set_rand_scale(gait_env *e, double s) {
+  if (!e || !(s >= 0 && s <= 1)) return GAIT_E_INVAL;
+  e->cfg.rand.scale = s;
+  e->cfg.rand.ramp_samples = 0;
+  return GAIT_OK;
+}
+
+int gait_env_drawn(const gait_env *e, gait_env_draw *out) {
+  if (!e || !out) return GAIT_E_INVAL;
+  *out = e->draw;
+  return GAIT_OK;
+}
+
+const gait_plant *gait_env_plant(const gait_env *e) { return e ? e->plant : NULL; }
+
 /* --- batches -------------------------------------------------------------------------------------- */
 
 enum { JOB_RESET = 1, JOB_STEP };
@@ -582,6 +813,8 @@ struct gait_envs {
   int *done;
   gait_env_info *info;
   double final_priv[GAIT_ENVS_MAX][GAIT_ENV_PRIV_DIM];  /* of each last step's final_obs */
+  gait_env_draw final_draw[GAIT_ENVS_MAX];              /* of each last step's episode */
+  mjModel *src;                /* the plants' parse with randomisation (their worlds' source) */
   int rc[GAIT_ENVS_MAX];
   int next;                    /* atomic: the next environment to take */
   int left;                    /* atomic: environments not finished */
@@ -620,6 +853,7 @@ static void job_step(gait_envs *v, int i) {
   if (v->info) v->info[i] = inf;
   if (v->expert) memcpy(v->expert + 4 * i, inf.expert, sizeof inf.expert);
   memcpy(v->final_priv[i], e->last_priv, sizeof e->last_priv);
+  v->final_draw[i] = e->draw;
   if (inf.done) {
     int r = env_reset_here(e, v->next_seed[i], NULL);
     v->next_seed[i] += (uint64_t)v->n;
@@ -699,7 +933,11 @@ int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err
   if (!rc) rc = load_models(&c, &mj, &plant_mj, err, errlen);
   for (int i = 0; i < n && !rc; i++) {
     rc = env_make(&c, mj, plant_mj ? plant_mj : mj, i, &v->env[i], err, errlen);
-    if (!rc) v->n = i + 1;
+    if (!rc) { v->n = i + 1; v->env[i]->batch_n = n; v->final_draw[i] = v->env[i]->draw; }
+  }
+  if (!rc && rand_any(&c.rand)) {  /* the plants' parse stays, the per-episode worlds' source */
+    v->src = plant_mj ? plant_mj : mj;
+    if (plant_mj) plant_mj = NULL; else mj = NULL;
   }
   free_models(mj, plant_mj);
   if (rc) { gait_envs_free(v); return rc; }
@@ -733,6 +971,7 @@ void gait_envs_free(gait_envs *v) {
     pthread_mutex_destroy(&v->mu);
   }
   for (int i = 0; i < v->n; i++) gait_env_free(v->env[i]);
+  if (v->src) mj_deleteModel(v->src);
   free(v);
 }
 
@@ -743,6 +982,21 @@ int gait_envs_threads(const gait_envs *v) { return v ? v->nthreads : 0; }
 int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]) {
   if (!v || !w || !vx_weights_ok(w)) return GAIT_E_INVAL;
   for (int i = 0; i < v->n; i++) gait_env_set_vx_weights(v->env[i], w);
+  return GAIT_OK;
+}
+
+int gait_envs_set_rand_scale(gait_envs *v, double s) {
+  if (!v || !(s >= 0 && s <= 1)) return GAIT_E_INVAL;
+  for (int i = 0; i < v->n; i++) gait_env_set_rand_scale(v->env[i], s);
+  return GAIT_OK;
+}
+
+int gait_envs_drawn(const gait_envs *v, gait_env_draw *draw, gait_env_draw *final) {
+  if (!v || !draw) return GAIT_E_INVAL;
+  for (int i = 0; i < v->n; i++) {
+    draw[i] = v->env[i]->draw;
+    if (final) final[i] = v->final_draw[i];
+  }
   return GAIT_OK;
 }
 

@@ -32,13 +32,20 @@ static void restart_noise(gait_plant *p) {
   draw_noise(p);
 }
 
+static int changes_constants(const gait_world *w) {
+  return w->mass_scale != 1 || w->mass_rand != 0 || w->com_rand != 0 || w->armature_scale != 1;
+}
+
 /* Takes ownership of m. */
 static int make(mjModel *m, const gait_world *w, gait_plant **out, char *err, int errlen) {
   gait_plant *p = calloc(1, sizeof *p);
   if (!p) { mj_deleteModel(m); return GAIT_E_NOMEM; }
   p->m = m;
   if (w) p->w = *w; else gait_world_default(&p->w);
+  p->made = p->w;
   int rc = gait_world_check(&p->w, err, errlen);
+  if (!rc && (p->nlattice = sim_world_lattice_points(&p->w)) > 0 &&
+      !(p->lattice = malloc(sizeof(double) * (size_t)p->nlattice))) rc = GAIT_E_NOMEM;
   if (!rc) rc = sim_adapter_make(p, err, errlen);
   if (!rc) rc = sim_world_apply(p, err, errlen);
   if (rc) { gait_plant_free(p); return rc; }
@@ -46,7 +53,7 @@ static int make(mjModel *m, const gait_world *w, gait_plant **out, char *err, in
   p->ring = p->w.delay_ticks ? calloc((size_t)p->w.delay_ticks * GAIT_NU, sizeof *p->ring) : NULL;
   p->d = mj_makeData(m);
   if (!p->d || !p->qpos_pre || (p->w.delay_ticks && !p->ring)) { gait_plant_free(p); return GAIT_E_NOMEM; }
-  if (p->w.mass_scale != 1 || p->w.mass_rand != 0 || p->w.com_rand != 0 || p->w.armature_scale != 1)
+  if (changes_constants(&p->w))
     mj_setConst(m, p->d);  /* the constants derived from masses and armature (MuJoCo's compiler's) */
   p->exact = sensors_exact(&p->w);
   p->noise_seed = p->w.seed;
@@ -108,7 +115,65 @@ void gait_plant_free(gait_plant *p) {
   sim_adapter_free(&p->ad);
   free(p->qpos_pre);
   free(p->ring);
+  free(p->lattice);
   free(p);
+}
+
+/* what sim_world_apply changes in the model */
+static int changes_model(const gait_world *w) {
+  return changes_constants(w) || w->friction != 0 || w->damping_scale != 1 || w->torque_scale != 1 ||
+         sim_world_ground_kind(w) != GROUND_FLAT;
+}
+
+static int fit_error(char *err, int errlen, const char *what) {
+  if (err && errlen > 0) snprintf(err, (size_t)errlen, "world: %s", what);
+  return GAIT_E_INVAL;
+}
+
+/* The model restored from src and the world applied on it. */
+static int apply_on(gait_plant *p, const mjModel *src, const gait_world *w, char *err, int errlen) {
+  mj_copyModel(p->m, src);
+  p->w = *w;
+  memset(p->enc_off, 0, sizeof p->enc_off);
+  int rc = sim_world_apply(p, err, errlen);
+  if (!rc && changes_constants(w)) mj_setConst(p->m, p->d);
+  return rc;
+}
+
+int gait_plant_set_world(gait_plant *p, const struct mjModel_ *src, const gait_world *w, char *err, int errlen) {
+  if (!p || !src || !w) return GAIT_E_INVAL;
+  int rc = gait_world_check(w, err, errlen);
+  if (rc) return rc;
+  const mjModel *m = p->m;
+  if (src->nbuffer != m->nbuffer || src->nbody != m->nbody || src->ngeom != m->ngeom || src->nq != m->nq ||
+      src->nhfield != m->nhfield || src->npair != m->npair) {
+    if (err && errlen > 0) snprintf(err, (size_t)errlen, "gait_plant_set_world: not the model the plant was made from");
+    return GAIT_E_MODEL;
+  }
+  const gait_world *b = &p->made;
+  const int hf = sim_world_ground_kind(w) == GROUND_HFIELD, made_hf = sim_world_ground_kind(b) == GROUND_HFIELD;
+  if (w->delay_ticks > b->delay_ticks) return fit_error(err, errlen, "delay_ticks is more than the plant was made for");
+  if (hf && !made_hf) return fit_error(err, errlen, "stairs or rough ground on a plant made without a heightfield");
+  if (made_hf && (w->ground_extent != b->ground_extent || w->ground_cell != b->ground_cell))
+    return fit_error(err, errlen, "ground_extent and ground_cell differ from the plant's heightfield");
+  gait_state s;
+  gait_plant_true_state(p, &s);
+  const gait_world old = p->w;
+  if ((rc = apply_on(p, src, w, err, errlen))) {
+    apply_on(p, src, &old, NULL, 0);  /* applied before, on the same model */
+    gait_plant_reset(p, s.qpos, s.qvel);
+    return rc;
+  }
+  p->exact = sensors_exact(&p->w);
+  memset(p->nz_q, 0, sizeof p->nz_q);
+  memset(p->nz_qd, 0, sizeof p->nz_qd);
+  memset(p->nz_rot, 0, sizeof p->nz_rot);
+  memset(p->nz_gyro, 0, sizeof p->nz_gyro);
+  memset(p->nz_vel, 0, sizeof p->nz_vel);
+  p->noise_seed = p->w.seed;
+  p->changed_model = changes_model(&p->w);
+  if (!p->reworlded) { p->matched_model = 0; p->reworlded = 1; }  /* the last comparison saw the made world */
+  return gait_plant_reset(p, s.qpos, s.qvel);
 }
 
 const gait_world *gait_plant_world(const gait_plant *p) { return p ? &p->w : NULL; }
@@ -219,7 +284,7 @@ static void apply_torque(gait_plant *p, const double *tau) {
 int gait_plant_set_torque(gait_plant *p, const double tau[GAIT_NU]) {
   if (!p || !tau) return GAIT_E_INVAL;
   for (int i = 0; i < GAIT_NU; i++) if (!isfinite(tau[i])) return GAIT_E_NONFINITE;
-  if (!p->ring) { apply_torque(p, tau); return GAIT_OK; }
+  if (!p->w.delay_ticks) { apply_torque(p, tau); return GAIT_OK; }
   double *slot = p->ring + (size_t)p->ring_head * GAIT_NU, out[GAIT_NU];
   memcpy(out, slot, sizeof out);
   memcpy(slot, tau, sizeof out);
@@ -291,7 +356,7 @@ int gait_tick_plant(const gait_model *m, gait_data *d, gait_plant *p, const gait
   if (!m || !d || !p || !cmd || !out) return GAIT_E_INVAL;
   gait_state s;
   gait_plant_state(p, &s);
-  if (!p->staged || !p->exact || p->adapted) return gait_tick(m, d, &s, cmd, out);
+  if (!p->staged || !p->exact || p->adapted || p->changed_model) return gait_tick(m, d, &s, cmd, out);
   if (gait_model_serial(m) != p->matched_model) {  /* once per controller model: the whole model */
     p->matched_model = gait_model_serial(m);
     p->matched = gait_model_matches(m, p->m);

@@ -60,14 +60,23 @@ struct gait_plant {
   double tan_p, tan_r;          /* the plane's slope */
   int hfield, floor_geom;
   int nsole, sole[SIM_SOLES_MAX];  /* sole contact spheres (names containing "sole") */
+  double *lattice;              /* the rough ground's lattice (nlattice values), made with the plant */
+  int nlattice;
+  /* gait_plant_set_world */
+  gait_world made;              /* the world the plant was made in: the bounds of a later one */
+  int reworlded;                /* gait_plant_set_world has run */
+  int changed_model;            /* the world set changes the model: the plant never matches a controller's */
 };
 
 /* world.c */
 int sim_world_ground_kind(const gait_world *w);
 /* The model's perturbations (masses, CoM, friction, damping, armature, torque limits) and the ground
- * (plane tilt, heightfield data) on p->m, before p->d is made; GAIT_E_MODEL with a reason if the
+ * (plane tilt, heightfield data) on p->m, before p->d is made (or on a model restored from its parse:
+ * gait_plant_set_world); GAIT_E_MODEL with a reason if the
  * model lacks what the world needs. */
 int sim_world_apply(gait_plant *p, char *err, int errlen);
+/* The rough ground's lattice size (0 without rough ground). */
+int sim_world_lattice_points(const gait_world *w);
 double sim_ground_height(const gait_plant *p, double x, double y);
 
 /* adapter.c */

@@ -97,13 +97,20 @@ typedef struct {
   double *lattice;  /* nl x nl rough-ground heights */
 } terrain;
 
-static int terrain_make(const gait_world *w, terrain *t) {
+int sim_world_lattice_points(const gait_world *w) {
+  if (w->rough_amplitude == 0) return 0;
+  const int nl = (int)ceil(2 * w->ground_extent / w->rough_wavelength) + 2;
+  return nl * nl;
+}
+
+/* buf (NULL: malloc'd here, freed by the caller) holds at least sim_world_lattice_points(w) values */
+static int terrain_make(const gait_world *w, terrain *t, double *buf) {
   t->w = w;
   t->nl = 0;
   t->lattice = NULL;
   if (w->rough_amplitude == 0) return GAIT_OK;
   t->nl = (int)ceil(2 * w->ground_extent / w->rough_wavelength) + 2;
-  t->lattice = malloc(sizeof(double) * (size_t)t->nl * (size_t)t->nl);
+  t->lattice = buf ? buf : malloc(sizeof(double) * (size_t)t->nl * (size_t)t->nl);
   if (!t->lattice) return GAIT_E_NOMEM;
   uint64_t rng = w->seed ^ 0x67726f756e64ull;  /* "ground" */
   for (int i = 0; i < t->nl * t->nl; i++) t->lattice[i] = w->rough_amplitude * (2 * gait_rng_uniform(&rng) - 1);
@@ -148,22 +155,23 @@ static hfield_shape shape_of(const gait_world *w) {
   return s;
 }
 
-/* fills the heightfield (data in [0, 1] of the elevation range, row r at y, column c at x) */
-static int fill_hfield(mjModel *m, int hf, const gait_world *w) {
-  const hfield_shape sh = shape_of(w);
+/* fills the heightfield with w's ground (data in [0, 1] of the model's elevation range, from zmin, the
+ * geom's height; row r at y, column c at x); buf: as terrain_make's */
+static int fill_hfield(mjModel *m, int hf, double zmin, const gait_world *w, double *buf) {
   terrain t;
-  int rc = terrain_make(w, &t);
+  int rc = terrain_make(w, &t, buf);
   if (rc) return rc;
   const int n = m->hfield_ncol[hf];
   float *data = m->hfield_data + m->hfield_adr[hf];
-  const double cell = 2 * sh.extent / (n - 1), range = sh.zmax - sh.zmin;
+  const double extent = m->hfield_size[4 * hf], range = m->hfield_size[4 * hf + 2];
+  const double cell = 2 * extent / (n - 1);
   for (int r = 0; r < m->hfield_nrow[hf]; r++)
     for (int c = 0; c < n; c++) {
-      const double z = terrain_height(&t, -sh.extent + c * cell, -sh.extent + r * cell);
-      const double u = (z - sh.zmin) / range;
+      const double z = terrain_height(&t, -extent + c * cell, -extent + r * cell);
+      const double u = (z - zmin) / range;
       data[r * n + c] = (float)(u < 0 ? 0 : (u > 1 ? 1 : u));
     }
-  free(t.lattice);
+  if (!buf) free(t.lattice);
   return GAIT_OK;
 }
 
@@ -323,7 +331,7 @@ int gait_world_load(const char *path, const gait_world *w, struct mjModel_ **out
     free(xml);
     if (m) {
       const int hf = mj_name2id(m, mjOBJ_HFIELD, SIM_GROUND_NAME);
-      if (hf >= 0 && (rc = fill_hfield(m, hf, w))) { mj_deleteModel(m); return rc; }
+      if (hf >= 0 && (rc = fill_hfield(m, hf, shape_of(w).zmin, w, NULL))) { mj_deleteModel(m); return rc; }
     }
   }
   if (!m) {
@@ -383,6 +391,12 @@ int sim_world_apply(gait_plant *p, char *err, int errlen) {
   p->ground = sim_world_ground_kind(w);
   p->floor_geom = mj_name2id(m, mjOBJ_GEOM, "floor");
   p->hfield = -1;
+  /* a model loaded with a heightfield ground keeps it, whatever the world's ground: flat or a plane is
+   * drawn in it */
+  const int hf_id = mj_name2id(m, mjOBJ_HFIELD, SIM_GROUND_NAME);
+  if (p->floor_geom >= 0 && hf_id >= 0 && m->geom_type[p->floor_geom] == mjGEOM_HFIELD &&
+      m->geom_dataid[p->floor_geom] == hf_id)
+    p->ground = GROUND_HFIELD;
   if (p->ground == GROUND_FLAT) return GAIT_OK;
   if (p->floor_geom < 0) return model_error(err, errlen, "has no geom named floor for the ground");
   if (p->ground == GROUND_PLANE) {
@@ -403,9 +417,14 @@ int sim_world_apply(gait_plant *p, char *err, int errlen) {
   }
   p->hfield = mj_name2id(m, mjOBJ_HFIELD, SIM_GROUND_NAME);
   const hfield_shape sh = shape_of(w);
+  /* the model's heightfield: this world's grid, and an elevation range that holds its ground (its own,
+   * or a wider one's: gait_plant_set_world) */
+  const double zmin = p->floor_geom >= 0 ? m->geom_pos[3 * p->floor_geom + 2] : 0, tol = 1e-9 * (1 + sh.zmax - sh.zmin);
   if (p->hfield < 0 || m->geom_type[p->floor_geom] != mjGEOM_HFIELD || m->geom_dataid[p->floor_geom] != p->hfield ||
       m->hfield_nrow[p->hfield] != sh.n || m->hfield_ncol[p->hfield] != sh.n ||
-      m->hfield_size[4 * p->hfield] != sh.extent || m->hfield_size[4 * p->hfield + 2] != sh.zmax - sh.zmin)
+      m->hfield_size[4 * p->hfield] != sh.extent || sh.zmin < zmin - tol ||
+      sh.zmax > zmin + m->hfield_size[4 * p->hfield + 2] + tol)
     return model_error(err, errlen, "was not loaded with this world's ground (gait_world_load)");
-  return fill_hfield(m, p->hfield, w);
+  if (sim_world_lattice_points(w) > p->nlattice) return model_error(err, errlen, "has no room for this world's rough ground");
+  return fill_hfield(m, p->hfield, zmin, w, p->lattice);
 }

@@ -57,6 +57,53 @@ extern "C" {
  * duration, and the stance side (+1 right stance, -1 left: the policy frame's mirror sign). */
 #define GAIT_ENV_PRIV_DIM (GAIT_NX + 2)
 
+/* A range [lo, hi] of a per-episode draw (gait_env_rand); lo = hi = 0: not drawn. */
+typedef struct { double lo, hi; } gait_env_range;
+
+/* Per-episode randomisation: pushes and the plant's world. All zero (gait_env_config_default): none, and
+ * the environment runs exactly as without it. Every draw comes from a stream of the episode's seed of its
+ * own, so commands and initial states are those of the same seed without randomisation.
+ *
+ * The curriculum: a scale s in [0, 1] (scale; with ramp_samples > 0, min(1, samples / ramp_samples),
+ * samples the environment steps its batch has taken: each environment's steps x the batch's size) moves
+ * every draw from its nominal value: value = nominal + s (U(lo, hi) - nominal). Nominal values: push
+ * force 0, mass_scale 1, friction the model's sole friction, everything else 0 (config.world's value
+ * where a range is not drawn). s = 0 gives config.world. A push's onset, phase, direction and duration
+ * are not scaled.
+ *
+ * The world of each episode is config.world with the drawn fields replaced, and its seed drawn (the
+ * bodies' mass and CoM draws of mass_rand and com_rand, the sensor noise); it is applied to the plant
+ * through gait_plant_set_world, the code path of `gaitctl sim`'s world, without parsing the model again:
+ * the plant is made in the widest world of the ranges (its delay line, and for rough ground a heightfield
+ * over the largest slopes and amplitude: each episode fills it). */
+typedef struct {
+  double scale;             /* s when ramp_samples is 0 (1) */
+  double ramp_samples;      /* > 0: s ramps from 0 to 1 over this many of the batch's samples (0) */
+  /* a push on the base: in an episode with probability push_prob, force U(push_force) N (scaled by s)
+   * along the world-frame horizontal direction U(push_dir) rad from +x, from simulated time
+   * U(push_onset) s after the reset for U(push_dur) s; with push_phase.hi > 0 it starts instead at the
+   * first tick from that time at which the controller's step phase (0 at touchdown) is at least
+   * U(push_phase) */
+  double push_prob;
+  gait_env_range push_force, push_dir, push_onset, push_dur, push_phase;
+  /* the world (gait/plant.h's fields) */
+  gait_env_range mass_scale, mass_rand, com_rand, friction;
+  gait_env_range delay_ticks;   /* ticks, rounded to the nearest integer */
+  gait_env_range enc_noise, enc_bias, gyro_noise, gyro_bias, vel_noise, vel_bias, ori_noise, ori_bias;
+                                /* a bias is drawn for each axis */
+  gait_env_range slope_pitch, slope_roll, rough_amplitude;
+} gait_env_rand;
+
+/* What an episode drew (gait_env_drawn): for audits and tests. */
+typedef struct {
+  double scale;             /* the curriculum's s at the draw */
+  int push;                 /* the episode has a push */
+  double push_force[2];     /* N, world frame x, y */
+  double push_onset, push_dur, push_phase; /* s, s, step phase (-1: by time only) */
+  double push_start;        /* simulated time at which it started (-1: not yet) */
+  gait_world world;         /* the plant's world in this episode */
+} gait_env_draw;
+
 typedef struct {
   const char *model_path;   /* the controller's MJCF; NULL: gait_default_model_path() */
   int latent_n;             /* 2, 4 or 8: which encoder of weights/ makes z */
@@ -94,12 +141,14 @@ typedef struct {
   gait_world world;         /* the plant's world (gait_world_default: none); environment i of a batch
                                uses seed world.seed + i, and each episode restarts the plant's noise
                                streams from the episode's seed. Falls are judged against its ground. */
+  gait_env_rand rand;       /* per-episode pushes and worlds (none) */
 } gait_env_config;
 
 GAIT_API void gait_env_config_default(gait_env_config *c);
 /* sizeof(gait_env_config) and sizeof(gait_env_info): bindings check their own layouts against these */
 GAIT_API size_t gait_env_config_size(void);
 GAIT_API size_t gait_env_info_size(void);
+GAIT_API size_t gait_env_draw_size(void);
 GAIT_API int gait_env_priv_dim(void);  /* GAIT_ENV_PRIV_DIM, for bindings */
 
 typedef struct {
@@ -146,6 +195,13 @@ GAIT_API int gait_env_priv(const gait_env *e, double *priv);
 /* Replaces config.vx_weights for the commands drawn from now on. GAIT_E_INVAL unless every weight is
  * finite and >= 0. */
 GAIT_API int gait_env_set_vx_weights(gait_env *e, const double w[GAIT_ENV_VX_BINS]);
+/* Sets the curriculum's s (0..1, GAIT_E_INVAL otherwise) for the episodes started from now on, and
+ * stops the ramp (config.rand.ramp_samples = 0). */
+GAIT_API int gait_env_set_rand_scale(gait_env *e, double s);
+/* What the episode in progress (the last reset's) drew. */
+GAIT_API int gait_env_drawn(const gait_env *e, gait_env_draw *out);
+/* The environment's plant (read-only use: its world, ground, applied torques). */
+GAIT_API const gait_plant *gait_env_plant(const gait_env *e);
 
 /* A batch of environments stepped in parallel (config.threads threads). A finished episode restarts at
  * once with the next seed of its environment (seed_i, seed_i + n, seed_i + 2n, ...); its step
@@ -159,6 +215,11 @@ GAIT_API int gait_envs_count(const gait_envs *v);
 GAIT_API int gait_envs_threads(const gait_envs *v);
 /* gait_env_set_vx_weights on each environment of the batch (between steps). */
 GAIT_API int gait_envs_set_vx_weights(gait_envs *v, const double w[GAIT_ENV_VX_BINS]);
+/* gait_env_set_rand_scale on each environment of the batch (between steps). */
+GAIT_API int gait_envs_set_rand_scale(gait_envs *v, double s);
+/* The draws (n of them) of the episodes in progress, and (final, may be NULL) of the episodes each
+ * environment's last step ended (where done; else the one in progress). */
+GAIT_API int gait_envs_drawn(const gait_envs *v, gait_env_draw *draw, gait_env_draw *final);
 /* The privileged state (n x GAIT_ENV_PRIV_DIM) of each observation the last reset or step returned
  * in obs, and (final_priv, may be NULL) of each last step's final_obs. */
 GAIT_API int gait_envs_priv(const gait_envs *v, double *priv, double *final_priv);

@@ -96,8 +96,17 @@ GAIT_API int gait_plant_make_world(const char *model_path, const gait_world *w, 
                                    int errlen);
 GAIT_API int gait_plant_make_world_mj(const struct mjModel_ *mj, const gait_world *w, gait_plant **out, char *err,
                                       int errlen);
-/* The world the plant was made in. */
+/* The plant's world: the one it was made in, or the last gait_plant_set_world's. */
 GAIT_API const gait_world *gait_plant_world(const gait_plant *p);
+/* Puts the plant in world w, without parsing: the model is restored from src, the parse the plant was
+ * made from (GAIT_E_MODEL if it is not), w is applied as at make, and the plant is reset to its
+ * current true state (gait_plant_reset). w must fit the world the plant was made in (GAIT_E_INVAL and
+ * a reason otherwise): delay_ticks at most its, a heightfield ground (stairs, rough) only if it had one,
+ * with the same ground_extent and ground_cell, heights within its elevation range and a rough lattice
+ * no larger; a slope on either ground. So a plant made in the widest world of a range takes any world
+ * of that range (the training environment's per-episode worlds). Allocates nothing. */
+GAIT_API int gait_plant_set_world(gait_plant *p, const struct mjModel_ *src, const gait_world *w, char *err,
+                                  int errlen);
 /* 1 when the plant's MJCF is not of the reduced layout and goes through the adapter (above). */
 GAIT_API int gait_plant_adapted(const gait_plant *p);
 /* Restarts the plant's noise streams (sensors, torques) at seed and draws the current state's sensor
