@@ -91,6 +91,8 @@ struct gait_env {
   long samples;                /* the caller's steps over all episodes */
   gait_env_draw draw;          /* the episode's */
   int push_on;                 /* the push is being applied */
+  int push_stance;             /* the stance at the last tick (-1: none yet) */
+  int push_touchdown;          /* a touchdown came after the push's onset (onset by phase) */
 };
 
 /* --- the pieces that are pure functions ----------------------------------------------------------- */
@@ -249,7 +251,10 @@ static void draw_episode(gait_env *e, uint64_t seed) {
     for (int k = 0; k < f->axes; k++) {
       double nominal = world_get(&c->world, f, k);
       if (f->field == offsetof(gait_world, friction) && nominal == 0) nominal = e->friction0;
-      const double v = draw_in(&rng, g, nominal, s);
+      /* an integer field: uniform over the integers of the range */
+      const double v = f->is_int ? nominal + s * (floor(ceil(g.lo) + (floor(g.hi) - ceil(g.lo) + 1) *
+                                                        gait_rng_uniform(&rng)) - nominal)
+                                 : draw_in(&rng, g, nominal, s);
       if (s > 0) world_put(&w, f, k, v);  /* s = 0: config.world itself (friction 0 stays the model's) */
     }
   }
@@ -265,11 +270,21 @@ static void draw_episode(gait_env *e, uint64_t seed) {
   }
 }
 
-/* The push at tick time t with the controller's step phase: starts and ends it on the plant. */
-static void push_update(gait_env *e, double t, double phase) {
+/* The push at tick time t with the controller's stance and step phase: starts and ends it on the plant.
+ * By phase, it waits from the onset for the next touchdown (a change of stance), then for the phase. */
+static void push_update(gait_env *e, double t, int stance, double phase) {
   gait_env_draw *d = &e->draw;
+  const int stance_was = e->push_stance;
+  e->push_stance = stance;
   if (!e->push_on) {
-    if (d->push_start >= 0 || t < d->push_onset || (d->push_phase >= 0 && phase < d->push_phase)) return;
+    if (d->push_start >= 0 || t < d->push_onset) return;
+    if (d->push_phase >= 0) {
+      if (!e->push_touchdown) {
+        if (stance_was == stance || stance_was < 0) return;
+        e->push_touchdown = 1;
+      }
+      if (phase < d->push_phase) return;
+    }
     d->push_start = t;
     e->push_on = 1;
     gait_plant_set_push(e->plant, d->push_force[0], d->push_force[1], 0);
@@ -476,7 +491,8 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   const int warming = e->warm_left > 0;
   gait_state s;
   int rc = GAIT_OK;
-  e->push_on = 0;
+  e->push_on = e->push_touchdown = 0;
+  e->push_stance = -1;
   if (e->randomise) {  /* the episode's world on the plant (the push is applied in the loop) */
     draw_episode(e, seed);
     rc = gait_plant_set_world(e->plant, e->plant_src, &e->draw.world, NULL, 0);
@@ -518,7 +534,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
       since_plan = out.planner_ran ? 0 : since_plan + 1;
       if (since_plan > tick_limit) end = GAIT_E_STATE;
       else {
-        if (e->draw.push) push_update(e, gait_plant_time(e->plant), out.phase);
+        if (e->draw.push) push_update(e, gait_plant_time(e->plant), out.stance, out.phase);
         gait_plant_set_torque(e->plant, out.tau);
         if ((rc = gait_plant_step(e->plant, dt))) end = rc;
         else {

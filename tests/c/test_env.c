@@ -1,12 +1,16 @@
 /* The training environment (gait/env.h) and the latent planner (gait/latent.h): each reward term,
  * the termination test, same seed -> same trajectory, different seed -> different, truncation, no
  * allocation in step, the refusal of untrained policies, gait_latent_plan against its parts, and
- * the environment's tick on the plant's MuJoCo stages (gait_tick_plant) against gait_tick. */
+ * the environment's tick on the plant's MuJoCo stages (gait_tick_plant) against gait_tick, and the
+ * per-episode randomisation (config.rand): each draw within its range and acting on the plant, the
+ * curriculum's scale 0 as the nominal world, and the default configuration against a recorded
+ * trajectory. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+#include <mujoco/mujoco.h>
 #include "gait/env.h"
 #include "gait/gait.h"
 #include "gait/plant.h"
@@ -604,6 +608,367 @@ static void test_world_config(void) {
   gait_env_free(e1); gait_env_free(e2);
 }
 
+
+/* --- per-episode randomisation (config.rand) ------------------------------------------------------- */
+
+/* A rollout of the default configuration recorded before the randomisation existed (seed 7, command
+ * 0.4 m/s, cmd_change_prob 0.2, ALIP's action + 0.01 sin(1.7 k + i)): with rand all zero the
+ * environment must still give it bit for bit. */
+static void test_recorded_default(void) {
+  static const double rew0 = 0.5955000331821219, rew_last = 0.5789378506990321, base_x = 0.22261140142697408;
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.cmd_change_prob = 0.2;
+  char err[600] = "";
+  gait_env *e = NULL;
+  CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_OK, "gait_env_make: %s", err);
+  if (!e) return;
+  static traj t;
+  CHECK(rollout(e, 7, &t, NULL) == GAIT_OK, "rollout");
+  CHECK(t.rew[0] == rew0 && t.rew[STEPS - 1] == rew_last && t.base[STEPS - 1][0] == base_x,
+        "the recorded trajectory: reward %.17g / %.17g (recorded %.17g / %.17g), base x %.17g (%.17g)", t.rew[0],
+        t.rew[STEPS - 1], rew0, rew_last, t.base[STEPS - 1][0], base_x);
+  gait_env_free(e);
+}
+
+static gait_env_range R(double lo, double hi) { gait_env_range r = {lo, hi}; return r; }
+
+/* Every range of the world and pushes set (rough ground on a small heightfield). */
+static void rand_all(gait_env_config *c) {
+  gait_env_rand *r = &c->rand;
+  r->push_prob = 1;
+  r->push_force = R(-100, 60);
+  r->push_dir = R(-0.3, 0.3);
+  r->push_onset = R(0.2, 0.6);
+  r->push_dur = R(0.1, 1.5);
+  r->mass_scale = R(0.8, 1.2);
+  r->com_rand = R(0, 0.02);
+  r->friction = R(0.5, 1.5);
+  r->delay_ticks = R(0, 4);
+  r->enc_noise = R(0, 0.002);
+  r->enc_bias = R(-0.01, 0.01);
+  r->gyro_bias = R(-0.02, 0.02);
+  r->vel_noise = R(0, 0.02);
+  r->slope_pitch = R(-0.06, 0.06);
+  r->slope_roll = R(-0.04, 0.04);
+  r->rough_amplitude = R(0, 0.02);
+  c->world.ground_extent = 6;
+  c->world.ground_cell = 0.05;
+}
+
+static int in(double v, gait_env_range r) { return v >= r.lo - 1e-12 && v <= r.hi + 1e-12; }
+
+static int sole_pair(const mjModel *m) {
+  for (int i = 0; i < m->npair; i++) {
+    const char *n1 = mj_id2name(m, mjOBJ_GEOM, m->pair_geom1[i]), *n2 = mj_id2name(m, mjOBJ_GEOM, m->pair_geom2[i]);
+    if ((n1 && strstr(n1, "sole")) || (n2 && strstr(n2, "sole"))) return i;
+  }
+  return -1;
+}
+
+static void test_rand_draws(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  rand_all(&c);
+  char err[600] = "";
+  gait_env *e = NULL;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make with every range: %s", err);
+  if (rc) return;
+  mjModel *src = NULL;  /* the parse the plant's model is restored from, for its nominal values */
+  CHECK(gait_mjcf_load(NULL, &src, err, sizeof err) == GAIT_OK, "parse: %s", err);
+  const gait_env_rand *r = &c.rand;
+  double obs[GAIT_ENV_OBS_MAX];
+  gait_env_info info;
+  int pushes_neg = 0, pushes_pos = 0, delays[5] = {0};
+  for (uint64_t seed = 0; seed < 24; seed++) {
+    CHECK(gait_env_reset(e, seed, NULL, obs, &info) == GAIT_OK, "reset %d", (int)seed);
+    gait_env_draw d;
+    gait_env_drawn(e, &d);
+    const gait_world *w = &d.world;
+    const double f = hypot(d.push_force[0], d.push_force[1]), dir = atan2(d.push_force[1], d.push_force[0]);
+    const double fs = fabs(dir) > 1.5707963267948966 ? -f : f;  /* the signed force along the drawn direction */
+    CHECK(d.scale == 1 && d.push && in(fs, r->push_force) && in(d.push_onset, r->push_onset) &&
+              in(d.push_dur, r->push_dur) && d.push_phase == -1,
+          "seed %d: push %.1f N, onset %.3f s, %.3f s", (int)seed, fs, d.push_onset, d.push_dur);
+    const double dd = fs < 0 ? atan2(-d.push_force[1], -d.push_force[0]) : dir;
+    CHECK(in(dd, r->push_dir), "seed %d: push direction %.3f rad", (int)seed, dd);
+    pushes_neg += fs < -50;
+    pushes_pos += fs > 30;
+    CHECK(in(w->mass_scale, r->mass_scale) && in(w->com_rand, r->com_rand) && in(w->friction, r->friction) &&
+              w->delay_ticks >= 0 && w->delay_ticks <= 4 && in(w->enc_noise, r->enc_noise) &&
+              in(w->enc_bias, r->enc_bias) && in(w->vel_noise, r->vel_noise) && in(w->slope_pitch, r->slope_pitch) &&
+              in(w->slope_roll, r->slope_roll) && in(w->rough_amplitude, r->rough_amplitude),
+          "seed %d: the world's draws within their ranges", (int)seed);
+    for (int k = 0; k < 3; k++) CHECK(in(w->gyro_bias[k], r->gyro_bias), "gyro bias %d within", k);
+    CHECK(w->mass_rand == 0 && w->gyro_noise == 0 && w->torque_noise == 0, "fields without a range stay config.world's");
+    delays[w->delay_ticks]++;
+    /* what the plant runs is the drawn world */
+    const gait_plant *p = gait_env_plant(e);
+    CHECK(!memcmp(gait_plant_world(p), w, sizeof *w), "seed %d: the plant's world is the drawn one", (int)seed);
+    const mjModel *m = gait_plant_mjmodel(p);
+    const int sp = sole_pair(m);
+    CHECK(sp >= 0 && m->pair_friction[5 * sp] == w->friction, "the soles' friction %.3f is the draw %.3f",
+          sp >= 0 ? m->pair_friction[5 * sp] : -1, w->friction);
+    const int torso = mj_name2id(m, mjOBJ_BODY, "base");
+    CHECK(torso > 0 && src && fabs(m->body_mass[torso] - src->body_mass[torso] * w->mass_scale) < 1e-12,
+          "the base's mass %.4f = %.4f x %.4f", m->body_mass[torso], src ? src->body_mass[torso] : 0, w->mass_scale);
+    gait_state s, st;
+    gait_plant_state(p, &s);
+    gait_plant_true_state(p, &st);
+    const double dq = s.qpos[GAIT_QPOS_J(0)] - st.qpos[GAIT_QPOS_J(0)];
+    CHECK(fabs(dq - w->enc_bias) < 6 * w->enc_noise + 1e-12, "encoder reads bias %.4f + noise: %.4f", w->enc_bias, dq);
+    /* the ground: a slope and rough ground in the heightfield */
+    const double h2 = gait_plant_ground_height(p, 2, 0), hy = gait_plant_ground_height(p, 0, 0.4);
+    CHECK(fabs(h2 - 2 * tan(w->slope_pitch)) <= w->rough_amplitude + 1e-3, "ground at x = 2 m: %.4f, slope %.4f",
+          h2, w->slope_pitch);
+    CHECK(fabs(hy - 0.4 * tan(w->slope_roll)) < 1e-3, "ground at y = 0.4 m (flat there): %.4f, roll %.4f", hy,
+          w->slope_roll);
+  }
+  CHECK(pushes_neg > 0 && pushes_pos > 0, "pushes both ways over the paper's range (%d below -50 N, %d above 30 N)",
+        pushes_neg, pushes_pos);
+  int distinct = 0;
+  for (int k = 0; k < 5; k++) distinct += delays[k] > 0;
+  CHECK(distinct >= 4 && delays[4] > 0, "delays 0..4 drawn %d, %d, %d, %d, %d times", delays[0], delays[1], delays[2],
+        delays[3], delays[4]);
+  /* the steps of a randomised episode allocate nothing, and neither do its later resets */
+  static traj t;
+  long allocs = -1;
+  CHECK(rollout(e, 30, &t, &allocs) == GAIT_OK && allocs == 0, "%ld heap allocations in randomised steps", allocs);
+  alloc_count_begin();
+  rc = gait_env_reset(e, 31, NULL, obs, &info);
+  allocs = alloc_count_end();
+  CHECK(rc == GAIT_OK && allocs == 0, "%ld heap allocations in a randomised reset", allocs);
+  if (src) mj_deleteModel(src);
+  gait_env_free(e);
+}
+
+/* The curriculum's scale 0 is the nominal world: without ground ranges the trajectory is the default
+ * environment's bit for bit; with rough ground the heightfield is flat. */
+static void test_rand_scale0(void) {
+  gait_env_config c, d;
+  gait_env_config_default(&c);
+  gait_env_config_default(&d);
+  rand_all(&c);
+  c.rand.rough_amplitude = R(0, 0);
+  c.world.ground_extent = d.world.ground_extent;
+  c.world.ground_cell = d.world.ground_cell;
+  c.rand.scale = 0;
+  c.cmd_change_prob = d.cmd_change_prob = 0.2;
+  char err[600] = "";
+  gait_env *e = NULL, *e0 = NULL;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  if (!rc) rc = gait_env_make(&d, &e0, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (!rc) {
+    static traj t, t0;
+    CHECK(rollout(e, 7, &t, NULL) == GAIT_OK && rollout(e0, 7, &t0, NULL) == GAIT_OK, "rollouts");
+    CHECK(!memcmp(&t, &t0, sizeof t), "scale 0: the default environment's trajectory, bit for bit");
+    gait_env_draw dr;
+    gait_env_drawn(e, &dr);
+    gait_world w = dr.world;
+    w.seed = c.world.seed;
+    CHECK(dr.scale == 0 && !memcmp(&w, &c.world, sizeof w), "scale 0 draws config.world (but its seed)");
+    CHECK(dr.push && dr.push_force[0] == 0 && dr.push_force[1] == 0, "scale 0: a push of 0 N");
+    /* scale 1 on the same seed: another trajectory */
+    CHECK(gait_env_set_rand_scale(e, 1) == GAIT_OK && gait_env_set_rand_scale(e, 1.5) == GAIT_E_INVAL, "set scale");
+    CHECK(rollout(e, 7, &t, NULL) == GAIT_OK && memcmp(t.base, t0.base, sizeof t.base) != 0, "scale 1 acts");
+  }
+  gait_env_free(e);
+  gait_env_free(e0);
+  e = NULL;
+  gait_env_config_default(&c);
+  rand_all(&c);
+  c.rand.scale = 0;
+  rc = gait_env_make(&c, &e, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make with rough ground: %s", err);
+  if (rc) return;
+  double obs[GAIT_ENV_OBS_MAX];
+  CHECK(gait_env_reset(e, 3, NULL, obs, NULL) == GAIT_OK, "reset");
+  double hmax = 0;
+  for (double x = -5; x <= 5; x += 0.37)
+    for (double y = -5; y <= 5; y += 0.41) hmax = fmax(hmax, fabs(gait_plant_ground_height(gait_env_plant(e), x, y)));
+  CHECK(hmax < 1e-6, "scale 0: the heightfield is flat (|z| <= %.2g m)", hmax);
+  CHECK(gait_env_set_rand_scale(e, 1) == GAIT_OK && gait_env_reset(e, 3, NULL, obs, NULL) == GAIT_OK, "scale 1");
+  hmax = 0;
+  for (double x = 1.5; x <= 5; x += 0.37) hmax = fmax(hmax, fabs(gait_plant_ground_height(gait_env_plant(e), x, 2.1)));
+  CHECK(hmax > 1e-3, "scale 1: the ground is not flat (|z| up to %.4f m)", hmax);
+  gait_env_free(e);
+}
+
+/* A push acts from its onset: before it the trajectory is the push-free one, after it the base is
+ * pushed the push's way. Onset by phase: the push starts later, at the phase drawn. */
+static void test_rand_push(void) {
+  gait_env_config c, d;
+  gait_env_config_default(&c);
+  gait_env_config_default(&d);
+  c.rand.push_prob = 1;
+  c.rand.push_force = R(60, 60);
+  c.rand.push_onset = R(0.3, 0.3);
+  c.rand.push_dur = R(0.3, 0.3);
+  char err[600] = "";
+  gait_env *e = NULL, *e0 = NULL;
+  int rc = gait_env_make(&c, &e, err, sizeof err);
+  if (!rc) rc = gait_env_make(&d, &e0, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_env_make: %s", err);
+  if (!rc) {
+    static traj t, t0;
+    CHECK(rollout(e, 4, &t, NULL) == GAIT_OK && rollout(e0, 4, &t0, NULL) == GAIT_OK, "rollouts");
+    gait_env_draw dr;
+    gait_env_drawn(e, &dr);
+    CHECK(dr.push && dr.push_force[0] == 60 && dr.push_force[1] == 0 && dr.push_start >= 0.3 &&
+              dr.push_start < 0.3 + 0.0015, "the push of 60 N started at %.4f s (onset 0.3 s)", dr.push_start);
+    int first = -1;  /* the first step that differs */
+    for (int k = 0; k < STEPS && first < 0; k++)
+      if (memcmp(t.base[k], t0.base[k], sizeof t.base[k])) first = k;
+    CHECK(first > 5, "identical before the push (first difference at step %d)", first);
+    const double gain = (t.base[STEPS - 1][0] - t0.base[STEPS - 1][0]);
+    CHECK(gain > 0.02, "pushed forward: %.3f m ahead of the push-free run", gain);
+  }
+  gait_env_free(e);
+  /* by phase: in the step after the onset, later for a later phase */
+  const double phases[3] = {0.1, 0.5, 0.9};
+  double start[3] = {-1, -1, -1};
+  for (int i = 0; i < 3; i++) {
+    e = NULL;
+    c.rand.push_phase = R(phases[i], phases[i]);
+    rc = gait_env_make(&c, &e, err, sizeof err);
+    CHECK(rc == GAIT_OK, "gait_env_make with a push phase: %s", err);
+    if (rc) break;
+    static traj t;
+    CHECK(rollout(e, 4, &t, NULL) == GAIT_OK, "rollout");
+    gait_env_draw dr;
+    gait_env_drawn(e, &dr);
+    start[i] = dr.push_start;
+    CHECK(dr.push_phase == phases[i] && dr.push_start > 0.3, "the push at phase %.1f started at %.4f s (onset 0.3 s)",
+          phases[i], dr.push_start);
+    gait_env_free(e);
+  }
+  CHECK(start[0] < start[1] && start[1] < start[2] && start[2] - start[0] > 0.1 && start[2] - start[0] < 1,
+        "later phases start later in the same step: %.3f, %.3f, %.3f s", start[0], start[1], start[2]);
+  gait_env_free(e0);
+}
+
+/* The delay drawn is the plant's torque lag, and the plant's world changes without a new parse. */
+static void test_rand_delay(void) {
+  char err[600] = "";
+  mjModel *src = NULL;
+  CHECK(gait_mjcf_load(NULL, &src, err, sizeof err) == GAIT_OK, "parse: %s", err);
+  if (!src) return;
+  gait_world wide;
+  gait_world_default(&wide);
+  wide.delay_ticks = 6;
+  gait_plant *p = NULL;
+  CHECK(gait_plant_make_world_mj(src, &wide, &p, err, sizeof err) == GAIT_OK, "plant: %s", err);
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.rand.delay_ticks = R(1, 6);
+  gait_env *e = NULL;
+  CHECK(gait_env_make(&c, &e, err, sizeof err) == GAIT_OK, "gait_env_make: %s", err);
+  if (!p || !e) { gait_plant_free(p); gait_env_free(e); mj_deleteModel(src); return; }
+  double obs[GAIT_ENV_OBS_MAX], q[GAIT_NQ];
+  gait_state s;
+  gait_plant_true_state(p, &s);
+  memcpy(q, s.qpos, sizeof q);
+  int seen[7] = {0};
+  for (uint64_t seed = 0; seed < 8; seed++) {
+    CHECK(gait_env_reset(e, seed, NULL, obs, NULL) == GAIT_OK, "reset");
+    gait_env_draw d;
+    gait_env_drawn(e, &d);
+    const int k = d.world.delay_ticks;
+    CHECK(k >= 1 && k <= 6 && gait_plant_world(gait_env_plant(e))->delay_ticks == k, "delay %d drawn", k);
+    seen[k] = 1;
+    /* that world on a plant of its own: a torque step reaches the joints k ticks later */
+    CHECK(gait_plant_set_world(p, src, &d.world, err, sizeof err) == GAIT_OK, "set_world: %s", err);
+    gait_plant_reset(p, q, NULL);
+    double tau[GAIT_NU] = {0}, app[GAIT_NU];
+    int lag = -1;
+    for (int t = 0; t < 10 && lag < 0; t++) {
+      tau[0] = 5;
+      gait_plant_set_torque(p, tau);
+      gait_plant_applied_torque(p, app);
+      if (app[0] != 0) lag = t;
+    }
+    CHECK(lag == k, "the torque applied %d ticks after it was set (delay %d)", lag, k);
+  }
+  CHECK(seen[1] + seen[2] + seen[3] + seen[4] + seen[5] + seen[6] >= 3, "several delays drawn");
+  gait_world w;
+  gait_world_default(&w);
+  w.delay_ticks = 7;
+  CHECK(gait_plant_set_world(p, src, &w, err, sizeof err) == GAIT_E_INVAL && strstr(err, "delay"),
+        "a delay longer than the plant was made for is refused: %s", err);
+  w.delay_ticks = 0;
+  w.rough_amplitude = 0.01;
+  CHECK(gait_plant_set_world(p, src, &w, err, sizeof err) == GAIT_E_INVAL, "rough ground without a heightfield refused: %s", err);
+  w.rough_amplitude = 0;
+  w.mass_scale = 1.3;
+  const int b = mj_name2id(src, mjOBJ_BODY, "base");
+  CHECK(gait_plant_set_world(p, src, &w, err, sizeof err) == GAIT_OK &&
+            gait_plant_mjmodel(p)->body_mass[b] == src->body_mass[b] * 1.3, "mass x 1.3");
+  gait_world_default(&w);
+  CHECK(gait_plant_set_world(p, src, &w, err, sizeof err) == GAIT_OK &&
+            !memcmp(gait_plant_mjmodel(p)->buffer, src->buffer, (size_t)src->nbuffer),
+        "the default world restores the parse byte for byte");
+  gait_plant_free(p);
+  gait_env_free(e);
+  mj_deleteModel(src);
+}
+
+/* The ramp, the batch's records of finished episodes, and bad ranges. */
+static void test_rand_batch(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  c.rand.mass_scale = R(1.2, 1.2);
+  c.rand.ramp_samples = 40;  /* 2 environments: s = 1 after 20 steps each */
+  c.max_steps = 6;
+  c.threads = 1;
+  char err[600] = "";
+  gait_envs *v = NULL;
+  int rc = gait_envs_make(&c, 2, &v, err, sizeof err);
+  CHECK(rc == GAIT_OK, "gait_envs_make: %s", err);
+  if (!rc) {
+    double obs[2 * GAIT_ENV_OBS_MAX], ex[8], fin[2 * GAIT_ENV_OBS_MAX], rew[2];
+    int done[2];
+    gait_env_info info[2];
+    gait_env_draw cur[2], last[2], prev[2];
+    CHECK(gait_envs_reset(v, 11, obs, ex) == GAIT_OK, "reset");
+    gait_envs_drawn(v, cur, last);
+    CHECK(cur[0].scale == 0 && cur[0].world.mass_scale == 1, "the ramp starts at 0: mass x %g", cur[0].world.mass_scale);
+    int ends = 0;
+    for (int k = 0; k < 30; k++) {
+      gait_envs_drawn(v, prev, NULL);
+      CHECK(gait_envs_step(v, ex, obs, ex, fin, rew, done, info) == GAIT_OK, "step %d", k);
+      gait_envs_drawn(v, cur, last);
+      if (done[0]) {
+        ends++;
+        CHECK(!memcmp(&last[0], &prev[0], sizeof last[0]), "the finished episode's draw is kept (step %d)", k);
+        const double s = (k + 1) * 2 / 40.0;
+        CHECK(fabs(cur[0].scale - (s < 1 ? s : 1)) < 1e-12 &&
+                  fabs(cur[0].world.mass_scale - (1 + 0.2 * cur[0].scale)) < 1e-12,
+              "after %d steps each, s = %.2f, mass x %.3f", k + 1, cur[0].scale, cur[0].world.mass_scale);
+      }
+    }
+    CHECK(ends == 5, "5 episodes of 6 steps ended (%d)", ends);
+    CHECK(gait_envs_set_rand_scale(v, 0.25) == GAIT_OK, "set the scale");
+    for (int k = 0; k < 6; k++) gait_envs_step(v, ex, obs, ex, fin, rew, done, info);
+    gait_envs_drawn(v, cur, NULL);
+    CHECK(cur[1].scale == 0.25, "a scale set holds (%.3f)", cur[1].scale);
+  }
+  gait_envs_free(v);
+  struct { const char *what; gait_env_config c; } bad[4];
+  for (int i = 0; i < 4; i++) gait_env_config_default(&bad[i].c);
+  bad[0].what = "mass_scale"; bad[0].c.rand.mass_scale = R(0.1, 1);
+  bad[1].what = "delay_ticks"; bad[1].c.rand.delay_ticks = R(0, 2000);
+  bad[2].what = "push_prob"; bad[2].c.rand.push_prob = 2;
+  bad[3].what = "push_dur"; bad[3].c.rand.push_dur = R(0.5, 0.1);
+  for (int i = 0; i < 4; i++) {
+    gait_env *e = NULL;
+    err[0] = 0;
+    CHECK(gait_env_make(&bad[i].c, &e, err, sizeof err) == GAIT_E_INVAL && !e && strstr(err, bad[i].what),
+          "a bad %s range is refused: %s", bad[i].what, err);
+  }
+}
+
 int main(void) {
   test_reward_terms();
   test_fallen();
@@ -617,5 +982,11 @@ int main(void) {
   test_batch_threads();
   test_staged_tick();
   test_world_config();
+  test_recorded_default();
+  test_rand_draws();
+  test_rand_scale0();
+  test_rand_push();
+  test_rand_delay();
+  test_rand_batch();
   return test_report("env");
 }
