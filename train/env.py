@@ -160,6 +160,27 @@ def set_rand(c, rand):
     return c
 
 
+def randomised(c):
+    """config c draws pushes or worlds per episode."""
+    return c.rand.push_prob > 0 or any(getattr(c.rand, k).lo or getattr(c.rand, k).hi for k in RAND_RANGES)
+
+
+def draw_rows(d, idx):
+    """Rows (dicts of plain numbers) of draw_dict d at environments idx: a 3-vector field as _x, _y, _z."""
+    rows = []
+    for i in idx:
+        row = {}
+        for k, v in d.items():
+            x = v[i]
+            if np.ndim(x):
+                for a, y in zip(("_x", "_y", "_z"), x):
+                    row[k + a] = float(y)
+            else:
+                row[k] = x.item() if hasattr(x, "item") else x
+        rows.append(row)
+    return rows
+
+
 def rand_dict(c):
     """config.rand as set_rand's dict (ranges as [lo, hi]; those not drawn left out)."""
     d = {"scale": c.rand.scale, "ramp_samples": c.rand.ramp_samples, "push_prob": c.rand.push_prob}
@@ -182,7 +203,7 @@ def config(lib=None, rand=None, **kw):
             c.vx_weights = (C.c_double * VX_BINS)(*v)
         elif k in ("model_path", "plant_path"):
             setattr(c, k, (v if isinstance(v, bytes) else str(v).encode()) if v else None)
-        elif k == "world":
+        elif k == "world" and isinstance(v, dict):  # fields over the default world (else a World)
             for f, x in v.items():
                 if f not in WORLD_FIELDS:
                     raise ValueError(f"world: unknown field {f!r}")

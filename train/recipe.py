@@ -12,7 +12,8 @@ A recipe (train/recipes/nN.toml) names every stage and its options; the stages i
   ppo       python -m train ppo, one [[ppo]] phase after the other in one run folder (OUT/ppo/): phase k
             runs until the run holds `until` samples, with [ppo_all]'s options and then its own (--resume
             keeps the reward's and the environment's options and records each change in the metadata);
-            `init = "refit"` starts the first from the refit
+            `init = "refit"` starts the first from the refit; a [rand] table (and a phase's own `rand`
+            table over it) is passed as --rand: per-episode pushes and worlds (docs/TRAINING.md)
   screen    python -m train.screen over the snapshots (and the listed candidates): the pick rule
   export    the pick exported with the recipe's text and sha256 in the header (RECIPE, RECIPE_SHA256),
             then the encoder, decoder and policy headers (and their test vectors) copied to --weights-out
@@ -75,7 +76,8 @@ def load(path):
         raise RecipeError(f"{path}: {e}")
     if r.get("latent") not in (2, 4, 8):
         raise RecipeError(f"{path}: latent must be 2, 4 or 8")
-    unknown = set(r) - {"latent", "seed", "collect", "ae", "imitate", "refit", "ppo_all", "ppo", "screen", "export"}
+    unknown = set(r) - {"latent", "seed", "collect", "ae", "imitate", "refit", "ppo_all", "ppo", "screen", "export",
+                        "rand"}
     if unknown:
         raise RecipeError(f"{path}: unknown keys {sorted(unknown)}")
     for need in ("collect", "ae", "screen"):
@@ -223,7 +225,8 @@ class Runner:
         return int(st["samples"]), int(st["iter"])
 
     def phase_hash(self, k):
-        return sha(self.hashes()["lib"] + json.dumps({"all": self.r.get("ppo_all"), "phases": self.r["ppo"][:k + 1]},
+        return sha(self.hashes()["lib"] + json.dumps({"all": self.r.get("ppo_all"), "phases": self.r["ppo"][:k + 1],
+                                                      **({"rand": self.r["rand"]} if "rand" in self.r else {})},
                                                      sort_keys=True))
 
     def ppo_phase(self, k, ph, state):
@@ -238,6 +241,9 @@ class Runner:
         if not self.a.dry_run:
             self.write_state(state)
         args = self.sub(self.r.get("ppo_all", {}).get("args", []) + ph.get("args", []))
+        rand = {**self.r.get("rand", {}), **ph.get("rand", {})}  # [rand], then the phase's own rand table
+        if rand:
+            args += ["--rand", json.dumps(rand, sort_keys=True)]
         done_here = it - starts[str(k)]
         for i, x in enumerate(args):  # a resumed phase does not warm its critic up again
             if x == "--critic-warmup":

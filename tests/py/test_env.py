@@ -159,3 +159,102 @@ def config_world(**kw):
     for k, v in kw.items():
         setattr(w, k, v)
     return w
+
+
+# The default configuration's rollouts recorded before the per-episode randomisation existed: with no
+# randomisation configured the environment still gives them bit for bit (sha256 of the arrays). Fresh
+# process, fresh QP workspaces, as above.
+RECORDED = r"""
+import hashlib, sys, numpy as np
+from train.env import Env, Envs
+lib = sys.argv[1]
+def digest(*arrs):
+    h = hashlib.sha256()
+    for a in arrs:
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+e = Env(latent=2, lib=lib, cmd_change_prob=0.2)
+obs, info = e.reset(7, [0.4, 0.0])
+O, R, B = [obs], [], []
+for k in range(40):
+    obs, info = e.step(info["expert"] + 0.01 * np.sin(1.7 * k + np.arange(4)))
+    O.append(obs); R.append(float(info["reward"])); B.append(np.array(info["base"]))
+print(digest(np.array(O), np.array(R), np.array(B)))
+v = Envs(n=2, latent=2, lib=lib, max_steps=15, threads=1)
+obs = v.reset(3)
+O, F, R, D = [obs], [], [], []
+for k in range(40):
+    obs, rew, done, fin, info = v.step(v.expert + 0.01 * np.sin(1.7 * k + np.arange(4)))
+    O.append(obs); F.append(fin); R.append(rew); D.append(done)
+print(digest(np.array(O), np.array(F), np.array(R), np.array(D, dtype=np.int8)))
+"""
+RECORDED_SHA = ["f071775f0f4d5a3675317bead842c4c683f298aba5e7afb3a2872d5345b4f2cd",   # Env, seed 7
+                "dfd6bcab7717c860f229966b36722be2a78de9bd7eb874374e4da383adeab6c5"]   # Envs, seed 3, resets
+
+
+def test_default_config_repeats_the_recorded_trajectories():
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    r = subprocess.run([sys.executable, "-c", RECORDED, LIB], cwd=root, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == RECORDED_SHA
+
+
+RAND = dict(push_prob=1, push_force=[-100, 60], push_dir=0.3, push_onset=[0.2, 0.5], push_dur=[0.1, 1.5],
+            mass_scale=[0.8, 1.2], friction=[0.6, 1.4], delay_ticks=[0, 3], gyro_bias=0.02, slope_pitch=0.05)
+
+
+def test_rand_fields_and_draws():
+    """config's rand dict: shorthands, refusals, and what the batch drew (the episodes in progress, and the
+    finished ones' beside them) within the ranges; the scale set from Python reaches the draws."""
+    from train.env import EnvConfig, rand_dict, randomised, set_rand
+    c = set_rand(EnvConfig(), {"push_dir": 0.3, "rough_amplitude": 0.02, "push_prob": 0.5})
+    assert (c.rand.push_dir.lo, c.rand.push_dir.hi) == (-0.3, 0.3)
+    assert (c.rand.rough_amplitude.lo, c.rand.rough_amplitude.hi) == (0, 0.02)
+    assert rand_dict(c)["push_dir"] == [-0.3, 0.3] and randomised(c)
+    assert not randomised(EnvConfig())
+    with pytest.raises(ValueError, match="unknown field"):
+        set_rand(EnvConfig(), {"push_force_max": 60})
+    with pytest.raises(RuntimeError, match="mass_scale"):
+        Envs(n=1, latent=2, lib=LIB, rand={"mass_scale": [0.1, 1]})
+    envs = Envs(n=2, latent=2, lib=LIB, rand=RAND, max_steps=8, threads=1)
+    try:
+        envs.reset(5)
+        cur, fin = envs.drawn()
+        assert np.all(cur["scale"] == 1) and np.all(cur["push"] == 1)
+        f = np.hypot(*cur["push_force"].T)
+        assert np.all(f <= 100 + 1e-9) and np.all((0.2 <= cur["push_onset"]) & (cur["push_onset"] <= 0.5))
+        assert np.all((0.8 <= cur["world_mass_scale"]) & (cur["world_mass_scale"] <= 1.2))
+        assert np.all((0 <= cur["world_delay_ticks"]) & (cur["world_delay_ticks"] <= 3))
+        assert np.all(np.abs(cur["world_gyro_bias"]) <= 0.02) and cur["world_gyro_bias"].shape == (2, 3)
+        assert cur["world_mass_scale"][0] != cur["world_mass_scale"][1]  # each environment its own draw
+        first = {k: v.copy() for k, v in cur.items()}
+        envs.set_rand_scale(0)
+        with pytest.raises(ValueError):
+            envs.set_rand_scale(1.5)
+        for k in range(8):
+            _, _, done, _, _ = envs.step(envs.expert)
+        assert done.all()
+        cur, fin = envs.drawn()
+        assert np.array_equal(fin["world_mass_scale"], first["world_mass_scale"])  # the finished episodes'
+        assert np.all(cur["scale"] == 0) and np.all(cur["world_mass_scale"] == 1)   # the new ones: nominal
+        assert np.all(cur["push_force"] == 0) and np.all(cur["world_delay_ticks"] == 0)
+    finally:
+        envs.close()
+
+
+def test_sampler_records_each_finished_episodes_draws():
+    pytest.importorskip("torch")
+    from train import nets
+    from train.ppo.sampler import Sampler
+    envs = Envs(n=2, latent=2, lib=LIB, rand=RAND, max_steps=6, threads=1)
+    try:
+        s = Sampler(envs, 2)
+        roll = s.sample(nets.Policy(2).state_dict(), [0.05] * 4, 13, reset_seed=1, seed=[0, 0], obs_clip=10)
+        assert len(roll["draws"]) == len(roll["episodes"]["ret"]) == 4
+        d = roll["draws"][0]
+        assert {"scale", "push_force_x", "push_force_y", "world_mass_scale", "world_gyro_bias_z"} <= set(d)
+        assert all(0.8 <= r["world_mass_scale"] <= 1.2 for r in roll["draws"])
+    finally:
+        envs.close()

@@ -92,3 +92,25 @@ def test_vector_env_is_the_c_batch_with_same_step_autoreset():
     assert seen_final >= 3  # max_steps 6 within 8 steps: every environment ended once
     raw.close()
     v.close()
+
+
+def test_randomised_env_passes_the_checker_and_draws_per_episode():
+    """The per-episode randomisation (config rand) through GaitEnv: still a valid gymnasium.Env, each reset
+    a new world (its draw readable from the wrapped environment)."""
+    from gymnasium.utils.env_checker import check_env
+    from train.gym import GaitEnv
+    rand = dict(push_prob=1, push_force=[-100, 60], push_onset=[0.1, 0.3], push_dur=[0.1, 0.5],
+                mass_scale=[0.8, 1.2], delay_ticks=[0, 3], slope_pitch=0.05)
+    env = GaitEnv(latent=2, lib=LIB, max_steps=30, rand=rand)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=True)
+    assert [str(x.message) for x in w if "infinity" not in str(x.message)] == []
+    masses = set()
+    for seed in range(4):
+        env.reset(seed=seed)
+        d = env._env.drawn()
+        assert 0.8 <= d["world_mass_scale"] <= 1.2 and abs(d["world_slope_pitch"]) <= 0.05
+        masses.add(float(d["world_mass_scale"]))
+    assert len(masses) == 4
+    env.close()

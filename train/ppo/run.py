@@ -40,6 +40,7 @@ reads), last.pt (the latest policy), model_iK.pt every K-th iteration with --sna
 (one row per iteration) and tb/ (the same scalars as TensorBoard event files). A progress line per
 iteration, and a tqdm bar with ETA on a terminal (or with --progress).
 """
+import json
 import math
 import os
 import re
@@ -120,6 +121,11 @@ def add_args(p):
                    help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
                         "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
                         "(the paper's, and the default). Kept on --resume unless given; logged as cmd_w")
+    p.add_argument("--rand", default=None, metavar="JSON",
+                   help="per-episode pushes and worlds: a JSON object of train/env.py set_rand's fields, and "
+                        "\"world\": fixed gait_world fields (docs/TRAINING.md); its ramp_samples counts this "
+                        "run's samples from the iteration it was given, so a resumed run ramps on exactly; '{}': "
+                        "none. Each finished episode's draws go to OUT/draws.csv")
     p.add_argument("--alip-start", type=int, default=None, metavar="K",
                    help="start episodes after ALIP has walked U{0..K} planner steps at the episode's command "
                         "(gait_env_config.init_alip_steps; 0: standing, the paper's and the default). Kept on "
@@ -341,9 +347,29 @@ def main(args):
     from_ppo = bool(init_info and str(init_info["what"]).startswith(("train/ppo.py PPO", WHAT)))
     # the clip of the normalised inputs (training only: the C planner does not clip): kept on --resume
     obs_clip = float(args.obs_clip if args.obs_clip is not None else (st.get("obs_clip", 10.0) if args.resume else 10.0))
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps, threads=args.threads,
-                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
-                     w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1])
+    rands = list(st.get("rands", [])) if args.resume else []
+    if args.rand is not None:
+        try:
+            rd = json.loads(args.rand)
+            genv.set_rand(genv.EnvConfig(), {k: v for k, v in rd.items() if k != "world"})
+        except (ValueError, AttributeError) as e:
+            print(f"ppo: --rand: {e}", file=sys.stderr)
+            return 2
+        if rd != (rands[-1]["rand"] if rands else {}):
+            print(f"ppo: randomisation {json.dumps(rd)} from iteration {it0 + 1}")
+            rands.append({"iter": it0, "samples": samples, "rand": rd})
+    rand = dict(rands[-1]["rand"]) if rands else {}
+    ramp = float(rand.pop("ramp_samples", 0) or 0)  # ramped here, on this run's samples (resumes exactly)
+    world = rand.pop("world", {})  # fixed world fields beside the draws (the heightfield's extent and cell)
+    try:
+        envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps, threads=args.threads,
+                         action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
+                         w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1], rand=rand,
+                         world=world)
+    except (RuntimeError, ValueError) as e:
+        print(f"ppo: {e}", file=sys.stderr)
+        return 2
+    draws_path = out / "draws.csv"
     vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
     B = genv.VX_BINS
 
@@ -382,6 +408,8 @@ def main(args):
         for it in range(it0, it0 + args.iters):
             t_it = time.time()
             warmup = it - it0 < args.critic_warmup  # this invocation's first K
+            if ramp > 0:
+                envs.set_rand_scale(min(1.0, (samples - rands[-1]["samples"]) / ramp))
             # every rollout starts from a reset of its own seed: a function of (seed, iteration)
             roll = sampler.sample(pol.state_dict(), std, T, reset_seed(it), seed=[args.seed, it], obs_clip=obs_clip)
             t_roll = time.time() - t_it
@@ -433,6 +461,8 @@ def main(args):
                 envs.set_vx_weights(cmd_weights())
             logw.writerow(row)
             logf.flush()
+            if roll["draws"]:
+                write_draws(draws_path, it + 1, roll["draws"], ep)
             if tb is not None:
                 for k, v in row.items():
                     if k not in ("iter", "samples") and isinstance(v, (int, float)):
@@ -470,7 +500,9 @@ def main(args):
                                       f"{c['iter'] + 1}" if c["steps"] else f"; episodes start standing from "
                                       f"iteration {c['iter'] + 1}" for c in alip_starts)
                             + (f"; privileged critic (x, step phase, stance) from iteration {priv_from + 1}"
-                               if priv_critic else ""),
+                               if priv_critic else "")
+                            + "".join(f"; per-episode randomisation {json.dumps(c['rand'], sort_keys=True)} from "
+                                      f"iteration {c['iter'] + 1}" for c in rands),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1,
                     "lr": opt_pi.param_groups[0]["lr"],
                     "wall_s": round(wall, 1), "device": "cpu",
@@ -487,6 +519,7 @@ def main(args):
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "args": vars(args), "scale_changes": scale_changes, "obs_clip": obs_clip,
                   "v_sigmas": v_sigmas, "w_clamps": w_clamps, "heights": heights, "cmd_curriculum": cur,
+                  "rands": rands,
                   "alip_starts": alip_starts, "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")
@@ -510,6 +543,20 @@ def main(args):
         if bar is not None:
             bar.close()
     return status
+
+
+def write_draws(path, it, draws, ep):
+    """Appends what each finished episode drew (sampler's roll["draws"]) with its return, length and fall."""
+    import csv
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        keys = list(draws[0])
+        if new:
+            w.writerow(["iter", "ep_return", "ep_len", "fell"] + keys)
+        for k, d in enumerate(draws):
+            w.writerow([it, round(float(ep["ret"][k]), 4), int(ep["len"][k]), int(ep["fell"][k])] +
+                       [f"{d[x]:.6g}" if isinstance(d[x], float) else d[x] for x in keys])
 
 
 def tb_writer(path, it0):

@@ -20,7 +20,8 @@ roll holds (T, n, ...) arrays:
   rew, done (fall or truncation), term (fall), cmd, vbar, r_terms (r_v, r_L, r_a), fell
   priv, next_priv (only with priv=True): the critic's privileged state of obs and next_obs
 and roll["episodes"]: per finished episode its return, length, fell, and the C counters (target
-clamps, retarget limits, ticks, QP iterations).
+clamps, retarget limits, ticks, QP iterations); and roll["draws"]: with the environment's per-episode
+randomisation, what each finished episode drew (train/env.py draw_rows, in the episodes' order), else [].
 """
 import numpy as np
 
@@ -36,6 +37,8 @@ class Sampler:
         self.bound = np.array(envs.cfg.action_bound[:], dtype=np.float64)
         self.obs = self.cur_priv = None
         self.ep_ret, self.ep_len = np.zeros(envs.n), np.zeros(envs.n, dtype=np.int64)
+        from train import env as genv
+        self.rand = genv.randomised(envs.cfg)
 
     def reset(self, seed):
         self.obs = self.envs.reset(seed)
@@ -61,6 +64,7 @@ class Sampler:
         if self.priv:
             r["priv"], r["next_priv"] = z(self.cur_priv.shape[1]), z(self.cur_priv.shape[1])
         eps = {k: [] for k in ("ret", "len", "fell", "target_clamps", "retarget_limits", "ticks", "qp_iters")}
+        draws = []
         for t in range(T):
             with torch.no_grad():
                 mu = self.pol(torch.as_tensor(self.obs, dtype=torch.float32), clip=obs_clip).numpy().astype(np.float64)
@@ -82,6 +86,9 @@ class Sampler:
             r["r_terms"][t] = np.stack([info["r_v"], info["r_L"], info["r_a"]], 1)
             self.ep_ret += rew
             self.ep_len += 1
+            if self.rand and done.any():
+                from train import env as genv
+                draws += genv.draw_rows(self.envs.drawn()[1], np.nonzero(done)[0])
             for i in np.nonzero(done)[0]:
                 eps["ret"].append(float(self.ep_ret[i]))
                 eps["len"].append(int(self.ep_len[i]))
@@ -91,4 +98,5 @@ class Sampler:
                 self.ep_ret[i], self.ep_len[i] = 0, 0
             self.obs = obs
         r["episodes"] = {k: np.asarray(v) for k, v in eps.items()}
+        r["draws"] = draws
         return r
