@@ -71,9 +71,8 @@ struct gait_plant {
 /* world.c */
 int sim_world_ground_kind(const gait_world *w);
 /* The model's perturbations (masses, CoM, friction, damping, armature, torque limits) and the ground
- * (plane tilt, heightfield data) on p->m, before p->d is made (or on a model restored from its parse:
- * gait_plant_set_world); GAIT_E_MODEL with a reason if the
- * model lacks what the world needs. */
+ * (plane tilt, heightfield data) on p->m, before p->d is made or on the model restored from its parse
+ * (gait_plant_set_world); GAIT_E_MODEL with a reason if the model lacks what the world needs. */
 int sim_world_apply(gait_plant *p, char *err, int errlen);
 /* The rough ground's lattice size (0 without rough ground). */
 int sim_world_lattice_points(const gait_world *w);

@@ -93,6 +93,7 @@ static double smooth(double f) { return f * f * (3 - 2 * f); }
 
 typedef struct {
   const gait_world *w;
+  double tan_p, tan_r;  /* the slope's */
   int nl;           /* lattice points per axis */
   double *lattice;  /* nl x nl rough-ground heights */
 } terrain;
@@ -106,6 +107,8 @@ int sim_world_lattice_points(const gait_world *w) {
 /* buf (NULL: malloc'd here, freed by the caller) holds at least sim_world_lattice_points(w) values */
 static int terrain_make(const gait_world *w, terrain *t, double *buf) {
   t->w = w;
+  t->tan_p = tan(w->slope_pitch);
+  t->tan_r = tan(w->slope_roll);
   t->nl = 0;
   t->lattice = NULL;
   if (w->rough_amplitude == 0) return GAIT_OK;
@@ -120,10 +123,10 @@ static int terrain_make(const gait_world *w, terrain *t, double *buf) {
 /* the ground's height as the world defines it (the heightfield samples it) */
 static double terrain_height(const terrain *t, double x, double y) {
   const gait_world *w = t->w;
-  double z = x * tan(w->slope_pitch) + y * tan(w->slope_roll);
+  double z = x * t->tan_p + y * t->tan_r;
   if (w->step_height != 0 && x >= w->step_distance) z += w->step_height * floor(x / w->step_distance);
-  if (t->lattice) {
-    const double r = hypot(x, y);
+  if (t->lattice && x * x + y * y > 0.24) {  /* (a sure bound on r <= 0.5, without the root) */
+    const double r2 = x * x + y * y, r = r2 > 1.01 ? 1 : hypot(x, y);
     if (r > 0.5) {
       double u = (x + w->ground_extent) / w->rough_wavelength, v = (y + w->ground_extent) / w->rough_wavelength;
       int i = (int)floor(u), j = (int)floor(v);
