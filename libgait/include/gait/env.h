@@ -28,7 +28,8 @@
  * and an episode whose warm-up falls is started again standing (same seed, no warm-up).
  * The command is uniform over [vx_min, vx_max] x [vy_min, vy_max] (unless given at reset) and is
  * redrawn with probability cmd_change_prob at each step; with height_max > 0 (not in the paper) each
- * draw also moves the commanded base height to a new goal, in ramps of height_rate.
+ * draw also moves the commanded base height to a new goal, in ramps of height_rate. Each episode may
+ * also draw a push and the plant's world (config.rand, gait_env_rand below: none by default).
  *
  * Each environment owns its gait_model, gait_data and plant. Its simulation runs as a coroutine on
  * a stack of its own (the controller calls the planner from inside gait_tick, so the simulation
@@ -66,10 +67,9 @@ typedef struct { double lo, hi; } gait_env_range;
  *
  * The curriculum: a scale s in [0, 1] (scale; with ramp_samples > 0, min(1, samples / ramp_samples),
  * samples the environment steps its batch has taken: each environment's steps x the batch's size) moves
- * every draw from its nominal value: value = nominal + s (U(lo, hi) - nominal). Nominal values: push
- * force 0, mass_scale 1, friction the model's sole friction, everything else 0 (config.world's value
- * where a range is not drawn). s = 0 gives config.world. A push's onset, phase, direction and duration
- * are not scaled.
+ * every draw from its nominal value: value = nominal + s (U(lo, hi) - nominal). The nominal values are
+ * config.world's (a friction of 0 there: the model's sole friction), and 0 N for a push; s = 0 gives
+ * config.world. A push's onset, phase, direction and duration are not scaled.
  *
  * The world of each episode is config.world with the drawn fields replaced, and its seed drawn (the
  * bodies' mass and CoM draws of mass_rand and com_rand, the sensor noise); it is applied to the plant
@@ -81,14 +81,14 @@ typedef struct {
   double ramp_samples;      /* > 0: s ramps from 0 to 1 over this many of the batch's samples (0) */
   /* a push on the base: in an episode with probability push_prob, force U(push_force) N (scaled by s)
    * along the world-frame horizontal direction U(push_dir) rad from +x, from simulated time
-   * U(push_onset) s after the reset for U(push_dur) s; with push_phase.hi > 0 it starts instead at the
-   * first tick from that time at which the controller's step phase (0 at touchdown) is at least
-   * U(push_phase) */
+   * U(push_onset) s after the reset for U(push_dur) s; with push_phase.hi > 0 it starts instead in the
+   * first step that begins after that time (at its touchdown), at the first tick whose step phase (0 at
+   * touchdown, 1 at the next) is at least U(push_phase) */
   double push_prob;
   gait_env_range push_force, push_dir, push_onset, push_dur, push_phase;
   /* the world (gait/plant.h's fields) */
   gait_env_range mass_scale, mass_rand, com_rand, friction;
-  gait_env_range delay_ticks;   /* ticks, rounded to the nearest integer */
+  gait_env_range delay_ticks;   /* ticks: uniform over the range's integers (then scaled and rounded) */
   gait_env_range enc_noise, enc_bias, gyro_noise, gyro_bias, vel_noise, vel_bias, ori_noise, ori_bias;
                                 /* a bias is drawn for each axis */
   gait_env_range slope_pitch, slope_roll, rough_amplitude;
