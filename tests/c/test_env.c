@@ -713,6 +713,11 @@ static void test_rand_draws(void) {
     const int torso = mj_name2id(m, mjOBJ_BODY, "base");
     CHECK(torso > 0 && src && fabs(m->body_mass[torso] - src->body_mass[torso] * w->mass_scale) < 1e-12,
           "the base's mass %.4f = %.4f x %.4f", m->body_mass[torso], src ? src->body_mass[torso] : 0, w->mass_scale);
+    double com_off = 0;  /* the bodies' centres of mass moved by at most com_rand, and moved */
+    for (int b = 1; src && b < m->nbody; b++)
+      for (int k = 0; k < 3; k++) com_off = fmax(com_off, fabs(m->body_ipos[3 * b + k] - src->body_ipos[3 * b + k]));
+    CHECK(com_off <= w->com_rand + 1e-12 && (w->com_rand == 0 || com_off > 0.2 * w->com_rand),
+          "CoM offsets up to %.4f m (com_rand %.4f)", com_off, w->com_rand);
     gait_state s, st;
     gait_plant_state(p, &s);
     gait_plant_true_state(p, &st);
@@ -773,6 +778,17 @@ static void test_rand_scale0(void) {
     /* scale 1 on the same seed: another trajectory */
     CHECK(gait_env_set_rand_scale(e, 1) == GAIT_OK && gait_env_set_rand_scale(e, 1.5) == GAIT_E_INVAL, "set scale");
     CHECK(rollout(e, 7, &t, NULL) == GAIT_OK && memcmp(t.base, t0.base, sizeof t.base) != 0, "scale 1 acts");
+    /* the slope drawn tilts the floor plane: its normal is (-tan pitch, -tan roll, 1), normalised */
+    gait_env_drawn(e, &dr);
+    const mjModel *m = gait_plant_mjmodel(gait_env_plant(e));
+    const mjData *md = gait_plant_mjdata(gait_env_plant(e));
+    const int fl = mj_name2id(m, mjOBJ_GEOM, "floor");
+    double n[3] = {-tan(dr.world.slope_pitch), -tan(dr.world.slope_roll), 1};
+    const double nn = sqrt(n[0] * n[0] + n[1] * n[1] + 1);
+    double dev = 0;
+    for (int k = 0; k < 3; k++) dev = fmax(dev, fabs(md->geom_xmat[9 * fl + 3 * k + 2] - n[k] / nn));
+    CHECK(fl >= 0 && dr.world.slope_pitch != 0 && dev < 1e-9, "the floor's normal is the drawn slope's (pitch %.4f, "
+          "roll %.4f rad; off by %.2g)", dr.world.slope_pitch, dr.world.slope_roll, dev);
   }
   gait_env_free(e);
   gait_env_free(e0);
