@@ -153,7 +153,7 @@ int bench_lcm(int argc, char **argv) {
   memset(&gs, 0, sizeof gs);
   gait_stand_pose(gm, gs.qpos);
   gait_output out;
-  gait_command cmd = {speed_seen ? GAIT_MODE_WALK : GAIT_MODE_STAND, speed, 0, 0};
+  gait_command cmd = {speed_seen ? GAIT_MODE_WALK : GAIT_MODE_STAND, speed, 0, 0, 0};
   gait_reset(gm, gd, &gs);
   int tick_rc = GAIT_OK;
   for (int k = 0; k < n; k++) {

@@ -142,7 +142,7 @@ static int bt_walk_run(const bt_opts *o, gait_model *gm, gait_plant *plant, gait
   gait_plant_state(plant, &s);
   gait_reset(gm, gd, &s);
   gait_reset(gm, gd_full, &s);
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   gait_tsc_qp qp;
   int rc, fell = 0;
   for (int k = 0; k < w->n; k++) {

@@ -65,7 +65,7 @@ typedef struct {
 static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   const char *planner = "latent", *start = "stand";
   int max_rejects = 10, max_qp_fails = 20, qp_max_iter = 200;
-  double hold_ms = 50, status_hz = 20, quat_tol = 0.01, margin = 0.1, vx = 0, vy = 0, height = 0;
+  double hold_ms = 50, status_hz = 20, quat_tol = 0.01, margin = 0.1, vx = 0, vy = 0, wz = 0, height = 0;
   lcm_loop_opts *lo = &a->lo;
   lcm_loop_opts_default(lo);
   double max_base_vel = lo->max_base_vel, max_rate = lo->max_rate, max_joint_vel = lo->max_joint_vel;
@@ -99,6 +99,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
     {"--start", OPT_STRING, &start, "MODE", "mode before any command: stand (default), walk, damp", NULL},
     {"--speed", OPT_DOUBLE, &vx, "VX", "with --start walk: forward speed, m/s (checked as a command_t's)", NULL},
     {"--vy", OPT_DOUBLE, &vy, "VY", "with --start walk: lateral speed, m/s", NULL},
+    {"--yaw-rate", OPT_DOUBLE, &wz, "WZ", "with --start walk: yaw rate, rad/s, |WZ| <= 1", NULL},
     {"--height", OPT_DOUBLE, &height, "H", "base height target, m (default: the controller's)", NULL},
     {"--duration", OPT_DOUBLE, &a->duration, "S", "exit after S wall seconds (default: until a signal)", NULL},
     {"--no-skip", OPT_FLAG, &a->no_skip, "", "tick every state in order even when behind (log replays)", NULL},
@@ -129,11 +130,13 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   else if (!strcmp(start, "damp")) lo->start.mode = GAIT_MODE_DAMP;
   else return cli_usage_error("lcm", "--start: '%s' is not stand, walk or damp", start);
   char why[160];
-  if (lcm_loop_check_command((int)lo->start.mode, vx, vy, height, why, sizeof why))
-    return cli_usage_error("lcm", "--start %s --speed %g --vy %g --height %g: %s", start, vx, vy, height, why);
+  if (lcm_loop_check_command((int)lo->start.mode, vx, vy, height, wz, why, sizeof why))
+    return cli_usage_error("lcm", "--start %s --speed %g --vy %g --height %g --yaw-rate %g: %s", start, vx, vy, height, wz,
+                           why);
   if ((rc = lcm_rt_check("lcm", &a->rt))) return rc;
   lo->start.vx = vx;
   lo->start.vy = vy;
+  lo->start.wz = wz;
   lo->start.height = height;
   lo->hold_s = 1e-3 * hold_ms;
   lo->status_period_s = 1.0 / status_hz;

@@ -13,13 +13,16 @@
 #include "world_opts.h"
 
 static const char *USAGE =
-  "[--planner alip|latent] [--speed VX] [--lateral VY] [--duration S] [--profile FILE]\n"
+  "[--planner alip|latent] [--speed VX] [--lateral VY] [--yaw-rate WZ] [--duration S] [--profile FILE]\n"
   "       [--push T,FX,FY,DUR]... [--height H] [--log FILE.csv] [--seed N] [--stand] ...\n"
   "       [--plant FILE] [world options]\n"
   "\nRuns the controller (gait_tick, 1 kHz, planner at 50 Hz) against MuJoCo, headless. A live status\n"
   "line goes to stderr when it is a terminal; a summary goes to stdout at the end (distance, velocity\n"
-  "error, falls, QP fallbacks, the feet's smallest lateral distance and the landing targets clamped so\n"
-  "they do not cross, tick time median/p99, real-time factor).\n"
+  "error, heading error, falls, QP fallbacks, the feet's smallest lateral distance and the landing\n"
+  "targets clamped so they do not cross, tick time median/p99, real-time factor).\n"
+  "\nTurning: --yaw-rate WZ (rad/s, |WZ| <= 1) turns the command frame while walking: (vx, vy) are\n"
+  "meant in the world axes turned by the integral of WZ, and the torso's heading turns with it. So\n"
+  "--speed 0.5 --yaw-rate 0.25 walks a circle of radius 2 m; --yaw-rate alone turns in place.\n"
   "\nPlanners: --planner alip (ALIP foot placement, walks) or latent (the default: encoder + PPO\n"
   "policy compiled in from weights/, N = --latent). The latent planner refuses to walk on weights\n"
   "marked untrained (one-line message, exit 2) unless --allow-untrained. Without --planner, untrained\n"
@@ -28,25 +31,33 @@ static const char *USAGE =
   "\n--profile FILE: lines 'time vx vy [height]' (s, m/s, m/s, m; spaces or commas; '#' starts a\n"
   "comment; times non-decreasing). The command is PIECEWISE LINEAR between points, held constant\n"
   "before the first and after the last; two points with the same time give a step change. Either\n"
-  "every line has a height or none does (then --height applies). Default duration: the last time.\n"
+  "every line has a height or none does (then --height applies). A yaw-rate column (wz, rad/s)\n"
+  "needs a header line before the first point naming the columns in order, one of\n"
+  "'# columns: time vx vy wz' and '# columns: time vx vy height wz'; every line then has exactly\n"
+  "those ('# columns: time vx vy [height]' is accepted too). Default duration: the last time.\n"
   "--push T,FX,FY,DUR: a force FX, FY (N, world frame) on the base from T for DUR seconds; repeat\n"
   "the option or give several groups of four in one comma list.\n"
   "--log FILE.csv: one row per 50 Hz planner period: t, the 61-D state (q_* = qpos, qd_* = qvel),\n"
   "the command, the action a_* (p_sw^x, p_sw^y, v_x, v_y), vbar_* (the controller's average velocity),\n"
   "vwin_* (the sim's average base velocity over the last two steps), stance (0 left, 1 right), phase,\n"
-  "the push force, QP iterations, fallback flag, and feet_dy (the left sole centre's lateral distance\n"
+  "the push force, QP iterations, fallback flag, feet_dy (the left sole centre's lateral distance\n"
   "from the right one, heading frame, m; negative: the legs cross, which the model's lack of\n"
-  "self-collision would allow). The state logged is the one the controller read (with the world's\n"
+  "self-collision would allow), yaw (the base's, rad in (-pi, pi]) and cmd_wz (the commanded yaw\n"
+  "rate, rad/s). The state logged is the one the controller read (with the world's\n"
   "sensor noise and bias, if any). With --plant or a world option the log gets a sidecar, FILE.world.json\n"
   "(FILE.csv's name without .csv): the plant, the options given and every field of the world.\n"
   "A fall (torso pitch or roll > 1 rad against gravity, base height over the ground beneath it < 0.8 m)\n"
   "ends the run: exit status 1.\n"
-  "Velocity error: mean |vwin - v^d| over the last half of the run, at most its last 10 s.\n"
+  "Velocity error: mean |vwin - v^d| over the last half of the run, at most its last 10 s; v^d in\n"
+  "the world frame (the command frame turned by the integral of wz).\n"
+  "Heading error: RMS over the walk's ticks of the base yaw minus the commanded heading (the start\n"
+  "yaw plus the integral of wz), wrapped to (-pi, pi].\n"
   "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.\n\n" WORLD_OPTS_HELP;
 
 #define MAX_PUSH 64
 typedef struct { double t, fx, fy, dur; } sim_push;
-typedef struct { double t, vx, vy, h; } sim_point;
+typedef struct { double t, vx, vy, h, wz; } sim_point;
+#define SIM_PI 3.14159265358979323846
 
 /* --- pushes ------------------------------------------------------------------------------------ */
 
@@ -78,8 +89,35 @@ static int parse_pushes(const char *arg, sim_push *p, int *n) {
 typedef struct {
   sim_point *pt;
   int n;
-  int has_h;
+  int has_h, has_wz;
 } sim_profile;
+
+/* '# columns: time vx vy [height] [wz]' (the comment's text after '#'): 1 and the layout when it is
+ * such a header, 0 when the comment is not one, -1 when it starts like one but names other columns. */
+static int profile_columns(const char *c, int *has_h, int *has_wz) {
+  while (*c == ' ' || *c == '\t') c++;
+  if (strncmp(c, "columns:", 8)) return 0;
+  char names[5][16];
+  int n = 0;
+  const char *s = c + 8;
+  for (;;) {
+    while (*s == ' ' || *s == '\t' || *s == ',' || *s == '\r' || *s == '\n') s++;
+    if (!*s) break;
+    int len = 0;
+    while (s[len] && s[len] != ' ' && s[len] != '\t' && s[len] != ',' && s[len] != '\r' && s[len] != '\n') len++;
+    if (n == 5 || len >= 16) return -1;
+    memcpy(names[n], s, (size_t)len);
+    names[n++][len] = 0;
+    s += len;
+  }
+  if (n < 3 || strcmp(names[0], "time") || strcmp(names[1], "vx") || strcmp(names[2], "vy")) return -1;
+  int k = 3;
+  *has_h = k < n && !strcmp(names[k], "height");
+  if (*has_h) k++;
+  *has_wz = k < n && !strcmp(names[k], "wz");
+  if (*has_wz) k++;
+  return k == n ? 1 : -1;
+}
 
 /* One-line error and CLI_USAGE on any problem. */
 static int load_profile(const char *path, sim_profile *pr) {
@@ -88,7 +126,7 @@ static int load_profile(const char *path, sim_profile *pr) {
     fprintf(stderr, "gaitctl sim: --profile: cannot open '%s': %s\n", path, strerror(errno));
     return CLI_USAGE;
   }
-  int cap = 64, line = 0, heights = -1;
+  int cap = 64, line = 0, heights = -1, header = 0, h_cols = 0, wz_cols = 0;
   pr->pt = malloc(sizeof *pr->pt * (size_t)cap);
   pr->n = 0;
   char buf[1024];
@@ -101,7 +139,18 @@ static int load_profile(const char *path, sim_profile *pr) {
       break;
     }
     char *hash = strchr(buf, '#');
-    if (hash) *hash = 0;
+    if (hash) {
+      int hh = 0, hw = 0, c = profile_columns(hash + 1, &hh, &hw);
+      if (c && (header || pr->n > 0 || c < 0)) {
+        fprintf(stderr, "gaitctl sim: %s:%d: %s\n", path, line,
+                c < 0 ? "a columns header names 'time vx vy [height] [wz]' in that order"
+                      : "the columns header must come once, before the first point");
+        rc = CLI_USAGE;
+        break;
+      }
+      if (c) { header = 1; h_cols = hh; wz_cols = hw; }
+      *hash = 0;
+    }
     double v[5];
     int k = 0;
     char *s = buf;
@@ -120,23 +169,47 @@ static int load_profile(const char *path, sim_profile *pr) {
       s = end;
     }
     if (k == 0) continue; /* blank or comment */
-    if (k < 3 || k > 4) {
-      fprintf(stderr, "gaitctl sim: %s:%d: expected 'time vx vy [height]' (numbers)\n", path, line);
-      rc = CLI_USAGE;
-      break;
+    if (header) {
+      const int want = 3 + h_cols + wz_cols;
+      if (k != want) {
+        fprintf(stderr, "gaitctl sim: %s:%d: %d numbers, the columns header names %d\n", path, line, k < 0 ? 0 : k, want);
+        rc = CLI_USAGE;
+        break;
+      }
+      heights = h_cols;
+    } else {
+      if (k == 5) {
+        fprintf(stderr, "gaitctl sim: %s:%d: a fifth number (wz) needs the header '# columns: time vx vy height wz'\n",
+                path, line);
+        rc = CLI_USAGE;
+        break;
+      }
+      if (k < 3 || k > 4) {
+        fprintf(stderr, "gaitctl sim: %s:%d: expected 'time vx vy [height]' (numbers)\n", path, line);
+        rc = CLI_USAGE;
+        break;
+      }
+      if (heights < 0) heights = k == 4;
+      if (heights != (k == 4)) {
+        fprintf(stderr, "gaitctl sim: %s:%d: either every line has a height or none does\n", path, line);
+        rc = CLI_USAGE;
+        break;
+      }
     }
-    if (heights < 0) heights = k == 4;
-    if (heights != (k == 4)) {
-      fprintf(stderr, "gaitctl sim: %s:%d: either every line has a height or none does\n", path, line);
-      rc = CLI_USAGE;
-      break;
-    }
+    const int has_h = heights == 1;
+    const double wz = wz_cols ? v[k - 1] : 0.0;
     if (v[0] < 0 || (pr->n > 0 && v[0] < pr->pt[pr->n - 1].t)) {
       fprintf(stderr, "gaitctl sim: %s:%d: times must be >= 0 and non-decreasing\n", path, line);
       rc = CLI_USAGE;
       break;
     }
-    if (k == 4 && !(v[3] > 0.3 && v[3] <= 1.5)) {
+    if (wz_cols && !(fabs(wz) <= GAIT_YAW_RATE_MAX)) {
+      fprintf(stderr, "gaitctl sim: %s:%d: wz %.3g rad/s is outside [-%g, %g]\n", path, line, wz, GAIT_YAW_RATE_MAX,
+              GAIT_YAW_RATE_MAX);
+      rc = CLI_USAGE;
+      break;
+    }
+    if (has_h && !(v[3] > 0.3 && v[3] <= 1.5)) {
       fprintf(stderr, "gaitctl sim: %s:%d: height %.3g m is outside (0.3, 1.5]\n", path, line, v[3]);
       rc = CLI_USAGE;
       break;
@@ -148,7 +221,7 @@ static int load_profile(const char *path, sim_profile *pr) {
       pr->pt = np;
     }
     sim_point *p = &pr->pt[pr->n++];
-    p->t = v[0]; p->vx = v[1]; p->vy = v[2]; p->h = k == 4 ? v[3] : 0.0;
+    p->t = v[0]; p->vx = v[1]; p->vy = v[2]; p->h = has_h ? v[3] : 0.0; p->wz = wz;
   }
   if (rc == CLI_OK && ferror(f)) {
     fprintf(stderr, "gaitctl sim: --profile: cannot read '%s'\n", path);
@@ -160,14 +233,15 @@ static int load_profile(const char *path, sim_profile *pr) {
     rc = CLI_USAGE;
   }
   pr->has_h = heights == 1;
+  pr->has_wz = wz_cols;
   return rc;
 }
 
 /* Piecewise linear; the last point of a group with equal times wins after that time. */
-static void profile_at(const sim_profile *pr, double t, double *vx, double *vy, double *h) {
+static void profile_at(const sim_profile *pr, double t, double *vx, double *vy, double *h, double *wz) {
   const sim_point *a = &pr->pt[0], *b = &pr->pt[pr->n - 1];
-  if (t <= a->t) { *vx = a->vx; *vy = a->vy; *h = a->h; return; }
-  if (t >= b->t) { *vx = b->vx; *vy = b->vy; *h = b->h; return; }
+  if (t <= a->t) { *vx = a->vx; *vy = a->vy; *h = a->h; *wz = a->wz; return; }
+  if (t >= b->t) { *vx = b->vx; *vy = b->vy; *h = b->h; *wz = b->wz; return; }
   int i = 0;
   while (i + 1 < pr->n && pr->pt[i + 1].t <= t) i++;
   a = &pr->pt[i];
@@ -176,6 +250,7 @@ static void profile_at(const sim_profile *pr, double t, double *vx, double *vy, 
   *vx = a->vx + w * (b->vx - a->vx);
   *vy = a->vy + w * (b->vy - a->vy);
   *h = a->h + w * (b->h - a->h);
+  *wz = a->wz + w * (b->wz - a->wz);
 }
 
 /* --- helpers ------------------------------------------------------------------------------------ */
@@ -194,7 +269,7 @@ static void write_header(FILE *f) {
   for (int i = 0; i < 6; i++) fprintf(f, ",qd_%s", base_v[i]);
   for (int i = 0; i < GAIT_NJ; i++) fprintf(f, ",qd_%s", gait_joint_name(i));
   fprintf(f, ",cmd_vx,cmd_vy,cmd_height,a_psw_x,a_psw_y,a_vx,a_vy,vbar_x,vbar_y,vwin_x,vwin_y,"
-             "stance,phase,push_fx,push_fy,qp_iter,fallback,feet_dy\n");
+             "stance,phase,push_fx,push_fy,qp_iter,fallback,feet_dy,yaw,cmd_wz\n");
 }
 
 /* Removes every --push occurrence from argv (so the strict parser never sees a repeated option)
@@ -232,8 +307,8 @@ typedef struct {
   double min_step_y, retarget_accel;
   int seen_min_step_y, seen_retarget_accel;
   /* the command */
-  double speed, lateral, duration;
-  int seen_speed, seen_lateral, seen_duration;
+  double speed, lateral, yaw_rate, duration;
+  int seen_speed, seen_lateral, seen_yaw_rate, seen_duration;
   sim_profile prof;            /* --profile, prof.n == 0 without it */
   /* the start state and the perturbations (sim_perturb applies them each tick) */
   int seed, seen_seed;
@@ -267,6 +342,7 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
     {"--planner", OPT_STRING, &planner, "alip|latent", "foot placement: ALIP or the latent policy (default latent; ALIP while the policy is untrained)", &o->seen_planner},
     {"--speed", OPT_DOUBLE, &o->speed, "VX", "desired forward velocity v_x^d, m/s (default 0)", &o->seen_speed},
     {"--lateral", OPT_DOUBLE, &o->lateral, "VY", "desired lateral velocity v_y^d, m/s (default 0)", &o->seen_lateral},
+    {"--yaw-rate", OPT_DOUBLE, &o->yaw_rate, "WZ", "commanded yaw rate, rad/s, |WZ| <= 1 (default 0: the heading is held; see above)", &o->seen_yaw_rate},
     {"--duration", OPT_DOUBLE, &o->duration, "S", "simulated seconds (default 10, or the profile's last time)", &o->seen_duration},
     {"--profile", OPT_STRING, &profile_path, "FILE", "velocity (and height) profile, piecewise linear (see above)", NULL},
     {"--push", OPT_STRING, &push_dummy, "T,FX,FY,DUR", "push the base: at T s, FX FY N, for DUR s (repeatable)", NULL},
@@ -304,8 +380,12 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
   if (o->seen_retarget_accel && !(o->retarget_accel >= 0 && o->retarget_accel <= 1000))
     return cli_usage_error("sim", "--retarget-accel must be in [0, 1000] m/s^2");
   if (o->seed < 0) return cli_usage_error("sim", "--seed must be >= 0");
-  if (profile_path && (o->seen_speed || o->seen_lateral)) return cli_usage_error("sim", "--profile and --speed/--lateral exclude each other");
-  if (o->stand && (profile_path || o->seen_speed || o->seen_lateral)) return cli_usage_error("sim", "--stand takes no velocity (--speed, --lateral, --profile)");
+  if (!(fabs(o->yaw_rate) <= GAIT_YAW_RATE_MAX))
+    return cli_usage_error("sim", "--yaw-rate must be in [-%g, %g] rad/s", GAIT_YAW_RATE_MAX, GAIT_YAW_RATE_MAX);
+  if (profile_path && (o->seen_speed || o->seen_lateral || o->seen_yaw_rate))
+    return cli_usage_error("sim", "--profile and --speed/--lateral/--yaw-rate exclude each other");
+  if (o->stand && (profile_path || o->seen_speed || o->seen_lateral || o->seen_yaw_rate))
+    return cli_usage_error("sim", "--stand takes no velocity (--speed, --lateral, --yaw-rate, --profile)");
   if (size && (sscanf(size, "%dx%d", &o->vo.width, &o->vo.height) != 2 || o->vo.width < 16 || o->vo.height < 16))
     return cli_usage_error("sim", "--size: '%s' is not WIDTHxHEIGHT", size);
   if (o->vo.fps < 1 || o->vo.fps > 240) return cli_usage_error("sim", "--fps must be 1..240");
@@ -349,6 +429,8 @@ typedef struct {
   double err_sum, cmd_sum[2], p_err0[2], t_err0;
   long err_n, cmd_cnt, ticks, steps, fallback_ticks, qp_iter_sum;
   double feet_min, feet_sum;
+  double hd_cmd, hd_sq, hd_max, yaw_prev, yaw_turned, hd_turned; /* heading: commanded, error sums, turn */
+  long hd_n;
   int last_stance;
   int fell, fault;
   char fall_msg[160];
@@ -418,6 +500,17 @@ static int sim_write_world(const sim_opts *o, const sim_run *r) {
   return bad ? CLI_FAIL : CLI_OK;
 }
 
+/* The base yaw of a state's quaternion, rad in (-pi, pi]. */
+static double sim_yaw(const double qpos[GAIT_NQ]) {
+  const double *q = qpos + 3;
+  return atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]));
+}
+
+static double sim_wrap(double a) {
+  a = fmod(a + SIM_PI, 2 * SIM_PI);
+  return a <= 0 ? a + SIM_PI : a - SIM_PI;
+}
+
 /* The stand keyframe, plus normal noise on the driven joints and the base's horizontal velocity
  * when seeded. */
 static void sim_initial_state(const sim_opts *o, const gait_model *gm, double q0[GAIT_NQ], double v0[GAIT_NV]) {
@@ -476,6 +569,7 @@ static int sim_setup(const sim_opts *o, sim_run *r) {
   r->t_err0 = -1;
   r->feet_min = 1e9;
   r->last_stance = -1;
+  r->hd_cmd = r->yaw_prev = sim_yaw(r->s.qpos);
   return CLI_OK;
 }
 
@@ -490,15 +584,17 @@ static void sim_teardown(sim_run *r) {
 
 /* The command at time t: stand, the profile's, or --speed/--lateral. */
 static gait_command sim_command(const sim_opts *o, double t) {
-  gait_command cmd = {o->stand ? GAIT_MODE_STAND : GAIT_MODE_WALK, 0, 0, o->height > 0 ? o->height : 0};
+  gait_command cmd = {o->stand ? GAIT_MODE_STAND : GAIT_MODE_WALK, 0, 0, o->height > 0 ? o->height : 0, 0};
   if (!o->stand) {
     if (o->prof.n) {
-      double h;
-      profile_at(&o->prof, t, &cmd.vx, &cmd.vy, &h);
+      double h, wz;
+      profile_at(&o->prof, t, &cmd.vx, &cmd.vy, &h, &wz);
       if (o->prof.has_h) cmd.height = h;
+      if (o->prof.has_wz) cmd.wz = wz;
     } else {
       cmd.vx = o->speed;
       cmd.vy = o->lateral;
+      cmd.wz = o->yaw_rate;
     }
   }
   return cmd;
@@ -519,8 +615,14 @@ static void sim_perturb(const sim_opts *o, gait_plant *plant, double t, double f
 static int sim_window(sim_run *r, double t, const gait_command *cmd) {
   const int win = r->win;
   int slot = r->ring_n % (win + 1);
+  double cv[2] = {cmd->vx, cmd->vy};  /* the command in the world frame */
+  if (r->hd_turned != 0) {
+    const double c = cos(r->hd_turned), sn = sin(r->hd_turned);
+    cv[0] = c * cmd->vx - sn * cmd->vy;
+    cv[1] = sn * cmd->vx + c * cmd->vy;
+  }
   r->ring_p[slot][0] = r->s.qpos[0]; r->ring_p[slot][1] = r->s.qpos[1];
-  r->ring_c[slot][0] = cmd->vx; r->ring_c[slot][1] = cmd->vy;
+  r->ring_c[slot][0] = cv[0]; r->ring_c[slot][1] = cv[1];
   r->ring_n++;
   int have = r->ring_n > win;
   if (have) {
@@ -539,7 +641,7 @@ static int sim_window(sim_run *r, double t, const gait_command *cmd) {
   if (t >= r->err_from) {
     if (r->t_err0 < 0) { r->t_err0 = t; r->p_err0[0] = r->s.qpos[0]; r->p_err0[1] = r->s.qpos[1]; }
   }
-  if (r->t_err0 >= 0) { r->cmd_sum[0] += cmd->vx; r->cmd_sum[1] += cmd->vy; r->cmd_cnt++; }
+  if (r->t_err0 >= 0) { r->cmd_sum[0] += cv[0]; r->cmd_sum[1] += cv[1]; r->cmd_cnt++; }
   return have;
 }
 
@@ -553,9 +655,9 @@ static void sim_log_row(sim_run *r, double t, const gait_command *cmd, const dou
   for (int i = 0; i < GAIT_NV; i++) fprintf(logf, ",%.9g", s->qvel[i]);
   fprintf(logf, ",%.6g,%.6g,%.6g", cmd->vx, cmd->vy, cmd->height > 0 ? cmd->height : r->mc->height);
   for (int i = 0; i < 4; i++) fprintf(logf, ",%.6g", out->action[i]);
-  fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d,%.5f\n", out->vbar[0], out->vbar[1],
+  fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d,%.5f,%.6f,%.6g\n", out->vbar[0], out->vbar[1],
           have ? r->vwin[0] : 0.0, have ? r->vwin[1] : 0.0, out->stance, out->phase, f[0], f[1], out->qp_iter,
-          out->fallback, out->feet_dy);
+          out->fallback, out->feet_dy, sim_yaw(s->qpos), cmd->wz);
 }
 
 /* Sets r->fell and the message when the plant has fallen: its true base pose against the ground
@@ -603,6 +705,16 @@ static int sim_step(const sim_opts *o, sim_run *r, long k) {
   r->feet_sum += out->feet_dy;
   if (r->last_stance >= 0 && out->stance != r->last_stance) r->steps++;
   r->last_stance = out->stance;
+  if (!o->stand) {  /* the commanded heading turns from the second tick on, as the controller's */
+    const double yaw = sim_yaw(r->s.qpos), dyaw = sim_wrap(yaw - r->yaw_prev);
+    if (k > 0) { r->hd_cmd += cmd.wz * r->dt; r->hd_turned += cmd.wz * r->dt; }
+    r->yaw_turned += dyaw;
+    r->yaw_prev = yaw;
+    const double e = sim_wrap(yaw - r->hd_cmd);
+    r->hd_sq += e * e;
+    r->hd_max = fmax(r->hd_max, fabs(e));
+    r->hd_n++;
+  }
 
   if (k % r->plan_every == 0) {
     const int have = sim_window(r, t, &cmd);
@@ -660,6 +772,10 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
   } else {
     printf("velocity error: n/a (the run ended before t = %.2f s)\n", r->err_from);
   }
+  if (r->hd_n > 0)
+    printf("heading error: %.4f rad RMS, max %.4f rad (base yaw minus the commanded heading); turned %.3f rad, "
+           "commanded %.3f rad\n",
+           sqrt(r->hd_sq / (double)r->hd_n), r->hd_max, r->yaw_turned, r->hd_turned);
   printf("falls: %d  QP fallbacks: %ld ticks  QP iterations: %.1f mean\n", r->fell, fallbacks,
          ticks ? (double)r->qp_iter_sum / ticks : 0.0);
   printf("feet: lateral sole-centre distance min %.3f m (mean %.3f m); landing targets clamped: %ld; "

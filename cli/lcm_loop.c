@@ -62,15 +62,16 @@ void lcm_state_from_gait(const gait_state *s, libgait_state_t *out) {
   out->contact[1] = s->contact[1] ? 1 : 0;
 }
 
-int lcm_loop_check_command(int mode, double vx, double vy, double height, char *why, int whylen) {
+int lcm_loop_check_command(int mode, double vx, double vy, double height, double wz, char *why, int whylen) {
   const char *bad = NULL;
   if (mode < LIBGAIT_COMMAND_T_MODE_STAND || mode > LIBGAIT_COMMAND_T_MODE_STOP) bad = "mode not STAND, WALK, DAMP or STOP";
   else if (!isfinite(vx) || fabs(vx) > 3) bad = "v_x outside [-3, 3] m/s";
   else if (!isfinite(vy) || fabs(vy) > 1) bad = "v_y outside [-1, 1] m/s";
   else if (!isfinite(height) || (height > 0 && (height < 0.3 || height > 1.5)))
     bad = "height outside [0.3, 1.5] m (<= 0: the default)";
+  else if (!isfinite(wz) || fabs(wz) > GAIT_YAW_RATE_MAX) bad = "yaw_rate outside [-1, 1] rad/s";
   if (!bad) return 0;
-  snprintf(why, (size_t)whylen, "mode %d v (%g, %g) height %g: %s", mode, vx, vy, height, bad);
+  snprintf(why, (size_t)whylen, "mode %d v (%g, %g) height %g yaw_rate %g: %s", mode, vx, vy, height, wz, bad);
   return -1;
 }
 
@@ -180,7 +181,8 @@ static int opts_valid(const lcm_loop_opts *o) {
          o->max_qp_fails >= 1 && o->quat_tol > 0 && o->range_margin >= 0 && o->max_utime_jump_s > 0 &&
          o->max_base_vel > 0 && o->max_rate > 0 && o->max_joint_vel > 0 && o->max_xy > 0 && o->max_z > 0 &&
          o->jump_slack >= 0 &&
-         lcm_loop_check_command((int)o->start.mode, o->start.vx, o->start.vy, o->start.height, why, sizeof why) == 0;
+         lcm_loop_check_command((int)o->start.mode, o->start.vx, o->start.vy, o->start.height, o->start.wz, why,
+                                sizeof why) == 0;
 }
 
 int lcm_loop_init(lcm_loop *L, const gait_model *gm, gait_data *gd, const lcm_limits *lim,
@@ -355,7 +357,7 @@ void lcm_loop_on_command(lcm_loop *L, const void *buf, int len, double now) {
     fault(L, F_COMMAND, why);
     return;
   }
-  if (lcm_loop_check_command(c->mode, c->v_x, c->v_y, c->height, why, sizeof why)) {
+  if (lcm_loop_check_command(c->mode, c->v_x, c->v_y, c->height, c->yaw_rate, why, sizeof why)) {
     fault(L, F_COMMAND, why);
     return;
   }
@@ -364,6 +366,7 @@ void lcm_loop_on_command(lcm_loop *L, const void *buf, int len, double now) {
   L->cmd.vx = c->v_x;
   L->cmd.vy = c->v_y;
   L->cmd.height = c->height;
+  L->cmd.wz = c->yaw_rate;
   int go = c->mode == LIBGAIT_COMMAND_T_MODE_STAND || c->mode == LIBGAIT_COMMAND_T_MODE_WALK;
   if (was_damped && go) L->need_reset = 1;
   /* the only way out of safety damping; the controller restarts from the next state */

@@ -128,7 +128,7 @@ int lcm_loop_check_state(const lcm_limits *lim, const lcm_loop_opts *o, const li
                          const libgait_state_t *prev, char *why, int whylen);
 /* The one check of an operator command, for command_t messages and the --start options alike:
  * 0 when valid, else -1 with the reason in why. */
-int lcm_loop_check_command(int mode, double vx, double vy, double height, char *why, int whylen);
+int lcm_loop_check_command(int mode, double vx, double vy, double height, double wz, char *why, int whylen);
 
 /* state_t <-> gait_state */
 void lcm_state_to_gait(const libgait_state_t *in, gait_state *s);

@@ -22,15 +22,18 @@
 #define QUEUE 512   /* motor commands in flight through the delay line */
 #define NLATE 16    /* wake-up lateness histogram, 1 ms bins */
 
+#define SIM_PI 3.14159265358979323846
+
 static const char *USAGE =
-  "--lcm [--url URL] [--duration S] [--delay-ms D] [--hold-ms H] [--speed VX | --stand] [options]\n"
+  "--lcm [--url URL] [--duration S] [--delay-ms D] [--hold-ms H] [--speed VX] [--yaw-rate WZ]\n"
+  "       [--stand] [options]\n"
   "       [--plant FILE] [world options]\n"
   "\nPlays the robot for `gaitctl lcm`: publishes the MuJoCo state on the state channel at 1 kHz in real\n"
   "time (absolute deadlines; a step that wakes 1 ms or more late counts as an overrun) and applies the\n"
   "libgait.motor_command_t it receives, tau + kp (q_target - q) + kd (qd_target - qd) with its own joint\n"
   "readings, --delay-ms after the kernel received it. Without a fresh command for --hold-ms it damps on\n"
-  "its own until the next one comes. Physics starts when the first motor command arrives. --speed or\n"
-  "--stand also publish operator commands at --command-hz. --lockstep steps as soon as the answer to\n"
+  "its own until the next one comes. Physics starts when the first motor command arrives. --speed,\n"
+  "--yaw-rate or --stand also publish operator commands at --command-hz. --lockstep steps as soon as the answer to\n"
   "the last state arrived instead of in real time: the same loop on a machine too loaded for 1 kHz.\n"
   "--max-rtf R bounds it to R times real time, for listeners outside the loop (lcm-logger) that must\n"
   "keep up. The real-time options apply before LCM starts; each exits with status 2 when refused.\n"
@@ -58,8 +61,8 @@ typedef struct {
 
 typedef struct {
   const char *url, *model, *json, *state_ch, *motor_ch, *command_ch;
-  int stand, speed_seen, quiet, lockstep;
-  double duration, delay_ms, hold_ms, wait_s, vx, vy, height, command_hz, max_rtf;
+  int stand, speed_seen, wz_seen, walk, quiet, lockstep;  /* walk: --speed or --yaw-rate given */
+  double duration, delay_ms, hold_ms, wait_s, vx, vy, wz, height, command_hz, max_rtf;
   lcm_rt_opts rt;
   world_opts wo;      /* --plant and the world (cli/world_opts.h) */
 } sim_args;
@@ -79,6 +82,7 @@ typedef struct {
   long late_hist[NLATE];
   double late_max_us;
   double z_min, z_max, fall_time, t_first, x0, y0, t0_wall, wall;
+  double yaw_prev, turned;    /* the base yaw at the last step, and the yaw turned since the start (unwrapped) */
   int64_t t0_ns;              /* the real-time schedule: step k is due at t0_ns + (k + 1) ms */
   double pace_t0;             /* the --max-rtf clock, from the first lockstep step */
 } sim_run;
@@ -145,6 +149,7 @@ static int parse(int argc, char **argv, sim_args *a) {
     {"--wait-s", OPT_DOUBLE, &a->wait_s, "S", "give up when no motor command came after S wall seconds (default 10)", NULL},
     {"--speed", OPT_DOUBLE, &a->vx, "VX", "publish WALK commands at this forward speed, m/s", &a->speed_seen},
     {"--vy", OPT_DOUBLE, &a->vy, "VY", "lateral speed of the WALK commands, m/s", NULL},
+    {"--yaw-rate", OPT_DOUBLE, &a->wz, "WZ", "publish WALK commands with this yaw rate, rad/s, |WZ| <= 1 (with --speed, or alone: turning in place)", &a->wz_seen},
     {"--stand", OPT_FLAG, &a->stand, "", "publish STAND commands", NULL},
     {"--height", OPT_DOUBLE, &a->height, "H", "base height in the published commands, m (default: controller's)", NULL},
     {"--command-hz", OPT_DOUBLE, &a->command_hz, "HZ", "rate of the published commands (default 10)", NULL},
@@ -169,15 +174,16 @@ static int parse(int argc, char **argv, sim_args *a) {
   if (!(a->delay_ms >= 0 && a->delay_ms <= 1000)) return cli_usage_error("sim", "--delay-ms must be in [0, 1000]");
   if (!(a->hold_ms > 0 && a->hold_ms <= 1e4)) return cli_usage_error("sim", "--hold-ms must be in (0, 10000]");
   if (!(a->wait_s > 0 && a->wait_s <= 1e4)) return cli_usage_error("sim", "--wait-s must be in (0, 10000]");
-  if (a->stand && a->speed_seen) return cli_usage_error("sim", "--stand and --speed exclude each other");
+  if (a->stand && (a->speed_seen || a->wz_seen)) return cli_usage_error("sim", "--stand and --speed/--yaw-rate exclude each other");
+  a->walk = a->speed_seen || a->wz_seen;
   if (a->lockstep && a->delay_ms > 0) return cli_usage_error("sim", "--lockstep and --delay-ms exclude each other");
   if (!(a->max_rtf >= 0 && a->max_rtf <= 1000)) return cli_usage_error("sim", "--max-rtf must be in [0, 1000]");
   if (a->max_rtf > 0 && !a->lockstep) return cli_usage_error("sim", "--max-rtf needs --lockstep (without it the robot runs in real time)");
   if (!(a->command_hz > 0 && a->command_hz <= 1000)) return cli_usage_error("sim", "--command-hz must be in (0, 1000]");
   char why[160];
-  if ((a->stand || a->speed_seen) &&
+  if ((a->stand || a->walk) &&
       lcm_loop_check_command(a->stand ? LIBGAIT_COMMAND_T_MODE_STAND : LIBGAIT_COMMAND_T_MODE_WALK, a->vx, a->vy, a->height,
-                             why, sizeof why))
+                             a->wz, why, sizeof why))
     return cli_usage_error("sim", "the operator command: %s", why);
   return lcm_rt_check("sim", &a->rt);
 }
@@ -227,6 +233,7 @@ static int setup(const sim_args *a, sim_run *r) {
   gait_plant_true_state(r->plant, &s);
   r->x0 = s.qpos[0];
   r->y0 = s.qpos[1];
+  r->yaw_prev = atan2(2 * (s.qpos[3] * s.qpos[6] + s.qpos[4] * s.qpos[5]), 1 - 2 * (s.qpos[5] * s.qpos[5] + s.qpos[6] * s.qpos[6]));
   return CLI_OK;
 }
 
@@ -249,6 +256,7 @@ static void publish_operator(const sim_args *a, sim_run *r, uint8_t *tx, int txl
   c.v_x = a->vx;
   c.v_y = a->vy;
   c.height = a->height;
+  c.yaw_rate = a->stand ? 0.0 : a->wz;
   int n = libgait_command_t_encode(tx, 0, txlen, &c);
   if (n > 0) lcm_publish(r->bus.lc, a->command_ch, tx, (unsigned)n);
 }
@@ -356,10 +364,10 @@ static void loop(const sim_args *a, sim_run *r) {
   r->t0_ns = gait_clock_ns();
   if (!a->quiet)
     fprintf(stderr, "gaitctl sim --lcm: %s, state on %s, motor commands from %s%s\n", a->url, a->state_ch, a->motor_ch,
-            (a->stand || a->speed_seen) ? ", publishing operator commands" : "");
+            (a->stand || a->walk) ? ", publishing operator commands" : "");
   while (!got_signal) {
     /* operator commands, before the state so the first tick already sees one */
-    if ((a->stand || a->speed_seen) && r->k % cmd_every == 0) publish_operator(a, r, tx, sizeof tx);
+    if ((a->stand || a->walk) && r->k % cmd_every == 0) publish_operator(a, r, tx, sizeof tx);
     int64_t utime = publish_state(a, r, tx, sizeof tx);
     double now = wait_step(a, r, utime);
     take_commands(a, r, now);
@@ -381,6 +389,13 @@ static void loop(const sim_args *a, sim_run *r) {
     double z = s.qpos[2];
     if (z < r->z_min) r->z_min = z;
     if (z > r->z_max) r->z_max = z;
+    {
+      const double *q = s.qpos + 3, yaw = atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]));
+      double d = yaw - r->yaw_prev;
+      d -= 2 * SIM_PI * floor((d + SIM_PI) / (2 * SIM_PI));
+      r->turned += d;
+      r->yaw_prev = yaw;
+    }
     if (gait_plant_fallen(r->plant) != GAIT_UPRIGHT) { r->fell = 1; r->fall_time = gait_plant_time(r->plant); break; }
     if (!a->quiet && r->k % 500 == 0)
       fprintf(stderr, "\rt %6.2f s  x %+.3f m  z %.3f m  answers %ld/%ld ", gait_plant_time(r->plant), s.qpos[0] - r->x0,
@@ -412,8 +427,9 @@ static int report(const sim_args *a, sim_run *r) {
   long udp_drops = lcm_rt_udp_drops();
   double z0 = r->started ? r->z_min : s.qpos[2], z1 = r->started ? r->z_max : s.qpos[2];
   const char *verdict = !r->started ? "NO CONTROLLER (no motor command received)" : (r->fell ? "FELL" : "stayed up");
-  printf("sim --lcm: %.2f s simulated in %.2f s wall, walked %+.3f m (x) %+.3f m (y), base height %.3f..%.3f m, %s\n",
-         sim_t, r->wall, dx, dy, z0, z1, verdict);
+  printf("sim --lcm: %.2f s simulated in %.2f s wall, walked %+.3f m (x) %+.3f m (y), turned %+.3f rad, base height "
+         "%.3f..%.3f m, %s\n",
+         sim_t, r->wall, dx, dy, r->turned, z0, z1, verdict);
   printf("  states published %ld, motor commands %ld (answers %ld, damping %ld, bad %ld, dropped %ld), hold timeouts %ld"
          " (%ld ticks damped), overruns %ld (wake-up >= 1 ms late; latest %.0f us), udp drops %ld, round trip median %.0f us"
          " p99 %.0f us max %.0f us%s\n",
@@ -430,11 +446,11 @@ static int report(const sim_args *a, sim_run *r) {
   if (!f) { fprintf(stderr, "gaitctl sim: cannot write %s\n", a->json); return CLI_FAIL; }
   fprintf(f,
           "{\"started\": %s, \"first_command_wall_s\": %.4f, \"sim_time\": %.4f, \"wall_time\": %.4f, \"dx\": %.6f, "
-          "\"dy\": %.6f, \"z_min\": %.6f, \"z_max\": %.6f, \"fell\": %s, \"fall_time\": %.4f, \"states_published\": %ld, "
+          "\"dy\": %.6f, \"turned\": %.6f, \"z_min\": %.6f, \"z_max\": %.6f, \"fell\": %s, \"fall_time\": %.4f, \"states_published\": %ld, "
           "\"motor_received\": %ld, \"motor_answers\": %ld, \"motor_damping\": %ld, \"motor_bad\": %ld, "
           "\"motor_dropped\": %ld, \"hold_timeouts\": %ld, \"damp_ticks\": %ld, \"overruns\": %ld, \"late_max_us\": %.1f, "
           "\"late_hist_ms\": [",
-          r->started ? "true" : "false", r->t_first, sim_t, r->wall, dx, dy, z0, z1, r->fell ? "true" : "false", r->fall_time,
+          r->started ? "true" : "false", r->t_first, sim_t, r->wall, dx, dy, r->turned, z0, z1, r->fell ? "true" : "false", r->fall_time,
           r->published, b->received, b->answers, b->damp_cmds, b->bad, b->dropped, r->hold_timeouts, r->damp_ticks,
           r->overruns, r->late_max_us);
   for (int i = 0; i < NLATE; i++) fprintf(f, "%s%ld", i ? ", " : "", r->late_hist[i]);

@@ -44,7 +44,7 @@ int main(int argc, char **argv) {
   }
 
   /* the 1 kHz loop */
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0, 0};
   gait_output out;
   long ticks = 0, missed = 0, qp_fallbacks = 0, stale = 0;
   int damping = 0;

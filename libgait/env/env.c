@@ -65,6 +65,7 @@ struct gait_env {
   int running;                 /* an episode is live: the thread waits in the hook for an action */
   uint64_t rng;
   double cmd[2];
+  double wz;                   /* commanded yaw rate (wz_min..wz_max; 0 for a command given) */
   double height, height_goal;  /* commanded base height and where it is going (height_max > 0) */
   int redraw;                  /* draw the command again before the next tick (with cmd_change_prob) */
   long steps;
@@ -146,6 +147,8 @@ static void draw_command(gait_env *e) {
     e->cmd[0] = c->vx_min + (c->vx_max - c->vx_min) * gait_rng_uniform(&e->rng);
   }
   e->cmd[1] = c->vy_min + (c->vy_max - c->vy_min) * gait_rng_uniform(&e->rng);
+  /* drawn only from a range, so the default (0) keeps every other draw as it was */
+  e->wz = c->wz_max > c->wz_min ? c->wz_min + (c->wz_max - c->wz_min) * gait_rng_uniform(&e->rng) : c->wz_min;
   draw_height(e);
 }
 
@@ -175,6 +178,7 @@ static int take_request(gait_env *e, double a[4]) {
     if (e->req_has_override) {
       e->cmd[0] = e->req_override[0];
       e->cmd[1] = e->req_override[1];
+      e->wz = 0;
       e->req_has_override = 0;
     }
     e->req = REQ_NONE;
@@ -292,7 +296,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   v0[0] = c->init_v_std * gait_rng_normal(&e->rng);
   v0[1] = c->init_v_std * gait_rng_normal(&e->rng);
   e->height = e->height_goal = 1.0;
-  if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; draw_height(e); }
+  if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; e->wz = 0; draw_height(e); }
   else draw_command(e);
   /* drawn only when asked for, so the default keeps every other draw (and trajectory) as it was */
   e->warm_left = warm && c->init_alip_steps > 0 ? (long)(gait_rng_next(&e->rng) % (uint64_t)(c->init_alip_steps + 1)) : 0;
@@ -319,7 +323,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
       const double step = c->height_rate * dt, gap = e->height_goal - e->height;
       e->height = fabs(gap) <= step ? e->height_goal : e->height + (gap > 0 ? step : -step);
     }
-    gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], c->height_max > 0 ? e->height : 0};
+    gait_command gc = {GAIT_MODE_WALK, e->cmd[0], e->cmd[1], c->height_max > 0 ? e->height : 0, e->wz};
     gait_plant_prepare(e->plant);
     rc = gait_tick_plant(e->gm, e->gd, e->plant, &gc, &out);
     if (!e->running) return 0;                    /* truncated at max_steps: published */
@@ -408,6 +412,7 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
             !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0) ||
             !(c.w_clamp >= 0 && c.w_clamp < 1e6) ||
+            !(c.wz_max >= c.wz_min && c.wz_min >= -GAIT_YAW_RATE_MAX && c.wz_max <= GAIT_YAW_RATE_MAX) ||
             !(c.height_min == 0 && c.height_max == 0 ? 1 : c.height_min > 0.5 && c.height_max < 1.3 &&
               c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);

@@ -52,7 +52,9 @@ struct gait_data {
   int64_t planner_us;               /* time since the last planner step, us */
   int clock_started;                /* last_utime holds the previous tick's state time */
   int64_t last_utime;
-  double yaw_des;
+  double yaw_des;                   /* the heading the torso is held to, rad (wrapped) */
+  double turn;                      /* the command frame's yaw from the world axes: the integral of the
+                                       commanded wz while walking since gait_reset, rad (wrapped) */
   double ground_z;                  /* the ground's height under the robot, from its stance feet */
   double stand_xy[2];
   double hist[VBAR_HIST][2];
@@ -338,6 +340,7 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->clock_started = 0;
   d->last_utime = 0;
   d->yaw_des = yaw_of_quat(s->qpos + 3);
+  d->turn = 0;
   d->ground_z = 0;
   update_ground(m, d, 0.5 * (d->terms.foot_pos[0][2] + d->terms.foot_pos[1][2]));
   for (int k = 0; k < 2; k++) d->stand_xy[k] = 0.5 * (d->terms.foot_pos[0][k] + d->terms.foot_pos[1][k]);
@@ -363,6 +366,23 @@ static void heading_to_world(double yaw, const double a[2], double w[2]) {
   w[1] = s * a[0] + c * a[1];
 }
 
+static double wrap_pi(double a) {
+  if (a > mjPI || a <= -mjPI) a -= 2 * mjPI * floor((a + mjPI) / (2 * mjPI));
+  return a <= -mjPI ? a + 2 * mjPI : a;
+}
+
+/* The commanded velocity in the world frame: (vx, vy) of the command frame, turned by d->turn. Taken
+ * as given while the frame has not turned, so a command without wz is the world-frame one exactly. */
+static void cmd_velocity(const gait_data *d, const gait_command *cmd, double v[2]) {
+  if (d->turn == 0) {
+    v[0] = cmd->vx;
+    v[1] = cmd->vy;
+  } else {
+    const double a[2] = {cmd->vx, cmd->vy};
+    heading_to_world(d->turn, a, v);
+  }
+}
+
 static void fill_planner_input(const gait_model *m, gait_data *d, const gait_command *cmd, double height) {
   const gait_robot_terms *t = &d->terms;
   gait_planner_input *in = &d->pin;
@@ -373,8 +393,8 @@ static void fill_planner_input(const gait_model *m, gait_data *d, const gait_com
   in->mass = t->mass;
   in->height = height;
   in->step_width = m->cfg.step_width;
-  in->cmd_v[0] = cmd->vx;
-  in->cmd_v[1] = cmd->vy;
+  cmd_velocity(d, cmd, in->cmd_v);
+  in->cmd_wz = cmd->mode == GAIT_MODE_WALK ? cmd->wz : 0.0;
   in->vbar[0] = d->vbar[0];
   in->vbar[1] = d->vbar[1];
   in->yaw = t->yaw;
@@ -492,22 +512,29 @@ static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, 
   k->base_acc[2] = g->kp_z * (d->ground_z + height - t->base_pos[2]) - g->kd_z * t->base_vel[2];
   k->w_base[2] = g->w_z;
   if (d->walking) {
-    double off[2];
+    double off[2], v[2];
     heading_to_world(t->yaw, d->action + 2, off);
-    k->base_acc[0] = g->kv_xy * (cmd->vx + off[0] - t->base_vel[0]);
-    k->base_acc[1] = g->kv_xy * (cmd->vy + off[1] - t->base_vel[1]);
+    cmd_velocity(d, cmd, v);
+    k->base_acc[0] = g->kv_xy * (v[0] + off[0] - t->base_vel[0]);
+    k->base_acc[1] = g->kv_xy * (v[1] + off[1] - t->base_vel[1]);
   } else {
     /* the CoM over the middle of the feet, through the base's acceleration */
     for (int a = 0; a < 2; a++)
       k->base_acc[a] = g->kp_xy * (d->stand_xy[a] - t->com[a]) - g->kd_xy * t->com_vel[a];
   }
   k->w_base[0] = k->w_base[1] = d->walking ? g->w_vxy : g->w_xy;
-  /* torso upright with the held heading (base frame) */
-  double ew[3], eb[3];
+  /* torso upright with the held heading (base frame); while turning, the heading's rate is the
+   * velocity the damping term tracks, so the torso follows it without a lag */
+  const double wz = d->walking && cmd->mode == GAIT_MODE_WALK ? cmd->wz : 0.0;
+  double ew[3], eb[3], wb[3] = {0, 0, 0};
   rot_error_world(d->yaw_des, t->base_R, ew);
   mju_rotVecMatT(eb, ew, t->base_R);
+  if (wz != 0) {
+    const double wzw[3] = {0, 0, wz};
+    mju_rotVecMatT(wb, wzw, t->base_R);
+  }
   for (int a = 0; a < 3; a++) {
-    k->rot_acc[a] = g->kp_rot * eb[a] - g->kd_rot * t->base_omega[a];
+    k->rot_acc[a] = g->kp_rot * eb[a] - g->kd_rot * (t->base_omega[a] - wb[a]);
     k->w_rot[a] = g->w_rot;
   }
   /* swing foot on its minimum-jerk trajectory, sole flat */
@@ -523,9 +550,19 @@ static void build_tasks(const gait_model *m, gait_data *d, const gait_state *s, 
     }
     if (n2 > g->max_sw_acc * g->max_sw_acc)
       for (int c = 0; c < 3; c++) k->foot_acc[f][c] *= g->max_sw_acc / sqrt(n2);
-    rot_error_world(d->yaw_des, t->foot_R[f], ew);
+    /* sole flat, its yaw at the held heading; while turning it swings from half a step's turn
+     * behind the heading to half a step's turn ahead of it (minimum jerk), so over its stance the
+     * torso turns from one side of the foot's yaw to the other */
+    double fyaw = d->yaw_des, fwz = 0;
+    if (wz != 0) {
+      const double T = m->cfg.step_duration, ph = fmin(1.0, fmax(0.0, d->step_t / d->swing.T));
+      const double sh = ph * ph * ph * (10 - 15 * ph + 6 * ph * ph), dsh = 30 * ph * ph * (1 - ph) * (1 - ph);
+      fyaw += wz * T * (sh - 0.5);
+      fwz = wz * (1 + dsh * T / d->swing.T);
+    }
+    rot_error_world(fyaw, t->foot_R[f], ew);
     for (int c = 0; c < 3; c++) {
-      k->foot_acc[f][3 + c] = g->kp_swr * ew[c] - g->kd_swr * t->foot_vel[f][3 + c];
+      k->foot_acc[f][3 + c] = g->kp_swr * ew[c] - g->kd_swr * (t->foot_vel[f][3 + c] - (c == 2 ? fwz : 0.0));
       k->w_foot[f][3 + c] = g->w_swr;
     }
   }
@@ -545,9 +582,11 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
                      gait_output *out, mjData *staged) {
   if (!m || !d || !s || !cmd || !out) return GAIT_E_INVAL;
   if (!d->reset_done) return GAIT_E_STATE;
-  if (!state_finite(s) || !isfinite(cmd->vx) || !isfinite(cmd->vy) || !isfinite(cmd->height))
+  if (!state_finite(s) || !isfinite(cmd->vx) || !isfinite(cmd->vy) || !isfinite(cmd->height) ||
+      !isfinite(cmd->wz))
     return GAIT_E_NONFINITE;
-  if (cmd->mode < GAIT_MODE_STAND || cmd->mode > GAIT_MODE_STOP) return GAIT_E_INVAL;
+  if (cmd->mode < GAIT_MODE_STAND || cmd->mode > GAIT_MODE_STOP || fabs(cmd->wz) > GAIT_YAW_RATE_MAX)
+    return GAIT_E_INVAL;
   /* elapsed time from the state's own clock: a controller that falls behind (states skipped) keeps
    * the gait in step with the robot. The first tick after a reset has no previous state: nominal. */
   int64_t du = m->tick_us;
@@ -580,6 +619,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
     out->fallbacks = d->fallbacks;
     out->target_clamps = d->target_clamps;
     out->retarget_limits = d->retarget_limits;
+    out->heading = d->yaw_des;
     return GAIT_OK;
   }
 
@@ -598,6 +638,10 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
     start_step(m, d, stance);
   } else if (d->walking) {
     d->step_t += dt;
+    if (want_walk && cmd->wz != 0) {  /* the command frame and the held heading turn together */
+      d->turn = wrap_pi(d->turn + cmd->wz * dt);
+      d->yaw_des = wrap_pi(d->yaw_des + cmd->wz * dt);
+    }
     int sw = 1 - d->stance;
     double target_z = d->swing.target[2];
     int touchdown = d->step_t >= T;
@@ -665,6 +709,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   out->fallbacks = d->fallbacks;
   out->target_clamps = d->target_clamps;
   out->retarget_limits = d->retarget_limits;
+  out->heading = d->yaw_des;
   {
     const double *fl = d->terms.foot_pos[GAIT_LEFT], *fr = d->terms.foot_pos[GAIT_RIGHT];
     out->feet_dy = -sin(d->terms.yaw) * (fl[0] - fr[0]) + cos(d->terms.yaw) * (fl[1] - fr[1]);

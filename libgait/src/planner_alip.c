@@ -77,26 +77,33 @@ static void velocity_target(const gait_alip_params *p, const gait_planner_input 
   vt[1] = vd[1];
   integ[0] = integ[1] = 0.0;
   if (!(p->vbar_gain > 0 || integral)) return;
-  double vb[2];
+  double vb[2], vc[2] = {vd[0], vd[1]};
   to_heading(cy, sy, in->vbar[0], in->vbar[1], vb);
+  if (in->cmd_wz != 0) {
+    /* vbar is the mean over the last step: compare it with the command of its middle, half a step's
+     * turn back (the heading frame turns with the command) */
+    const double b = -0.5 * in->cmd_wz * in->T, cb = cos(b), sb = sin(b);
+    vc[0] = cb * vd[0] - sb * vd[1];
+    vc[1] = sb * vd[0] + cb * vd[1];
+  }
   for (int k = 0; k < 2; k++) {
     if (integral) { /* the previous offsets are the integrator's state; the clipped error keeps
                      * a start or a speed change from winding it up */
-      double e = clampd(vd[k] - vb[k], -p->integral_err_max, p->integral_err_max);
+      double e = clampd(vc[k] - vb[k], -p->integral_err_max, p->integral_err_max);
       integ[k] = clampd(in->a_prev[2 + k] + p->integral_rate * p->planner_dt * e, -p->integral_max,
                         p->integral_max);
     }
-    vt[k] += integ[k] + p->vbar_gain * (vd[k] - vb[k]);
+    vt[k] += integ[k] + p->vbar_gain * (vc[k] - vb[k]);
   }
 }
 
 int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, double a[4]) {
   if (!p || !in || !a) return GAIT_E_INVAL;
-  const double sc[] = {in->t, in->T, in->mass, in->step_width, in->yaw};
+  const double sc[] = {in->t, in->T, in->mass, in->step_width, in->yaw, in->cmd_wz};
   const int integral = p->velocity_offsets == 2;
   const int need_vbar = p->vbar_gain > 0 || integral;
   if ((need_vbar && !finite_n(in->vbar, 2)) || (integral && !finite_n(in->a_prev + 2, 2)) ||
-      !finite_n(sc, 5) ||
+      !finite_n(sc, 6) ||
       !finite_n(in->cmd_v, 2) || !finite_n(in->base_pos, 3) ||
       !finite_n(in->com, 3) || !finite_n(in->stance_foot, 3) || !finite_n(in->L_stance, 3))
     return GAIT_E_NONFINITE;
@@ -127,9 +134,17 @@ int gait_alip_plan(const gait_alip_params *p, const gait_planner_input *in, doub
    * foot: left (+y) when the next stance is the right foot */
   const double sigma = in->stance == GAIT_LEFT ? 1.0 : -1.0;
   const double lat = 0.5 * W * l * th; /* end-of-step lateral speed of the zero-velocity gait */
-  const double L_des[2] = {mH * kappa * vt[0], mH * (kappa * vt[1] + sigma * lat)};
+  double L_des[2] = {mH * kappa * vt[0], mH * (kappa * vt[1] + sigma * lat)};
 
   const double tau = in->t < T ? T - in->t : 0.0;
+  if (in->cmd_wz != 0) {
+    /* turning: the next step's target momentum is meant in the heading frame at its end, which the
+     * command turns by wz (tau + T) from now; in this frame it is that much rotated (per-plane
+     * (L_y, -L_x) rotates as a vector) */
+    const double b = in->cmd_wz * (tau + T), cb = cos(b), sb = sin(b), l0 = L_des[0];
+    L_des[0] = cb * l0 - sb * L_des[1];
+    L_des[1] = sb * l0 + cb * L_des[1];
+  }
   const double cT = cosh(l * T), sT = sinh(l * T);
   double land[2]; /* landing point relative to the stance foot, heading frame */
   for (int k = 0; k < 2; k++) {

@@ -35,7 +35,7 @@ int main(void) {
   memset(&s, 0, sizeof s);
   gait_stand_pose(m, s.qpos);
   EXPECT(gait_reset(m, d, &s) == GAIT_OK, "gait_reset");
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0, 0};
   gait_output out;
   /* the standing pose held still: the controller answers with finite torques within the limits that
    * hold the robot's weight (the knees carry it) */

@@ -358,6 +358,84 @@ static void test_heading_invariance(void) {
   for (int i = 0; i < 4; i++) CHECK_NEAR(b[i], a[i], 1e-12);
 }
 
+/* Turning: the pure ALIP biped walked with a heading frame that turns at wz (the command turning with
+ * it, as the controller gives it). Returns the worst error over the last `last` gait cycles (two
+ * steps: the sway cancels) of the mean CoM velocity, in the heading frame at the cycle's middle,
+ * against a walk along the circle at v (its chord: v sin(wz T) / (wz T)) and no lateral motion, and
+ * the mean lateral foot spacing in the heading frame at touchdown. use_wz 0 hides the rate from the
+ * planner. */
+static double walk_turning(const gait_alip_params *p, double v, double wz, int use_wz, int nsteps, int last,
+                           double *width) {
+  alip_sim s;
+  start(&s, 1.0, 0.4, 0.27);
+  const int nplan = (int)lround(s.T / 0.02), sub = 20;
+  const double chord = wz != 0 ? v * sin(wz * s.T) / (wz * s.T) : v;
+  double worst = 0, c_prev[2] = {0, 0};
+  *width = 0;
+  for (int k = 0; k < nsteps; k++) {
+    const double c0[2] = {s.com[0], s.com[1]};
+    double land[2] = {0, 0};
+    for (int j = 0; j < nplan; j++) {
+      const double t = (k * nplan + j) * 0.02, yaw = wz * t;
+      const double vd[2] = {v * cos(yaw), v * sin(yaw)};
+      gait_planner_input in;
+      s.hist[s.nhist % 32][0] = s.com[0];
+      s.hist[s.nhist % 32][1] = s.com[1];
+      s.nhist++;
+      fill_input(&s, j * 0.02, vd, &in);
+      in.yaw = yaw;
+      in.cmd_wz = use_wz ? wz : 0.0;
+      double a[4];
+      CHECK(gait_alip_plan(p, &in, a) == GAIT_OK, "plan");
+      memcpy(s.a_prev, a, sizeof s.a_prev);
+      land[0] = in.base_pos[0] + cos(yaw) * a[0] - sin(yaw) * a[1];
+      land[1] = in.base_pos[1] + sin(yaw) * a[0] + cos(yaw) * a[1];
+      for (int i = 0; i < sub; i++)
+        for (int d = 0; d < 2; d++) {
+          double x = s.com[d] - s.stance_foot[d];
+          rk4t(s.H, 0.02 / sub, 0.0, &x, &s.L[d]);
+          s.com[d] = s.stance_foot[d] + x;
+        }
+    }
+    if (k >= nsteps - last && (nsteps - 1 - k) % 2 == 0) {  /* steps k-1 and k: one cycle */
+      const double ym = wz * k * s.T, ye = wz * (k + 1) * s.T;
+      const double vw[2] = {(s.com[0] - c_prev[0]) / (2 * s.T), (s.com[1] - c_prev[1]) / (2 * s.T)};
+      const double vh[2] = {cos(ym) * vw[0] + sin(ym) * vw[1], -sin(ym) * vw[0] + cos(ym) * vw[1]};
+      worst = fmax(worst, hypot(vh[0] - chord, vh[1]));
+      *width += 2 * fabs(-sin(ye) * (land[0] - s.stance_foot[0]) + cos(ye) * (land[1] - s.stance_foot[1])) / last;
+    }
+    c_prev[0] = c0[0];
+    c_prev[1] = c0[1];
+    s.stance_foot[0] = land[0];
+    s.stance_foot[1] = land[1];
+    s.stance = 1 - s.stance;
+  }
+  return worst;
+}
+
+static void test_turning(void) {
+  gait_alip_params p;
+  gait_alip_params_default(&p);
+  p.velocity_offsets = 0;
+  const double cases[][2] = {{0.5, 0.25}, {0.5, -0.25}, {0.3, 0.5}, {0.0, 0.5}, {0.0, -1.0}, {1.0, 0.5}};
+  for (int i = 0; i < 6; i++) {
+    double w, w0;
+    const double e = walk_turning(&p, cases[i][0], cases[i][1], 1, 60, 20, &w);
+    const double e0 = walk_turning(&p, cases[i][0], cases[i][1], 0, 60, 20, &w0);
+    printf("turning v %.2f wz %+.2f: forward speed error %.4f m/s (%.4f with the rate hidden), width %.3f m\n",
+           cases[i][0], cases[i][1], e, e0, w);
+    CHECK(e < 0.01, "v %.2f wz %.2f: cycle-mean velocity off by %.4f m/s", cases[i][0], cases[i][1], e);
+    /* walking, the rate is what keeps it on the circle: hidden, the momentum target lags the turn */
+    if (cases[i][0] > 0) CHECK(e0 > 0.03, "v %.2f wz %.2f: %.4f m/s off without the rate", cases[i][0], cases[i][1], e0);
+    CHECK(fabs(w - 0.27) < 0.03, "v %.2f wz %.2f: lateral spacing %.3f m in the heading frame", cases[i][0], cases[i][1], w);
+  }
+  /* the integral correction (the default) keeps tracking while turning */
+  gait_alip_params_default(&p);
+  double w;
+  const double e = walk_turning(&p, 0.5, 0.25, 1, 80, 20, &w);
+  CHECK(e < 0.01 && fabs(w - 0.27) < 0.03, "default parameters, v 0.5 wz 0.25: speed error %.4f, width %.3f", e, w);
+}
+
 static void test_bad_input(void) {
   gait_alip_params p;
   gait_alip_params_default(&p);
@@ -369,7 +447,7 @@ static void test_bad_input(void) {
   CHECK(gait_alip_plan(&p, &in, NULL) == GAIT_E_INVAL, "NULL output");
   gait_alip_params_default(NULL); /* must not crash */
   /* NaN or inf in any field the planner reads */
-  double *fields[] = {&in.t, &in.T, &in.mass, &in.step_width, &in.yaw, &in.cmd_v[0], &in.cmd_v[1],
+  double *fields[] = {&in.t, &in.T, &in.mass, &in.step_width, &in.yaw, &in.cmd_wz, &in.cmd_v[0], &in.cmd_v[1],
                       &in.base_pos[0], &in.base_pos[1], &in.com[0], &in.com[1], &in.com[2],
                       &in.stance_foot[0], &in.stance_foot[1], &in.stance_foot[2], &in.L_stance[0],
                       &in.L_stance[1]};
@@ -484,6 +562,7 @@ int main(void) {
   test_integral_correction();
   test_symmetry();
   test_heading_invariance();
+  test_turning();
   test_bad_input();
   test_params_check();
   test_limits();

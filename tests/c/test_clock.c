@@ -33,7 +33,7 @@ static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, int ste
   memset(&out, 0, sizeof out);
   gait_plant_state(plant, &s);
   if (gait_reset(gm, gd, &s)) { r.failed = 1; return r; }
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   const int n_stand = 500 / step_ms, n = n_stand + (int)lround(walk_s * 1000 / step_ms);
   const int n_avg = 2000 / step_ms;
   double x_avg0 = 0;
@@ -77,7 +77,7 @@ static int tick_at(gait_model *gm, gait_data *gd, gait_plant *plant, int64_t ut,
   gait_state s;
   gait_plant_state(plant, &s);
   s.utime = ut;
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   memset(out, 0, sizeof *out);
   return gait_tick(gm, gd, &s, &cmd, out);
 }

@@ -83,7 +83,7 @@ static void test_walk(void) {
   gait_plant_state(p, &s);
   CHECK(gait_reset(gm, gd, &s) == GAIT_OK, "reset");
   const double x0 = s.qpos[0];
-  const gait_command cmd = {GAIT_MODE_WALK, 0.5, 0, 0};
+  const gait_command cmd = {GAIT_MODE_WALK, 0.5, 0, 0, 0};
   gait_output out;
   memset(&out, 0, sizeof out);
   const int n = 4000;

@@ -433,7 +433,7 @@ static int walk_plant(const gait_model *gm, const char *plant_model, int staged,
   if (!rc) rc = gait_plant_state(p, &s);
   if (!rc) rc = gait_reset(gm, gd, &s);
   memset(r, 0, sizeof *r);
-  const gait_command cmd = {GAIT_MODE_WALK, 0.6, 0.0, 0};
+  const gait_command cmd = {GAIT_MODE_WALK, 0.6, 0.0, 0, 0};
   gait_output out;
   for (int k = 0; k < STAGED_TICKS && !rc; k++) {
     if (staged == 2) {

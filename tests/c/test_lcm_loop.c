@@ -153,25 +153,61 @@ static void test_plausibility(const gait_model *gm, gait_data *gd, const lcm_lim
 /* The start command is checked by the command check; values the bus refuses refuse the start. */
 static void test_command_check(const gait_model *gm, gait_data *gd, const lcm_limits *lim) {
   char why[160];
-  struct { int mode; double vx, vy, h; int ok; } c[] = {
-    {LIBGAIT_COMMAND_T_MODE_WALK, 0.5, 0, 0, 1}, {LIBGAIT_COMMAND_T_MODE_WALK, 1e308, 0, 0, 0},
-    {LIBGAIT_COMMAND_T_MODE_WALK, 0, -1e300, 0, 0}, {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 99, 0},
-    {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 1.0, 1}, {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 0.1, 0},
-    {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, -5, 1}, {LIBGAIT_COMMAND_T_MODE_WALK, NAN, 0, 0, 0}, {9, 0, 0, 0, 0},
+  struct { int mode; double vx, vy, h, wz; int ok; } c[] = {
+    {LIBGAIT_COMMAND_T_MODE_WALK, 0.5, 0, 0, 0, 1}, {LIBGAIT_COMMAND_T_MODE_WALK, 1e308, 0, 0, 0, 0},
+    {LIBGAIT_COMMAND_T_MODE_WALK, 0, -1e300, 0, 0, 0}, {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 99, 0, 0},
+    {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 1.0, 0, 1}, {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, 0.1, 0, 0},
+    {LIBGAIT_COMMAND_T_MODE_STAND, 0, 0, -5, 0, 1}, {LIBGAIT_COMMAND_T_MODE_WALK, NAN, 0, 0, 0, 0}, {9, 0, 0, 0, 0, 0},
+    {LIBGAIT_COMMAND_T_MODE_WALK, 0.5, 0, 0, 0.25, 1}, {LIBGAIT_COMMAND_T_MODE_WALK, 0, 0, 0, -GAIT_YAW_RATE_MAX, 1},
+    {LIBGAIT_COMMAND_T_MODE_WALK, 0, 0, 0, 1.0001, 0}, {LIBGAIT_COMMAND_T_MODE_WALK, 0, 0, 0, NAN, 0},
+    {LIBGAIT_COMMAND_T_MODE_WALK, 0, 0, 0, -INFINITY, 0},
   };
   static lcm_loop L;
   for (size_t i = 0; i < sizeof c / sizeof c[0]; i++) {
-    int r = lcm_loop_check_command(c[i].mode, c[i].vx, c[i].vy, c[i].h, why, sizeof why);
-    CHECK((r == 0) == c[i].ok, "command %zu (mode %d v %g %g h %g): %s", i, c[i].mode, c[i].vx, c[i].vy, c[i].h, r ? why : "ok");
+    int r = lcm_loop_check_command(c[i].mode, c[i].vx, c[i].vy, c[i].h, c[i].wz, why, sizeof why);
+    CHECK((r == 0) == c[i].ok, "command %zu (mode %d v %g %g h %g wz %g): %s", i, c[i].mode, c[i].vx, c[i].vy, c[i].h,
+          c[i].wz, r ? why : "ok");
     lcm_loop_opts o;
     lcm_loop_opts_default(&o);
     o.start.mode = (gait_mode)c[i].mode;
     o.start.vx = c[i].vx;
     o.start.vy = c[i].vy;
     o.start.height = c[i].h;
+    o.start.wz = c[i].wz;
     int ri = lcm_loop_init(&L, gm, gd, lim, &o, rec_publish, NULL);
     CHECK((ri == GAIT_OK) == c[i].ok, "start %zu: init %d", i, ri);
   }
+}
+
+/* command_t.yaw_rate reaches the controller's command; one that is not finite or past the bound is a
+ * counted command fault that leaves the command in force as it was. */
+static void test_yaw_rate_command(const gait_model *gm, gait_data *gd, const lcm_limits *lim, const gait_state *gs) {
+  static lcm_loop L;
+  static recorder rec;
+  double now = 200;
+  int64_t ut = 1000000;
+  fresh_loop(&L, gm, gd, lim, &rec, gs, &now, &ut);
+  libgait_command_t cmd = {0};
+  cmd.mode = LIBGAIT_COMMAND_T_MODE_WALK;
+  cmd.v_x = 0.3;
+  cmd.yaw_rate = 0.5;
+  lcm_loop_on_command(&L, buf, libgait_command_t_encode(buf, 0, sizeof buf, &cmd), now);
+  CHECK(L.cmd.mode == GAIT_MODE_WALK && L.cmd.vx == 0.3 && L.cmd.wz == 0.5, "yaw_rate 0.5 taken (wz %g)", L.cmd.wz);
+  const double bad[] = {NAN, INFINITY, 1.5, -2};
+  for (int i = 0; i < 4; i++) {
+    const int64_t n0 = L.fault_count[LIBGAIT_STATUS_T_FAULT_COMMAND];
+    cmd.yaw_rate = bad[i];
+    cmd.v_x = 0.1;
+    lcm_loop_on_command(&L, buf, libgait_command_t_encode(buf, 0, sizeof buf, &cmd), now);
+    CHECK(L.fault_count[LIBGAIT_STATUS_T_FAULT_COMMAND] == n0 + 1, "yaw_rate %g counted as a command fault", bad[i]);
+    CHECK(L.cmd.vx == 0.3 && L.cmd.wz == 0.5 && !L.damping, "yaw_rate %g changed the command", bad[i]);
+    CHECK(strstr(L.last_fault, "yaw_rate") != NULL, "the fault names yaw_rate: %s", L.last_fault);
+  }
+  /* the turning command ticks */
+  st.utime = ut += 1000;
+  now += 0.001;
+  lcm_loop_on_state(&L, buf, enc_state(), now, now);
+  CHECK(last_motor(&rec).mode == LIBGAIT_COMMAND_T_MODE_WALK && last_motor(&rec).state_utime == ut, "turning command answered");
 }
 
 /* Operator DAMP and STOP answer with motor damping (kd > 0), STAND resumes; silence damps on a
@@ -497,6 +533,7 @@ int main(void) {
 
   test_plausibility(gm, gd, &lim, &gs);
   test_command_check(gm, gd, &lim);
+  test_yaw_rate_command(gm, gd, &lim, &gs);
   test_damping(gm, gd, &lim, &gs);
   test_qp_failing(gm, gd, &lim, &gs);
 

@@ -19,7 +19,7 @@ int main(void) {
   test_stand_start(gm, plant, &s);
   const double x0 = s.qpos[0], y0 = s.qpos[1];
   CHECK(gait_reset(gm, gd, &s) == GAIT_OK, "reset");
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   double zmin = 1e9, zmax = -1e9, tilt_max = 0, xy_drift = 0;
   long allocs = 0, iters = 0, ticks = 0;
   int tick_rc = GAIT_OK;

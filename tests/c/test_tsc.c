@@ -50,7 +50,7 @@ int main(void) {
   long iter_lean = 0, iter_full = 0;
   for (int k = 0; k < 1500; k++) {
     for (int i = 0; i < NCTL; i++) {
-      gait_command cmd = {k < 300 || i == 2 ? GAIT_MODE_STAND : GAIT_MODE_WALK, 0.4, 0.0, 1.0};
+      gait_command cmd = {k < 300 || i == 2 ? GAIT_MODE_STAND : GAIT_MODE_WALK, 0.4, 0.0, 1.0, 0};
       if (i >= 3) {
         rc = gait_tick(gm, gd[i], &s[0], &cmd, &out[i]);
         CHECK(rc == GAIT_OK, "tick %d of controller %d: %s", k, i, gait_strerror(rc));
@@ -92,7 +92,7 @@ int main(void) {
   {
     gait_state fast = s[2];
     fast.qvel[GAIT_QVEL_J(GAIT_J_L_KNEE)] = 20.0;
-    gait_command stand = {GAIT_MODE_STAND, 0, 0, 1.0};
+    gait_command stand = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
     long before = gait_tsc_resolves(gait_data_tsc(gd[4]));
     int rc3 = gait_tick(gm, gd[3], &fast, &stand, &out[3]);
     int rc4 = gait_tick(gm, gd[4], &fast, &stand, &out[4]);
@@ -123,7 +123,7 @@ int main(void) {
    * torques into joint damping, stays within the limits, and is counted */
   gait_state bad = s[2];
   for (int j = 6; j < GAIT_NV; j++) bad.qvel[j] = (j % 2 ? 1 : -1) * 300.0;
-  gait_command stand = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command stand = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   long before = out[2].fallbacks;
   rc = gait_tick(gm, gd[2], &bad, &stand, &out[2]);
   CHECK(rc == GAIT_E_QP, "tick on the bad state: %s, expected the QP's failure", gait_strerror(rc));

@@ -28,7 +28,7 @@ static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double 
   gait_output out;
   test_stand_start(gm, plant, &s);
   if (gait_reset(gm, gd, &s)) { r.failed = 1; return r; }
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 1.0, 0};
   const int n_stand = 500, n = n_stand + (int)lround(walk_s * 1000), n_avg = (int)lround(avg_s * 1000);
   double x_avg0 = 0;
   int stance = -1;
@@ -127,7 +127,7 @@ static double jumping_run(double retarget_accel, int ticks, long *limits, int *s
   *fell = 0;
   gait_state s;
   gait_output out;
-  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0, 0};
   for (int k = 0; !rc && k < ticks; k++) {
     gait_plant_state(plant, &s);
     rc = gait_tick(gm, gd, &s, &cmd, &out);
@@ -174,7 +174,7 @@ static double crossing_run(double min_step_y, int steps, int *touchdowns, long *
     }
   gait_state s;
   gait_output out;
-  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0};
+  gait_command cmd = {GAIT_MODE_WALK, 0, 0, 1.0, 0};
   int stance = -1;
   for (int k = 0; !rc && k < 4000 && *touchdowns < steps; k++) {
     gait_plant_state(plant, &s);

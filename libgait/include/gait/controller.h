@@ -93,11 +93,20 @@ typedef struct {
 
 typedef enum { GAIT_MODE_STAND = 0, GAIT_MODE_WALK = 1, GAIT_MODE_DAMP = 2, GAIT_MODE_STOP = 3 } gait_mode;
 
+/* |gait_command.wz| allowed, rad/s: a turn of 0.4 rad per step at the 0.4 s default step, as far as
+ * the hip yaw joints go comfortably. */
+#define GAIT_YAW_RATE_MAX 1.0
+
 typedef struct {
   gait_mode mode;
-  double vx, vy;             /* desired base velocity, m/s, world frame */
+  double vx, vy;             /* desired base velocity, m/s, in the command frame: the world axes turned by
+                              * the integral of wz since gait_reset (the world frame while wz stays 0) */
   double height;             /* base height above the ground under the stance feet, m (<= 0: the
                               * config's default; gait_gains.ground_deadband) */
+  double wz;                 /* commanded yaw rate, rad/s, |wz| <= GAIT_YAW_RATE_MAX (else GAIT_E_INVAL;
+                              * not finite: GAIT_E_NONFINITE). While walking it turns the command frame
+                              * and the held heading (torso and swing-foot yaw) at this rate; standing
+                              * ignores it */
 } gait_command;
 
 typedef struct {
@@ -117,6 +126,8 @@ typedef struct {
   long retarget_limits;      /* retargets that cfg.retarget_accel shortened, since reset */
   double feet_dy;            /* lateral distance of the left sole centre from the right one in the
                               * heading frame, m, this tick's state: negative when the legs cross */
+  double heading;            /* the heading the torso is held to, rad in (-pi, pi]: the base yaw when the
+                              * walk started plus the integral of the commanded wz since */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */
   double dt;                 /* elapsed time this tick advanced the gait by, s: from the states' utime,
                               * clamped to 50 ms; cfg.tick_dt on the first tick after gait_reset */
@@ -162,8 +173,8 @@ GAIT_API int gait_reset(const gait_model *m, gait_data *d, const gait_state *s);
  *                     is 1 and out->fallbacks counts such ticks; the next tick tries the QP again;
  *   GAIT_E_REJECTED   the state's utime is older than the last tick's, or more than
  *                     gains.max_utime_jump after it: nothing changed, out is not written;
- *   GAIT_E_NONFINITE  a state or command value is NaN or infinite; GAIT_E_INVAL a NULL argument or an
- *                     unknown mode; GAIT_E_STATE no gait_reset yet; a planner's or hook's own status.
+ *   GAIT_E_NONFINITE  a state or command value is NaN or infinite; GAIT_E_INVAL a NULL argument, an
+ *                     unknown mode or |cmd->wz| > GAIT_YAW_RATE_MAX; GAIT_E_STATE no gait_reset yet; a planner's or hook's own status.
  * The gait clock (step phase, swing trajectory, planner schedule, filters) runs on s->utime; a repeated
  * utime advances nothing. Never allocates; safe in a real-time thread. */
 GAIT_API int gait_tick(const gait_model *m, gait_data *d, const gait_state *s, const gait_command *cmd,

@@ -67,6 +67,10 @@ typedef struct {
                                planner steps at the command (above) */
   double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
+  double wz_min, wz_max;    /* yaw-rate command range, rad/s, within +-GAIT_YAW_RATE_MAX ([0, 0], the
+                               paper's: no turning, and no draw, so trajectories stay as without it);
+                               drawn with each command, uniform; 0 for a command given at reset or
+                               by gait_env_set_command */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
   double vx_weights[GAIT_ENV_VX_BINS]; /* all 0 (the default): v_x^d uniform over its range; else a
                                drawn v_x^d falls in bin b with probability w_b / sum w, uniform within

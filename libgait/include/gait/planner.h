@@ -32,6 +32,7 @@ typedef struct {
   double L_com[3];           /* centroidal angular momentum, kg m^2/s */
   double a_prev[4];          /* the previous action */
   double x[GAIT_NX];         /* encoder input: state with base pose in the stance-foot frame */
+  double cmd_wz;             /* commanded yaw rate, rad/s: cmd_v turns at this rate (world frame) */
 } gait_planner_input;
 
 /* ALIP planner settings. Every length is in the heading frame (world axes rotated by the base yaw).
@@ -90,9 +91,14 @@ GAIT_API int gait_alip_params_check(const gait_alip_params *p);
  *   sagittal  L_des = m H v_x^d                      (scaled as target_mean_velocity says)
  *   lateral   L_des = m H v_y^d +/- m H (W/2) l tanh(l T/2), + when the next stance foot is the right
  *             one (the CoM then moves left at its end), W the step width.
- * Reads in->t, T, stance, mass, step_width (if p->step_width <= 0), cmd_v (world), yaw, base_pos,
- * com, stance_foot, L_stance (its x and y); vbar (world) when vbar_gain > 0 or velocity_offsets
- * is 2, and then a_prev[2..3] too.
+ * Turning (in->cmd_wz != 0, not in Gong & Grizzle's walking-straight form): L_des is meant in the
+ * heading frame at the end of the next step, cmd_wz (tau + T) ahead of the current one (tau the
+ * step's remaining time), and is rotated into the current frame by that angle; the velocity error
+ * that the corrections integrate compares vbar with v^d turned back by cmd_wz T / 2 (vbar is the
+ * mean over the last step). With cmd_wz = 0 neither changes anything.
+ * Reads in->t, T, stance, mass, step_width (if p->step_width <= 0), cmd_v (world), cmd_wz, yaw,
+ * base_pos, com, stance_foot, L_stance (its x and y); vbar (world) when vbar_gain > 0 or
+ * velocity_offsets is 2, and then a_prev[2..3] too.
  * Writes a[0..1] = landing point minus the CURRENT base position, heading frame; a[2..3] offsets
  * (see velocity_offsets). Late in the step (t >= T) the prediction horizon is zero.
  * p must have passed gait_alip_params_check: the parameters are not checked here (bad ones give
