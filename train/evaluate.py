@@ -956,6 +956,8 @@ def report(R, args, cfg, files, prof, info):
           (" (a random encoder's PCA would mean nothing)." if why == "untrained" else "."))
     A("")
 
+    L += turning_report(R.get("turning", {}), args.quick)
+
     A("## Where the paper's claims stand\n")
     for line in claims(R, okc, status):
         A(f"- {line}")
@@ -1030,13 +1032,262 @@ def claims(R, okc, status):
     return out
 
 
+# ---- turning (beyond the paper: the yaw-rate command) ------------------------------------------
+
+TURN_CTRLS = ("ALIP", "latent N=2")
+TURN_RAMP = 1.5                # s: speed and yaw rate ramp up together from standing (the radius stays)
+TURN_CIRCLE = (0.5, 0.25, 30.0)  # v m/s, w_z rad/s, s: a 2 m-radius circle
+TURN_INPLACE = (0.5, 10.0)     # w_z rad/s, s: turning in place (after a 0.5 s ramp)
+TURN_EIGHT = (0.5, 0.5)        # v m/s, |w_z| rad/s: a full 1 m-radius circle left, then one right
+TURN_QUICK_S = 3.0             # --quick: each turning run this long
+
+
+def write_turn_profile(path, pts, comment):
+    """pts: (time, vx, vy, wz); the header names the columns, as gaitctl requires for wz."""
+    with open(path, "w") as f:
+        f.write(f"# {comment}\n# columns: time vx vy wz\n")
+        for p in pts:
+            f.write(" ".join(f"{x:.6g}" for x in p) + "\n")
+
+
+def turning_profiles():
+    """{case: (points, description)}. Speed and yaw rate ramp together, so the radius is the nominal one
+    from the first step; each lobe of the figure eight turns exactly 2 pi."""
+    v, w, T = TURN_CIRCLE
+    wi, Ti = TURN_INPLACE
+    ve, we = TURN_EIGHT
+    th_ramp = 0.5 * we * TURN_RAMP
+    t1 = TURN_RAMP + (2 * np.pi - th_ramp) / we
+    t2 = t1 + (2 * np.pi - th_ramp) / we
+    eight = [(0, 0, 0, 0), (TURN_RAMP, ve, 0, we), (t1, ve, 0, we), (t1, ve, 0, -we), (t2, ve, 0, -we),
+             (t2 + TURN_RAMP, 0, 0, 0), (t2 + TURN_RAMP + 1.0, 0, 0, 0)]
+    return {"circle": ([(0, 0, 0, 0), (TURN_RAMP, v, 0, w), (T, v, 0, w)],
+                       f"circle: {v:g} m/s at {w:g} rad/s (radius {v / w:g} m) for {T:g} s"),
+            "in place": ([(0, 0, 0, 0), (0.5, 0, 0, wi), (Ti, 0, 0, wi)], f"turning in place at {wi:g} rad/s"),
+            "figure eight": (eight, f"figure eight: {ve:g} m/s, {we:g} rad/s left for a full circle, then right "
+                                    f"(radius {ve / we:g} m)")}
+
+
+def profile_eval(pts, t):
+    """The piecewise-linear command (vx, vy, wz) at times t, as gaitctl reads a profile (at equal times the
+    later point wins after that time)."""
+    P = np.array(pts, float)
+    out = np.empty((len(t), 3))
+    for k, tt in enumerate(t):
+        if tt <= P[0, 0]:
+            out[k] = P[0, 1:]
+        elif tt >= P[-1, 0]:
+            out[k] = P[-1, 1:]
+        else:
+            i = np.searchsorted(P[:, 0], tt, side="right") - 1
+            a, b = P[i], P[i + 1]
+            out[k] = a[1:] + (tt - a[0]) / (b[0] - a[0]) * (b[1:] - a[1:])
+    return out
+
+
+def commanded_path(pts, t_end, p0, dt=0.001):
+    """The path the command asks for: (vx, vy) in the frame the yaw rate turns (world axes at the start),
+    integrated from p0 at the controller's tick. Returns (t, xy)."""
+    t = np.arange(0, t_end + dt / 2, dt)
+    c = profile_eval(pts, t)
+    th = np.concatenate([[0.0], np.cumsum(c[1:, 2] * dt)])  # the frame turns from the second tick on
+    vw = np.c_[np.cos(th) * c[:, 0] - np.sin(th) * c[:, 1], np.sin(th) * c[:, 0] + np.cos(th) * c[:, 1]]
+    xy = np.asarray(p0, float) + np.concatenate([[[0.0, 0.0]], np.cumsum(vw[:-1] * dt, axis=0)])
+    return t, xy
+
+
+def fit_circle(xy):
+    """Least-squares circle (Kasa): (centre, radius)."""
+    x, y = xy[:, 0], xy[:, 1]
+    A = np.c_[2 * x, 2 * y, np.ones(len(x))]
+    cx, cy, c = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
+    return np.array([cx, cy]), float(np.sqrt(c + cx * cx + cy * cy))
+
+
+def cross_track(xy, path):
+    """Distance of each point of xy to the nearest point of the (densely sampled) path."""
+    d = np.empty(len(xy))
+    for k in range(0, len(xy), 256):
+        blk = xy[k:k + 256]
+        d[k:k + 256] = np.sqrt(((blk[:, None, :] - path[None, :, :]) ** 2).sum(-1)).min(1)
+    return d
+
+
+def heading_summary(text):
+    """gaitctl sim's heading line: (RMS, max, turned, commanded) rad, or None."""
+    m = re.search(r"heading error: ([0-9.]+) rad RMS, max ([0-9.]+) rad .*turned (-?[0-9.]+) rad, commanded "
+                  r"(-?[0-9.]+) rad", text)
+    return tuple(float(g) for g in m.groups()) if m else None
+
+
+def turning_plan(cfg, ctrls, pdir, tmp, seed):
+    """The turning runs of ALIP and the latent N = 2 policy, and their profile files."""
+    jobs = []
+    for case, (pts, comment) in turning_profiles().items():
+        path = os.path.join(pdir, "turn_" + case.replace(" ", "_") + ".txt")
+        write_turn_profile(path, pts, comment)
+        for c in ctrls:
+            if c["status"] != "ok" or c["name"] not in TURN_CTRLS:
+                continue
+            name = f"turn {c['name']} {case}"
+            args = [*c["args"], "--profile", path, "--seed", str(seed)]
+            if cfg.get("turn_dur"):
+                args += ["--duration", f"{cfg['turn_dur']:g}"]
+            jobs.append(dict(kind="turn", ctrl=c["name"], case=case, pts=pts, args=args, name=name,
+                             log=os.path.join(tmp, re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv")))
+    return jobs
+
+
+def turning_analyse(jobs):
+    """Per controller and case: heading error (gaitctl's), the path against the commanded one, the circle's
+    fitted radius, the turn in place's drift."""
+    R = {}
+    for j in [j for j in jobs if j["kind"] == "turn"]:
+        L = read_csv(j["log"])
+        s = j.get("summary", {})
+        text = open(j["log"] + ".out").read() if os.path.exists(j["log"] + ".out") else ""
+        e = {"command": " ".join(["gaitctl", "sim", *[os.path.relpath(a, TOP) if os.path.isabs(a) else a
+                                                     for a in j["args"]], "--log", "LOG.csv"]),
+             "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"), "fault": j.get("fault"),
+             "clamps": s.get("clamps"), "feet_min": s.get("feet_min"), "fallbacks": s.get("fallbacks")}
+        hd = heading_summary(text)
+        if hd:
+            e["heading_rms"], e["heading_max"], e["turned"], e["turned_cmd"] = hd
+        if L and len(L["t"]) > 10:
+            t, xy = L["t"], np.c_[L["q_base_x"], L["q_base_y"]]
+            tc, pc = commanded_path(j["pts"], float(t[-1]), xy[0])
+            ct = cross_track(xy, pc)
+            e["t_end"] = float(t[-1])
+            e["cross_track_rms"] = rms(ct)
+            e["cross_track_max"] = float(ct.max())
+            e["end_error"] = float(np.hypot(*(xy[-1] - pc[-1])))
+            yaw_cmd = L["yaw"][0] + np.concatenate([[0.0], np.cumsum(L["cmd_wz"][:-1] * PLANNER_DT)])
+            e["_t"], e["_xy"], e["_path"], e["_yaw"] = t, xy, pc, L["yaw"]
+            e["_herr"] = np.angle(np.exp(1j * (L["yaw"] - yaw_cmd)))
+            if j["case"] == "circle":
+                v, w, _ = TURN_CIRCLE
+                sel = t >= TURN_RAMP + 2.0
+                if sel.sum() > 50:
+                    ctr, rad = fit_circle(xy[sel])
+                    r = np.hypot(*(xy[sel] - ctr).T)
+                    e["radius_cmd"] = v / w
+                    e["radius_fit"] = rad
+                    e["radius_error"] = rad - v / w
+                    e["radius_rms_about_fit"] = rms(r - rad)
+                    nominal = xy[0] + np.array([0.0, v / w])
+                    e["radius_rms_about_nominal"] = rms(np.hypot(*(xy[sel] - nominal).T) - v / w)
+                    e["speed_mean"] = float(np.mean(np.hypot(*np.diff(xy[sel], axis=0).T)) / PLANNER_DT)
+            if j["case"] == "in place":
+                e["drift_max"] = float(np.hypot(*(xy - xy[0]).T).max())
+        R.setdefault(j["ctrl"], {})[j["case"]] = e
+    return R
+
+
+def turning_figure(R, out):
+    if not R:
+        return []
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axs = plt.subplots(1, 4, figsize=(16, 4.2), dpi=110)
+    titles = {"circle": "circle, 2 m radius, 0.5 m/s", "figure eight": "figure eight, 1 m radius, 0.5 m/s",
+              "in place": "turning in place, 0.5 rad/s (base drift)"}
+    for ax, case in zip(axs[:3], ("circle", "figure eight", "in place")):
+        drawn = False
+        for c, cases in R.items():
+            e = cases.get(case)
+            if not e or "_xy" not in e:
+                continue
+            if not drawn and case != "in place":
+                ax.plot(e["_path"][:, 0], e["_path"][:, 1], "k--", lw=1.5, label="commanded")
+                drawn = True
+            lab = c + (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else "")
+            ax.plot(e["_xy"][:, 0], e["_xy"][:, 1], color=COLORS.get(c), lw=1.1, label=lab)
+            ax.plot(*e["_xy"][0], "o", color=COLORS.get(c), ms=4)
+            if case == "in place":  # the heading every second
+                k = np.arange(0, len(e["_t"]), int(round(1.0 / PLANNER_DT)))
+                ax.quiver(e["_xy"][k, 0], e["_xy"][k, 1], np.cos(e["_yaw"][k]), np.sin(e["_yaw"][k]),
+                          color=COLORS.get(c), angles="xy", scale_units="xy", scale=20, width=0.004, alpha=0.7)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(titles[case], fontsize=9)
+        ax.set_xlabel("x, m", fontsize=8)
+        ax.set_ylabel("y, m", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    ax = axs[3]
+    for c, cases in R.items():
+        for case, ls in (("circle", "-"), ("figure eight", "--"), ("in place", ":")):
+            e = cases.get(case)
+            if e and "_herr" in e:
+                ax.plot(e["_t"], e["_herr"], ls, color=COLORS.get(c), lw=1, label=f"{c}, {case}")
+    ax.set_title("heading error: base yaw minus commanded heading", fontsize=9)
+    ax.set_xlabel("t, s", fontsize=8)
+    ax.set_ylabel("rad", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=6, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.suptitle("Turning, seen from above (dot: start; the command frame starts on the world axes)", fontsize=9)
+    fig.tight_layout()
+    return [_save(fig, out, "eval_turning.png")]
+
+
+def turning_report(R, quick):
+    """The turning section of RESULTS.md, as lines."""
+    L = ["## 6. Turning (beyond the paper: a yaw-rate command)\n"]
+    if not R:
+        return L + ["Not run: neither ALIP nor the latent N = 2 policy ran.\n"]
+    L.append("![turning](eval_turning.png)\n")
+    L.append("The command is (v_x, v_y, ω_z): (v_x, v_y) in the command frame, the world axes turned by the "
+             "integral of ω_z; the torso's held heading turns with it (gaitctl sim `--yaw-rate`, profile column "
+             "`wz`). Profiles `turn_circle.txt`, `turn_in_place.txt`, `turn_figure_eight.txt`: speed and yaw rate "
+             f"ramp up together over {TURN_RAMP:g} s from standing (the in-place turn over 0.5 s)"
+             + (f"; **--quick: each run {TURN_QUICK_S:g} s, not the full cases**" if quick else "") + ".\n")
+    L.append("| controller | case | result | heading error RMS / max, rad | turned / commanded, rad | "
+             "cross-track RMS / max, m | end position error, m | circle: fitted radius (error), m | "
+             "in place: drift, m | landing targets clamped |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    for c, cases in R.items():
+        for case in ("circle", "in place", "figure eight"):
+            e = cases.get(case)
+            if not e:
+                continue
+            res = (f"fell at {e['fall_t']:.2f} s" if e["fell"] else
+                   (e["fault"] if e.get("fault") else f"walked {_f(e.get('t_end'), '%.1f')} s"))
+            rad = (f"{e['radius_fit']:.3f} ({e['radius_error']:+.3f})" if "radius_fit" in e else "")
+            L.append(f"| {c} | {case} | {res} | {_f(e.get('heading_rms'), '%.4f')} / {_f(e.get('heading_max'), '%.3f')} | "
+                     f"{_f(e.get('turned'), '%.2f')} / {_f(e.get('turned_cmd'), '%.2f')} | "
+                     f"{_f(e.get('cross_track_rms'), '%.3f')} / {_f(e.get('cross_track_max'), '%.3f')} | "
+                     f"{_f(e.get('end_error'), '%.3f')} | {rad} | {_f(e.get('drift_max'), '%.3f') if case == 'in place' else ''} | "
+                     f"{e.get('clamps')} |")
+    L.append("\n*Heading error*: gaitctl's, over every tick: base yaw minus the commanded heading (start yaw plus "
+             "the integral of ω_z), wrapped. *Cross-track*: the base's distance to the nearest point of the "
+             "commanded path (the command integrated from the start position, the frame starting on the world "
+             "axes). *End position error*: against where the command would have put it, so it also counts the "
+             "lag along the path. *Fitted radius*: a least-squares circle through the base positions from "
+             f"t = {TURN_RAMP + 2:g} s.\n")
+    L.append("The latent policies are the paper's, trained without turning. Their inputs (velocity error, "
+             "desired velocity, the previous action) and their action are heading-frame quantities, so the "
+             "turning command frame steers them with no change of input layout; how far they follow is what "
+             "the rows above measure. A policy retrained with ω_z drawn in its commands (the environment's "
+             "`wz_min`/`wz_max`, default 0) is not part of this report.\n")
+    L.append("Commands:\n")
+    L.append("```")
+    for c, cases in R.items():
+        for case in ("circle", "in place", "figure eight"):
+            if case in cases:
+                L.append(cases[case]["command"])
+    L.append("```\n")
+    return L
+
+
 # ---- command ------------------------------------------------------------------------------------
 
 def config(args):
     if args.quick:
         return dict(stair_fwd=(0.6, 0.8), stair_bwd=(-0.4, -0.5), stair_hold=1.5, stair_dur=None,
                     track_dur=4.0, sweep=(0.7, 1.0), hold_total=4.0, hold_tail=1.5, height_total=22.0,
-                    height_dur=3.0, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
+                    height_dur=3.0, turn_dur=TURN_QUICK_S, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
                     push_after_t=2.0, push_tail=1.0, push_extra=[(-150, 0.1, 0.0)], latents=args.latent,
                     ood_latent=args.ood_latent)
     return dict(stair_fwd=(0.6, 2.0), stair_bwd=(-0.4, -1.5), stair_hold=4.0, stair_dur=None,
@@ -1086,6 +1337,7 @@ def main(args):
     try:
         ctrls = controllers(gaitctl, args.latent, tmp)
         jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
+        jobs += turning_plan(cfg, ctrls, pdir, tmp, args.seed)
         okc = [c for c in ctrls if c["status"] == "ok"]
         push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
         npush = len(push_ctrl) * (len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"]) +
@@ -1129,7 +1381,9 @@ def main(args):
                   f"  command: {' '.join(j['cmd'])}", file=sys.stderr)
             return 1
         R = analyse(cfg, ctrls, jobs, pushes, tool, model, tmp, gaitctl)
+        R["turning"] = turning_analyse(jobs)
         files = figures(R, args.out)
+        files += turning_figure(R["turning"], args.out)
         wall = time.perf_counter() - t0
         info = {"command": "python -m train evaluate " + " ".join(_argv(args)),
                 "machine": machine(), "load_start": load0, "load_end": os.getloadavg(), "wall_s": wall,
