@@ -3,7 +3,10 @@
  * And (d): a planner that asks the swing foot to cross over the stance foot gets landings at least
  * gait_config.min_step_y to the swing foot's own side (with the limit off, the same requests cross).
  * And (e): a landing point that jumps at every planner step has its retargets shortened by
- * gait_config.retarget_accel, and the QP needs fewer iterations than without the limit. */
+ * gait_config.retarget_accel, and the QP needs fewer iterations than without the limit.
+ * And (f): turning (gait_command.wz): the torso follows the commanded heading, the feet stay apart in
+ * the heading frame, no fallback, no allocation; a yaw rate that is not finite or past the bound is
+ * refused with nothing changed. */
 #include <math.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
@@ -15,15 +18,26 @@ typedef struct {
   int fell, failed, steps;
   long fallbacks, allocs, ticks, iters;
   double x_end, y_end, v_mean, tilt_max, zmin, zmax, max_iter;
+  double turned, heading_err_max, feet_min;  /* base yaw turned while walking (unwrapped), rad; the largest
+                                                |base yaw - gait_output.heading|; smallest feet_dy, m */
 } walk_result;
 
+static double wrap(double a) { return atan2(sin(a), cos(a)); }
+static double base_yaw(const double *qpos) {
+  const double *q = qpos + 3;
+  return atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]));
+}
 
-/* stand 0.5 s, then walk at vx for `walk_s`; v_mean over the last `avg_s` seconds */
-static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double vx, double walk_s, double avg_s) {
+
+/* stand 0.5 s, then walk at vx turning at wz for `walk_s`; v_mean over the last `avg_s` seconds */
+static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double vx, double wz, double walk_s,
+                       double avg_s) {
   walk_result r;
   memset(&r, 0, sizeof r);
   r.zmin = 1e9;
   r.zmax = -1e9;
+  r.feet_min = 1e9;
+  double yaw_prev = 0;
   gait_state s;
   gait_output out;
   test_stand_start(gm, plant, &s);
@@ -33,7 +47,7 @@ static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double 
   double x_avg0 = 0;
   int stance = -1;
   for (int k = 0; k < n; k++) {
-    if (k == n_stand) { cmd.mode = GAIT_MODE_WALK; cmd.vx = vx; }
+    if (k == n_stand) { cmd.mode = GAIT_MODE_WALK; cmd.vx = vx; cmd.wz = wz; }
     if (k == n - n_avg) x_avg0 = s.qpos[0];
     gait_plant_state(plant, &s);
     if (k > n_stand + 50) alloc_count_begin();
@@ -45,6 +59,13 @@ static walk_result run(gait_model *gm, gait_data *gd, gait_plant *plant, double 
     r.ticks++;
     r.iters += out.qp_iter;
     r.max_iter = fmax(r.max_iter, out.qp_iter);
+    if (k > n_stand) {
+      const double yaw = base_yaw(s.qpos);
+      if (k > n_stand + 1) r.turned += wrap(yaw - yaw_prev);
+      yaw_prev = yaw;
+      r.heading_err_max = fmax(r.heading_err_max, fabs(wrap(yaw - out.heading)));
+      r.feet_min = fmin(r.feet_min, out.feet_dy);
+    }
     gait_plant_set_torque(plant, out.tau);
     if (gait_plant_step(plant, 1e-3)) { r.failed = 1; break; }
     double roll, pitch;
@@ -215,7 +236,7 @@ int main(void) {
   if (rc) return test_report("test_walk");
 
   /* (b) stepping in place: 3 s */
-  walk_result r = run(gm, gd, plant, 0.0, 3.0, 2.0);
+  walk_result r = run(gm, gd, plant, 0.0, 0.0, 3.0, 2.0);
   report("stepping in place", &r);
   CHECK(!r.failed && !r.fell, "stepping in place: failed %d fell %d", r.failed, r.fell);
   CHECK(r.steps >= 3.0 / cfg.step_duration - 1, "only %d steps in 3 s", r.steps);
@@ -225,7 +246,7 @@ int main(void) {
   CHECK(r.allocs == 0, "%ld allocations inside gait_tick", r.allocs);
 
   /* (c) walking 5 s at 0.5 m/s; mean velocity over the last 2 s */
-  r = run(gm, gd, plant, 0.5, 5.0, 2.0);
+  r = run(gm, gd, plant, 0.5, 0.0, 5.0, 2.0);
   report("walking 0.5 m/s", &r);
   CHECK(!r.failed && !r.fell, "walking: failed %d fell %d", r.failed, r.fell);
   CHECK(fabs(r.v_mean - 0.5) < 0.1, "mean velocity %.3f m/s, commanded 0.5", r.v_mean);
@@ -234,6 +255,45 @@ int main(void) {
   CHECK(r.tilt_max < 0.15, "torso tilt %.3f rad", r.tilt_max);
   CHECK(r.fallbacks == 0, "%ld QP fallbacks", r.fallbacks);
   CHECK(r.allocs == 0, "%ld allocations inside gait_tick", r.allocs);
+  CHECK(fabs(r.turned) < 0.05 && r.heading_err_max < 0.05, "without wz the heading moved: turned %.3f rad, "
+        "heading error %.3f rad", r.turned, r.heading_err_max);
+
+  /* (f) turning: in place at 0.5 rad/s, and walking 0.3 m/s at -0.5 rad/s (a 0.6 m radius), 4 s each */
+  const double turns[2][2] = {{0.0, 0.5}, {0.3, -0.5}};
+  for (int i = 0; i < 2; i++) {
+    const double walk_s = 4.0;
+    r = run(gm, gd, plant, turns[i][0], turns[i][1], walk_s, 2.0);
+    char what[64];
+    snprintf(what, sizeof what, "turning v %.1f wz %+.1f", turns[i][0], turns[i][1]);
+    report(what, &r);
+    printf("  turned %.3f rad (commanded %.3f), heading error max %.3f rad, feet_dy min %.3f m\n", r.turned,
+           turns[i][1] * walk_s, r.heading_err_max, r.feet_min);
+    CHECK(!r.failed && !r.fell, "%s: failed %d fell %d", what, r.failed, r.fell);
+    CHECK(fabs(r.turned - turns[i][1] * walk_s) < 0.1, "%s: turned %.3f rad, commanded %.3f", what, r.turned,
+          turns[i][1] * walk_s);
+    CHECK(r.heading_err_max < 0.05, "%s: the base yaw left the commanded heading by %.3f rad", what, r.heading_err_max);
+    CHECK(r.feet_min > 0.1, "%s: the feet came %.3f m apart in the heading frame", what, r.feet_min);
+    CHECK(r.fallbacks == 0 && r.allocs == 0, "%s: %ld fallbacks, %ld allocations", what, r.fallbacks, r.allocs);
+  }
+  {
+    gait_state s;
+    gait_output out;
+    memset(&out, 0x5a, sizeof out);
+    const gait_output keep = out;
+    gait_plant_state(plant, &s);
+    s.utime += 1000;
+    const double bad[4] = {NAN, INFINITY, GAIT_YAW_RATE_MAX + 1e-9, -1.5};
+    const int want[4] = {GAIT_E_NONFINITE, GAIT_E_NONFINITE, GAIT_E_INVAL, GAIT_E_INVAL};
+    for (int i = 0; i < 4; i++) {
+      const gait_command c = {GAIT_MODE_WALK, 0.2, 0, 0, bad[i]};
+      rc = gait_tick(gm, gd, &s, &c, &out);
+      CHECK(rc == want[i] && !memcmp(&out, &keep, sizeof out), "wz %g: status %d (%s), output %s", bad[i], rc,
+            gait_strerror(rc), memcmp(&out, &keep, sizeof out) ? "written" : "untouched");
+    }
+    const gait_command ok = {GAIT_MODE_WALK, 0.2, 0, 0, -GAIT_YAW_RATE_MAX};
+    rc = gait_tick(gm, gd, &s, &ok, &out);
+    CHECK(gait_tick_has_torque(rc), "wz at the bound refused: %s", gait_strerror(rc));
+  }
 
   gait_data_free(gd);
   gait_plant_free(plant);

@@ -1,5 +1,5 @@
 """Scenarios for the LCM tests, run inside a private network namespace by lcm_netns.run_driver:
-    lcm_driver.py loop   OUT.json DURATION PLANNER realtime|lockstep [SPEED]
+    lcm_driver.py loop   OUT.json DURATION PLANNER realtime|lockstep [SPEED [YAW_RATE]]
                                                      controller + simulated robot over multicast
     lcm_driver.py inject OUT.json                    fault-injection client against the controller
     lcm_driver.py replay OUT.json DURATION LOGDIR    lcm-logger records, lcm-logplayer replays
@@ -56,7 +56,7 @@ def motor_dict(m):
             "kd": list(m.kd), "q_target": list(m.q_target), "qd_target": list(m.qd_target)}
 
 
-def scenario_loop(out, duration, planner, realtime, speed=None):
+def scenario_loop(out, duration, planner, realtime, speed=None, yaw_rate=None):
     lis = Listener(["GAIT_MOTOR", "GAIT_STATUS"])
     # hold windows sized for a shared, loaded machine (the defaults, 50 ms, are a robot's own timeout)
     ctl = start_controller("--hold-ms", "100" if realtime else "2000", "--planner", planner)
@@ -65,6 +65,7 @@ def scenario_loop(out, duration, planner, realtime, speed=None):
     args = [GAITCTL, "sim", "--lcm", "--url", URL, "--duration", str(duration), "--quiet", "--json", sim_json,
             "--hold-ms", "100"] + ([] if realtime else ["--lockstep"])
     args += ["--speed", str(speed)] if speed is not None else ["--stand"]
+    args += ["--yaw-rate", str(yaw_rate)] if yaw_rate is not None else []
     sim = subprocess.run(args, capture_output=True, text=True, timeout=duration * 10 + 60)
     t_sim_end = time.monotonic() - 0.01  # the controller times out once the robot is gone
     alive = ctl.poll() is None
@@ -216,6 +217,21 @@ def scenario_inject(out):
     command(command_t.MODE_STAND)
     time.sleep(0.05)
     res["after_operator_damp"] = last_answer(time.monotonic())
+
+    # a WALK command_t whose yaw rate is not finite, or past the bound: a counted command fault, ignored
+    res["bad_yaw_rate"] = []
+    for wz in (float("nan"), 1.5):
+        t0 = time.monotonic()
+        before = lis.wait_for("GAIT_STATUS", lambda s: True, since=t0, timeout=2)
+        nb = before.fault_count[status_t.FAULT_COMMAND] if before else 0
+        c = command_t()
+        c.utime = rob.utime
+        c.mode = command_t.MODE_WALK
+        c.v_x, c.v_y, c.height, c.yaw_rate = 0.2, 0.0, 0.0, wz
+        pub.publish("GAIT_COMMAND", c.encode())
+        st = lis.wait_for("GAIT_STATUS", lambda s: s.fault_count[status_t.FAULT_COMMAND] > nb, since=t0, timeout=2)
+        res["bad_yaw_rate"].append({"wz": repr(wz), "counted": st is not None, "status": status_dict(st) if st else None,
+                                    "answer": last_answer(time.monotonic())})
 
     # a run of rejects latches damping; states are answered with damping until STAND
     t0 = time.monotonic()
@@ -395,7 +411,8 @@ if __name__ == "__main__":
     which, out = sys.argv[1], sys.argv[2]
     if which == "loop":
         scenario_loop(out, float(sys.argv[3]), sys.argv[4], sys.argv[5] == "realtime",
-                      float(sys.argv[6]) if len(sys.argv) > 6 else None)
+                      float(sys.argv[6]) if len(sys.argv) > 6 else None,
+                      float(sys.argv[7]) if len(sys.argv) > 7 else None)
     elif which == "inject":
         scenario_inject(out)
     elif which == "replay":

@@ -90,6 +90,12 @@ def test_fault_injection(tmp_path):
     d = res["operator_damp"]
     assert d["mode"] == DAMP and sum(d["kd"]) > 0 and not any(d["tau"]) and not any(d["kp"]), d
     assert res["after_operator_damp"]["mode"] == STAND, res["after_operator_damp"]
+    # a command_t with yaw_rate NaN or 1.5 rad/s: counted as a command fault, and the robot stays in STAND
+    assert [b["wz"] for b in res["bad_yaw_rate"]] == ["nan", "1.5"], res["bad_yaw_rate"]
+    for b in res["bad_yaw_rate"]:
+        assert b["counted"], b
+        assert b["status"]["last_fault"].startswith("command:") and "yaw_rate" in b["status"]["last_fault"], b
+        assert not b["status"]["damping"] and b["answer"]["mode"] == STAND, b
     assert res["after_isolated"]["damping"] is False and res["answer_after_isolated"]["mode"] == STAND
     # a run of rejects: damping latched, named, and valid states are answered with damping
     storm = res["storm"]
@@ -113,6 +119,40 @@ def test_fault_injection(tmp_path):
     assert ex["rc"] == 0, ex["stderr"]
     assert any(m["mode"] == DAMP and m["state_utime"] == -1 for m in ex["motor_after"]), ex["motor_after"]
     assert ex["status_after"] and "signal" in ex["status_after"][-1]["fault_names"].split(","), ex["status_after"]
+
+
+TURN_SPEED, TURN_RATE, TURN_S = 0.3, 0.5, 4.0
+
+
+def turning_reference(duration, speed, yaw_rate, planner="alip"):
+    """The same turning walk in-process (`gaitctl sim`): (fell, dx, dy, turned rad)."""
+    import re
+    import subprocess
+    r = subprocess.run([ns.GAITCTL, "sim", "--planner", planner, "--duration", str(duration), "--speed", str(speed),
+                        "--yaw-rate", str(yaw_rate)], capture_output=True, text=True, timeout=600)
+    d = re.search(r"distance: [-0-9.]+ m \(x ([-0-9.]+), y ([-0-9.]+)\)", r.stdout)
+    h = re.search(r"turned (-?[0-9.]+) rad, commanded", r.stdout)
+    assert d and h, r.stdout + r.stderr
+    return r.returncode != 0, float(d.group(1)), float(d.group(2)), float(h.group(1))
+
+
+def test_turning_over_multicast(tmp_path):
+    """The operator side (gaitctl sim --lcm --yaw-rate) sends command_t.yaw_rate over the bus; the robot
+    turns as the commanded heading does, and as the same walk in-process."""
+    res = driver(tmp_path, "loop", TURN_S, PLANNER, "lockstep", TURN_SPEED, TURN_RATE, timeout=600)
+    sim = res["sim"]
+    assert res["controller_up"] and sim is not None and sim["started"], res["sim_stdout"] + res["sim_stderr"]
+    assert not sim["fell"] and sim["sim_time"] >= TURN_S - 1e-3, sim
+    assert res["status_damping_during_run"] == 0 and res["status_during_last"]["fault_names"] == "", res["status_during_last"]
+    assert sim["motor_answers"] >= lockstep_states(sim) - 2, sim
+    # the commanded heading turns from the first walking tick: 0.5 rad/s for 4 s
+    assert abs(sim["turned"] - TURN_RATE * TURN_S) < 0.1, sim
+    fell, dx, dy, turned = turning_reference(TURN_S, TURN_SPEED, TURN_RATE, PLANNER)
+    assert not fell
+    assert abs(sim["turned"] - turned) < 0.02 and abs(sim["dx"] - dx) < 0.03 and abs(sim["dy"] - dy) < 0.03, \
+        (sim["turned"], sim["dx"], sim["dy"], turned, dx, dy)
+    # a left turn: the path bends to +y
+    assert sim["dy"] > 0.1, sim
 
 
 def lockstep_states(sim):
@@ -143,7 +183,9 @@ def test_logger_replay_answers_the_same(tmp_path):
 
 @pytest.mark.parametrize("args,what", [
     (["--start", "walk", "--speed", "1e308"], "v_x"), (["--start", "walk", "--vy", "-1e300"], "v_y"),
-    (["--height", "99"], "height"), (["--rt-priority", "100"], "--rt-priority"), (["--cpu", "4096"], "--cpu")])
+    (["--height", "99"], "height"), (["--start", "walk", "--yaw-rate", "1.5"], "yaw_rate"),
+    (["--start", "walk", "--yaw-rate", "-inf"], "--yaw-rate"),
+    (["--rt-priority", "100"], "--rt-priority"), (["--cpu", "4096"], "--cpu")])
 def test_start_options_checked_as_commands(args, what):
     """The start options go through the command_t check: refused with one line, exit status 2."""
     import subprocess

@@ -170,9 +170,10 @@ def test_log_columns_and_one_row_per_planner_step(tmp_path):
     assert head[4:8] == ["q_quat_w", "q_quat_x", "q_quat_y", "q_quat_z"]
     assert head[32:35] == ["qd_base_vx", "qd_base_vy", "qd_base_vz"]
     for c in ["cmd_vx", "cmd_vy", "cmd_height", "a_psw_x", "a_psw_y", "a_vx", "a_vy", "vbar_x", "vbar_y",
-              "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback", "feet_dy"]:
+              "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback", "feet_dy",
+              "yaw", "cmd_wz"]:
         assert c in head, c
-    assert len(head) == len(set(head)) == 1 + 61 + 18
+    assert len(head) == len(set(head)) == 1 + 61 + 20
     # the feet stay apart sideways (ALIP, min_step_y): the soles are 0.08 m wide
     dy = [float(row[head.index("feet_dy")]) for row in rows]
     assert min(dy) > 0.1, min(dy)
@@ -187,6 +188,7 @@ def test_log_columns_and_one_row_per_planner_step(tmp_path):
     assert all(row[col["cmd_vx"]] == pytest.approx(0.3) and row[col["cmd_vy"]] == pytest.approx(-0.1)
                for row in rows)
     assert all(row[col["stance"]] in (0.0, 1.0) for row in rows)
+    assert all(row[col["cmd_wz"]] == 0.0 for row in rows)  # no --yaw-rate: the heading is held
     # unit quaternion, and the first row is the stand keyframe (no --seed: no noise)
     for row in rows:
         assert sum(row[col[c]] ** 2 for c in ["q_quat_w", "q_quat_x", "q_quat_y", "q_quat_z"]) == pytest.approx(1, abs=1e-6)
