@@ -179,6 +179,23 @@ def test_env_yaw_rate_range():
         err = C.create_string_buffer(200)
         assert L.gait_env_make(C.byref(c), C.byref(h), err, 200) != 0, bad
         assert not h.value
+    # a fixed draw (wz_min = wz_max): the ALIP expert walks the circle the command turns, radius v / wz
+    envs = E.Envs(n=1, latent=2, lib=lib, vx_min=0.5, vx_max=0.5, vy_min=0.0, vy_max=0.0, wz_min=0.4, wz_max=0.4,
+                  cmd_change_prob=0.0, max_steps=400)
+    envs.reset(seed=3)
+    base, cmd, t = [], [], []
+    for _ in range(300):
+        _, _, done, _, info = envs.step(envs.expert)
+        assert not done[0], info
+        base.append(np.array(info["base"][0][:2]))
+        cmd.append(np.array(info["cmd"][0]))
+        t.append(float(info["t"][0]))
+    base, cmd = np.array(base), np.array(cmd)
+    # the world-frame command turns at 0.4 rad/s of simulated time
+    ang = np.unwrap(np.arctan2(cmd[:, 1], cmd[:, 0]))
+    assert ang[-1] - ang[0] == pytest.approx(0.4 * (t[-1] - t[0]), abs=0.01)
+    ctr, rad = ev.fit_circle(base[100:])
+    assert abs(rad - 1.25) < 0.2, (ctr, rad)
 
 
 # --- train/evaluate.py's path arithmetic -----------------------------------------------------------
