@@ -94,7 +94,7 @@ static loop_result walk(gait_planner_kind kind, double vx, double vy, double wal
   gait_output out;
   test_stand_start(gm, plant, &s);
   if (gait_reset(gm, gd, &s)) r.failed = 1;
-  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0, 0};
   const int n_stand = 500, n = n_stand + (int)lround(walk_s * 1000);
   for (int k = 0; k < n && !r.failed; k++) {
     if (k == n_stand) { cmd.mode = GAIT_MODE_WALK; cmd.vx = vx; cmd.vy = vy; }
@@ -112,7 +112,7 @@ static loop_result walk(gait_planner_kind kind, double vx, double vy, double wal
   /* a reset starts the count again */
   test_stand_start(gm, plant, &s);
   if (!gait_reset(gm, gd, &s)) {
-    gait_command stand = {GAIT_MODE_STAND, 0, 0, 0};
+    gait_command stand = {GAIT_MODE_STAND, 0, 0, 0, 0};
     gait_plant_state(plant, &s);
     if (gait_tick(gm, gd, &s, &stand, &out) == GAIT_OK) CHECK(out.cmd_clamps == 0, "the count after a reset");
   }
