@@ -9,8 +9,9 @@ writes into --out (default docs/):
   eval_actions.png    swing-foot landing action p_sw^x at 0.7 and 1.0 m/s
   eval_height.png     constant speed while the commanded base height moves 1.0 -> 0.85 -> 1.1 m
   eval_push.png       survival map of forward/backward pushes (force x duration, at two gait phases)
-  eval_latent_pca.png 2-D PCA of the encoder's z (exported C-header weights, on the logged features)
-                      beside the 2-D PCA of the 61-D state, while walking across speeds
+  eval_latent_pca.png the 2-D latent plane (z for N = 2, its 2-D PCA for N > 2; exported C-header weights on
+                      the logged features) beside the 2-D PCA and a random 2-D projection of the 61-D state,
+                      while walking across speeds; the k-NN and affine metrics of train/latent_metrics.py
   RESULTS.md          the tables, each with its command and seed, the machine and the wall time
   eval_results.json   every number in RESULTS.md, machine-readable
   profiles/*.txt      the velocity / height profiles the runs used (generated, deterministic)
@@ -471,6 +472,7 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
         R["push"][c] = rows
     # latent PCA at run time
     R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp, gaitctl)
+    R["latent"] = latent_separation(R["pca"])
     return R
 
 
@@ -503,17 +505,19 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
     for c in ctrls:
         if c["status"] != "ok":
             continue
-        xs, vs = [], []
+        xs, vs, ss = [], [], []
         for key, e in hold[c["name"]].items():
             if "_log" not in e:
                 continue
-            d = {"t": read_csv(e["_log"])["t"]}
+            log = read_csv(e["_log"])
+            d = {"t": log["t"]}
             collect.add_features(d, e["_log"], tool, model, tmp)
             xs.append(d["x"][e["_sel"]])
             vs.append(np.full(int(e["_sel"].sum()), float(key)))
+            ss.append(log["stance"][e["_sel"]].astype(int))
         if not xs:
             continue
-        x, v = np.concatenate(xs), np.concatenate(vs)
+        x, v, side = np.concatenate(xs), np.concatenate(vs), np.concatenate(ss)
         ns = [c["n"]] if c["n"] else list(cfg["latents"])
         z = {}
         compiled = compiled_weights(gaitctl)
@@ -525,7 +529,112 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
                 continue
             with torch.no_grad():
                 z[n] = enc(torch.from_numpy(x.astype(np.float32))).numpy().astype(np.float64)
-        out[c["name"]] = {"x": x, "v": v, "z": z}
+        out[c["name"]] = {"x": x, "v": v, "z": z, "side": side}
+    return out
+
+
+LATENT_SEED = 0          # the random 2-D projection of the state
+OWN_AREA_BACC = 0.8      # "each speed has its own area": k-NN balanced accuracy of the speed level at least this
+
+
+def latent_separation(pca):
+    """Per walking controller and encoder N, how well each view of its constant-speed samples sorts the
+    commanded speeds (train/latent_metrics.py): z itself, its 2-D PCA (N > 2), and the baselines -- the 2-D
+    PCA of the standardised 61-D state and a seeded random 2-D projection of it. Fitted on the first 60 %
+    of each speed's samples, scored on the rest. Rows carry the 2-D coordinates ('_p2') for the figure."""
+    from train import latent_metrics as lm
+    rows = []
+    for c, e in pca.items():
+        v, side = e["v"], e["side"]
+        tr, te = lm.split_per_class(v)
+
+        def view(name, f, dims, p2=None, evr=None, axes=None):
+            m = lm.separation(f[tr], f[te], v[tr], v[te], v[tr], v[te], side[tr], side[te])
+            m.update(view=name, dims=dims)
+            if evr is not None:
+                m["evr"] = [float(evr[0]), float(evr[1])]
+            if p2 is not None:
+                m["_p2"], m["_v"], m["_axes"] = p2, v, axes
+            return m
+
+        mu, sd = e["x"][tr].mean(0), e["x"][tr].std(0)
+        xs = (e["x"] - mu) / np.where(sd > 1e-9, sd, 1)
+        pm, comp, evr = lm.pca_fit(xs[tr])
+        px = (xs - pm) @ comp.T
+        pr = xs @ lm.random_projection(xs.shape[1], 2, LATENT_SEED)
+        base = [view("2-D PCA of the state", px, xs.shape[1], px, evr,
+                     (f"PC1 ({100 * evr[0]:.0f} %)", f"PC2 ({100 * evr[1]:.0f} %)")),
+                view(f"random 2-D projection of the state (seed {LATENT_SEED})", pr, xs.shape[1], pr, None,
+                     ("projection 1", "projection 2"))]
+        zs = [(n, z) for n, z in e["z"].items() if z is not None]
+        for n, z in zs:
+            views = []
+            if z.shape[1] == 2:
+                views.append(view("z", z, 2, z, None, ("$z_1$", "$z_2$")))
+            else:
+                zm, zc, zevr = lm.pca_fit(z[tr])
+                pz = (z - zm) @ zc.T
+                views.append(view("z", z, z.shape[1]))
+                views.append(view("2-D PCA of z", pz, z.shape[1], pz, zevr,
+                                  (f"PC1 of z ({100 * zevr[0]:.0f} %)", f"PC2 of z ({100 * zevr[1]:.0f} %)")))
+            rows.append({"controller": c, "n": n, "views": views + base,
+                         "speeds": [float(s) for s in np.unique(v)], "samples": [int(len(tr)), int(len(te))]})
+        if not zs:
+            rows.append({"controller": c, "n": None, "views": base,
+                         "speeds": [float(s) for s in np.unique(v)], "samples": [int(len(tr)), int(len(te))]})
+    return rows
+
+
+def row_name(r):
+    """ALIP runs seen through each encoder; a policy's runs through its own."""
+    return f"ALIP, encoder N={r['n']}" if r["controller"] == "ALIP" and r["n"] else r["controller"]
+
+
+def latent_plane(row):
+    """The 2-D latent view of a row (z for N = 2, its 2-D PCA for N > 2) and the two baselines."""
+    two = [w for w in row["views"] if "_p2" in w]
+    lat = next((w for w in two if w["view"] in ("z", "2-D PCA of z")), None)
+    return lat, [w for w in two if w is not lat]
+
+
+def latent_claim(rows):
+    """What the numbers say about the paper's claim that each speed takes its own area of the 2-D latent
+    plane, as sentences (nothing here is fixed in advance but the thresholds named)."""
+    name = row_name
+    own, not_own, beats, not_beats, lobes = [], [], [], [], []
+    for r in rows:
+        lat, base = latent_plane(r)
+        if lat is None:
+            continue
+        (own if lat["knn_bacc"] >= OWN_AREA_BACC else not_own).append(f"{name(r)} ({lat['knn_bacc']:.2f})")
+        better = all(lat["knn_bacc"] > b["knn_bacc"] and lat["knn_r2"] > b["knn_r2"] for b in base)
+        best = max(base, key=lambda b: b["knn_bacc"])
+        (beats if better else not_beats).append(
+            f"{name(r)} ({lat['knn_r2']:.2f} / {lat['knn_bacc']:.2f} against {best['knn_r2']:.2f} / "
+            f"{best['knn_bacc']:.2f})")
+        if r["n"] == 2:
+            lobes.append((name(r), lat["affine_r2"], lat["side_affine_r2"]))
+    if not own and not not_own:
+        return []
+    k = next(w["k"] for r in rows for w in r["views"])
+    ncls = max(w["classes"] for r in rows for w in r["views"])
+    join = lambda l: "; ".join(l) if l else "none"
+    out = [f"Each commanded speed takes its own area of the 2-D latent plane (k-NN balanced accuracy of the "
+           f"speed level at least {OWN_AREA_BACC:g}, k = {k}, {ncls} levels, chance {1 / ncls:.2f}) for: "
+           f"{join(own)}. Not for: {join(not_own)}.",
+           f"The 2-D latent plane sorts the speeds better than both baselines (higher k-NN R² of v_x and higher "
+           f"balanced accuracy than the state's 2-D PCA and than its random 2-D projection; in brackets k-NN R² / "
+           f"balanced accuracy, against the baseline with the higher accuracy) for: {join(beats)}. "
+           f"Not for: {join(not_beats)}."]
+    if lobes:
+        up = [l for l in lobes if l[2] > l[1]]
+        out.append("For N = 2, R² of v_x from one affine map over the plane against one affine map per stance side: "
+                   + "; ".join(f"{n}: {a:.2f} against {b:.2f}" for n, a, b in lobes) + ". "
+                   + (("A single affine map " + ("is" if len(up) == len(lobes) else "is, for " +
+                      ", ".join(l[0] for l in up) + ",") +
+                      " the wrong read-out of this plane: the speed lies along different directions on the two stance "
+                      "sides, and one map averages them.")
+                      if up else "Fitting per stance side does not raise it."))
     return out
 
 
@@ -647,47 +756,41 @@ def figures(R, out):
         fig.tight_layout()
         files.append(_save(fig, out, "eval_push.png"))
 
-    # latent PCA
-    from train.latent_report import pca_fit, r2_linear
-    panels = []
-    for c, e in R["pca"].items():
-        for n, z in e["z"].items():
-            if z is not None:
-                panels.append((f"{c}: z of encoder N={n}", z, e["v"]))
-        mu, sd = e["x"].mean(0), e["x"].std(0)
-        panels.append((f"{c}: full state x (61-D)", (e["x"] - mu) / np.where(sd > 1e-9, sd, 1), e["v"]))
-    R["pca_r2"] = []
-    if panels:
-        fig, axs = plt.subplots(1, len(panels), figsize=(3.5 * len(panels), 3.4), dpi=110, squeeze=False,
-                                layout="constrained")
+    # latent space: rows = controller / encoder, columns = the 2-D latent view and the two baselines
+    rows = [r for r in R.get("latent", []) if any("_p2" in w for w in r["views"])]
+    if rows:
+        ncol = max(len([w for w in r["views"] if "_p2" in w]) for r in rows)
+        allv = np.concatenate([w["_v"] for r in rows for w in r["views"] if "_p2" in w])
+        fig, axs = plt.subplots(len(rows), ncol, figsize=(3.3 * ncol + 1.0, 2.9 * len(rows)), dpi=100,
+                                squeeze=False, layout="constrained")
         sc = None
-        allv = np.concatenate([p[2] for p in panels])
-        for ax, (label, f, v) in zip(axs[0], panels):
-            mu, comp, evr = pca_fit(f)
-            p2 = (f - mu) @ comp.T
-            sc = ax.scatter(p2[:, 0], p2[:, 1], c=v, s=2, cmap="viridis", vmin=allv.min(), vmax=allv.max(),
-                            rasterized=True)
-            ax.set_title(label, fontsize=8)
-            ax.set_xlabel(f"PC1 ({100 * evr[0]:.0f} %)", fontsize=8)
-            ax.set_ylabel(f"PC2 ({100 * evr[1]:.0f} %)", fontsize=8)
-            ax.tick_params(labelsize=7)
-            tr, te = _split_per_speed(v)
-            r2 = r2_linear(p2[tr], v[tr, None], p2[te], v[te, None])[0]
-            R["pca_r2"].append({"panel": label, "dims": int(f.shape[1]), "r2_pca2": float(r2),
-                                "evr": [float(evr[0]), float(evr[1])]})
-        cb = fig.colorbar(sc, ax=list(axs[0]), shrink=0.85)
-        cb.set_label("commanded $v_x$, m/s", fontsize=8)
+        for i, r in enumerate(rows):
+            lat, base = latent_plane(r)
+            cells = ([lat] if lat else [None]) + base
+            for k in range(ncol):
+                ax = axs[i][k]
+                w = cells[k] if k < len(cells) else None
+                if w is None:
+                    ax.axis("off")
+                    continue
+                p2 = w["_p2"]
+                sc = ax.scatter(p2[:, 0], p2[:, 1], c=w["_v"], s=3, cmap="viridis", vmin=allv.min(),
+                                vmax=allv.max(), rasterized=True, linewidths=0)
+                what = {"z": "z", "2-D PCA of z": "PCA of z", "2-D PCA of the state": "PCA of the state"}.get(
+                    w["view"], "random projection of the state")
+                ax.set_title(f"{row_name(r)}: {what}\nk-NN R² {w['knn_r2']:.2f}, balanced acc. {w['knn_bacc']:.2f}",
+                             fontsize=8)
+                ax.set_xlabel(w["_axes"][0], fontsize=8)
+                ax.set_ylabel(w["_axes"][1], fontsize=8)
+                ax.tick_params(labelsize=7)
+                ax.grid(alpha=0.25)
+        cb = fig.colorbar(sc, ax=axs.ravel().tolist(), shrink=0.6, aspect=40)
+        cb.set_label("commanded $v_x$, m/s", fontsize=9)
+        cb.ax.tick_params(labelsize=8)
+        fig.suptitle("Constant-speed runs in 2-D: the latent plane beside two views of the 61-D state "
+                     "(one colour scale)", fontsize=10)
         files.append(_save(fig, out, "eval_latent_pca.png"))
     return files
-
-
-def _split_per_speed(v):
-    """First 60 % of each speed's samples to fit, the rest to score (consecutive samples are alike)."""
-    tr = np.zeros(len(v), bool)
-    for s in np.unique(v):
-        idx = np.where(v == s)[0]
-        tr[idx[:int(0.6 * len(idx))]] = True
-    return np.where(tr)[0], np.where(~tr)[0]
 
 
 def _save(fig, out, name):
@@ -941,16 +1044,36 @@ def report(R, args, cfg, files, prof, info):
     A("## 5. Latent space while walking (paper: latent PCA figure)\n")
     if "eval_latent_pca.png" in files:
         A("![latent PCA](eval_latent_pca.png)\n")
-    A(f"Samples: the last {cfg['hold_tail']:g} s of each constant-speed run ({', '.join('%g' % v for v in cfg['sweep'])} "
-      "m/s; fallen runs left out). x: the 61-D encoder input (base pose in the stance-foot frame, "
-      "build/log_features on the logged state), standardised for its PCA; z: the exported encoder "
-      "(weights/encoder_nN.h rebuilt in torch by train/export.py's module_from_header, the function the C "
-      "code computes) applied to x. Separation: R² of an affine map from the 2-D PCA to v^d, fitted on the "
-      "first 60 % of each speed's samples, scored on the rest.\n")
-    A("| panel | dims | PC1, PC2 variance | R² v_x from the 2-D PCA |")
-    A("|---|---|---|---|")
-    for r in R.get("pca_r2", []):
-        A(f"| {r['panel']} | {r['dims']} | {100 * r['evr'][0]:.0f} %, {100 * r['evr'][1]:.0f} % | {r['r2_pca2']:.3f} |")
+    lrows = R.get("latent", [])
+    k = next((w["k"] for r in lrows for w in r["views"]), None)
+    A(f"The paper's claim: each walking speed takes its own area of the 2-D latent plane. Samples: the last "
+      f"{cfg['hold_tail']:g} s of each constant-speed run ({', '.join('%g' % v for v in cfg['sweep'])} m/s; fallen "
+      "runs left out), the first 60 % of each speed's samples to fit, the rest to score"
+      + (f" ({lrows[0]['samples'][0]} and {lrows[0]['samples'][1]} for {lrows[0]['controller']})" if lrows else "")
+      + ". x: the 61-D encoder input (base pose in the stance-foot frame, build/log_features on the logged "
+      "state); z: the exported encoder (weights/encoder_nN.h rebuilt in torch by train/export.py's "
+      "module_from_header, the function the C code computes) applied to x. The target is the run's commanded "
+      "v_x; its level is one of the commanded speeds.\n")
+    A(f"- *k-NN R²*: R² of v_x predicted as the mean v_x of the k = {k} nearest training samples (Euclidean);")
+    A(f"- *balanced accuracy*: the speed level by a vote of the k = {k} nearest training samples, the fraction "
+      "right averaged over the levels (chance: one over the number of levels);")
+    A("- *affine R²*: one affine least-squares map from the view to v_x;")
+    A("- *per-stance affine R²*: one affine map per stance side (the logged stance foot), scored together.\n")
+    A("Views: z itself, its 2-D PCA when N > 2 (for N = 2, z is the plane), and two baselines, the 2-D PCA of the "
+      f"state x standardised with the fitting samples' mean and std, and a random orthonormal 2-D projection of "
+      f"the same standardised x (seed {LATENT_SEED}). PCAs are fitted on the fitting samples. The metrics: "
+      "train/latent_metrics.py. The figure: rows = the runs and the encoder, columns = the 2-D latent plane and the "
+      "two baselines, one colour scale.\n")
+    A("| runs | view | dims | PC1, PC2 variance | k-NN R² v_x | balanced accuracy | affine R² | per-stance affine R² |")
+    A("|---|---|---|---|---|---|---|---|")
+    for r in lrows:
+        for w in r["views"]:
+            ev = f"{100 * w['evr'][0]:.0f} %, {100 * w['evr'][1]:.0f} %" if "evr" in w else "—"
+            A(f"| {row_name(r)} | {w['view']} | {w['dims']} | {ev} | {w['knn_r2']:.3f} | {w['knn_bacc']:.3f} | "
+              f"{w['affine_r2']:.3f} | {w['side_affine_r2']:.3f} |")
+    said = latent_claim(lrows)
+    if said:
+        A("\n**What holds.** " + " ".join(said))
     for n, why in sorted(cfg.get("encoder_skipped", {}).items()):
         A(f"\nEncoder N = {n}: no z panel -- {why}" +
           (" (a random encoder's PCA would mean nothing)." if why == "untrained" else "."))
@@ -1015,6 +1138,10 @@ def claims(R, okc, status):
                 th = next((trained_heights(x.get("policy")) for x in R["controllers"] if x["name"] == c), None)
                 out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m")
                            + (f" (its policy trained on {th[0]:g}..{th[1]:g} m)" if th else "") + ".")
+    said = latent_claim(R.get("latent", []))
+    if said:
+        out.append("*Each walking speed takes its own area of the 2-D latent plane* (paper): " + said[0]
+                   + " (section 5)")
     rows = [r for r in R["push"].get(a, []) if not r["extra"]]
     if rows:
         ext = [r for r in R["push"].get(a, []) if r["extra"]]

@@ -5,9 +5,10 @@
   - docs/ae_latent_pca.png: 2-D PCA of the latent space for each N, coloured by the commanded v_x,
     beside the 2-D PCA of the full state (the paper's latent figure);
   - docs/ae_loss.png: the loss curves;
-  - docs/AUTOENCODER.md: held-out reconstruction MSE per N, the separation number (R^2 of a linear map
-    to the commanded (v_x, v_y), fitted on the training split and scored on the held-out split, from z,
-    from a 2-D PCA of z, from a 2-D PCA of x and from all of x), training wall time, and the commands.
+  - docs/AUTOENCODER.md: held-out reconstruction MSE per N, how well each view sorts the commanded speeds
+    (train/latent_metrics.py: k-NN R^2 and balanced accuracy of the speed level, affine and per-stance-side
+    affine R^2, fitted on the training split and scored on the held-out split; z, its 2-D PCA, the full
+    state's 2-D PCA and a random 2-D projection of it), training wall time, and the commands.
 """
 import argparse
 import json
@@ -18,25 +19,9 @@ import numpy as np
 
 from train import ae
 from train import dataset as ds
+from train import latent_metrics as lm
 
 TOP = os.path.dirname(ds.TRAIN_DIR)
-
-
-def pca_fit(a, k=2):
-    mu = a.mean(axis=0)
-    _, s, vt = np.linalg.svd(a - mu, full_matrices=False)
-    var = s ** 2 / max(1, len(a) - 1)
-    return mu, vt[:k], var[:k] / var.sum()
-
-
-def r2_linear(ftr, ytr, fte, yte):
-    """Per-target R^2 on (fte, yte) of an affine least-squares map fitted on (ftr, ytr)."""
-    A = np.hstack([ftr, np.ones((len(ftr), 1))])
-    w, *_ = np.linalg.lstsq(A, ytr, rcond=None)
-    pred = np.hstack([fte, np.ones((len(fte), 1))]) @ w
-    ss_res = ((yte - pred) ** 2).sum(axis=0)
-    ss_tot = ((yte - yte.mean(axis=0)) ** 2).sum(axis=0)
-    return np.where(ss_tot > 0, 1 - ss_res / np.where(ss_tot > 0, ss_tot, 1), np.nan)
 
 
 def channel(names, *cands):
@@ -140,28 +125,42 @@ def main(args):
     mean_x, std_x = ae.standardiser(x[tr])
     xs_all = (x - mean_x) / std_x
     y = d["cmd"]
-    rows = []
-    fig, axs = plt.subplots(1, len(Ns) + 1, figsize=(3.4 * (len(Ns) + 1), 3.4), dpi=120, layout="constrained")
+    level = np.round(y[:, 0], 2)            # the commanded v_x levels of the grid
+    side = d["stance"].astype(int)
+
+    def metrics(f):
+        m = lm.separation(f[tr], f[ho], y[tr, 0], y[ho, 0], level[tr], level[ho], side[tr], side[ho])
+        m["knn_r2_vy"] = lm.knn_r2(f[tr], y[tr, 1], f[ho], y[ho, 1])
+        m["affine_r2_vy"] = lm.affine_r2(f[tr], y[tr, 1], f[ho], y[ho, 1])
+        return m
+
+    full, plane = [], []
+    fig, axs = plt.subplots(1, len(Ns) + 2, figsize=(3.4 * (len(Ns) + 2), 3.4), dpi=120, layout="constrained")
     vmin, vmax = float(y[:, 0].min()), float(y[:, 0].max())
     sc = None
-    for ax, (label, feats) in zip(axs, [(f"latent N={n}", Z[n]) for n in Ns] + [("full state x (61-D)", xs_all)]):
-        mu, comp, evr = pca_fit(feats[tr])
-        p2 = (feats - mu) @ comp.T
+    views = [(f"latent N={n}", Z[n], False) for n in Ns] + [("full state x (61-D)", xs_all, False),
+                                                            ("full state x (61-D)", xs_all, True)]
+    for ax, (label, feats, rnd) in zip(axs, views):
+        if rnd:
+            p2 = feats @ lm.random_projection(feats.shape[1], 2, seed=0)
+            title, axes = f"random 2-D projection of {label}", ("projection 1", "projection 2")
+        else:
+            mu, comp, evr = lm.pca_fit(feats[tr])
+            p2 = (feats - mu) @ comp.T
+            title = f"PCA of {label}"
+            axes = (f"PC1 ({100 * evr[0]:.0f} %)", f"PC2 ({100 * evr[1]:.0f} %)")
+            full.append((label, feats.shape[1], metrics(feats)))
         sc = ax.scatter(p2[:, 0], p2[:, 1], c=y[:, 0], s=1, cmap="viridis", vmin=vmin, vmax=vmax, rasterized=True)
-        ax.set_title(f"PCA of {label}", fontsize=9)
-        ax.set_xlabel(f"PC1 ({100 * evr[0]:.0f} %)", fontsize=8)
-        ax.set_ylabel(f"PC2 ({100 * evr[1]:.0f} %)", fontsize=8)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel(axes[0], fontsize=8)
+        ax.set_ylabel(axes[1], fontsize=8)
         ax.tick_params(labelsize=7)
-        r2_pca = r2_linear(p2[tr], y[tr], p2[ho], y[ho])
-        r2_full = r2_linear(feats[tr], y[tr], feats[ho], y[ho])
-        # a ring or a fan (speed as a radius) is separated but not linearly: also a quadratic read-out
-        q2 = np.column_stack([p2, p2[:, 0] ** 2, p2[:, 1] ** 2, p2[:, 0] * p2[:, 1]])
-        r2_quad = r2_linear(q2[tr], y[tr], q2[ho], y[ho])
-        rows.append((label, feats.shape[1], r2_full, r2_pca, r2_quad))
+        plane.append((title, feats.shape[1], metrics(p2)))
     cb = fig.colorbar(sc, ax=list(axs), shrink=0.85)
     cb.set_label("commanded v_x, m/s", fontsize=8)
     fig.savefig(os.path.join(args.docs, "ae_latent_pca.png"), bbox_inches="tight")
     plt.close(fig)
+    rows = (full, plane)
 
     # --- loss curves
     fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=120)
@@ -182,8 +181,10 @@ def main(args):
     for n in Ns:
         print(f"  N={n}: held-out MSE {mse[n][0]:.5f} (training {mse[n][1]:.5f}), "
               f"{models[n][3]['meta']['epochs_done']} epochs in {models[n][3]['meta'].get('wall_s', float('nan')):.0f} s")
-    for label, k, r2f, r2p, _ in rows:
-        print(f"  R^2 (v_x, v_y) from {label}: all {k} dims {r2f[0]:.3f} {r2f[1]:.3f}; 2-D PCA {r2p[0]:.3f} {r2p[1]:.3f}")
+    for label, k, m in rows[0]:
+        print(f"  k-NN R^2 (v_x, v_y) from {label}, all {k} dims: {m['knn_r2']:.3f} {m['knn_r2_vy']:.3f}")
+    for label, k, m in rows[1]:
+        print(f"  {label}: k-NN R^2 v_x {m['knn_r2']:.3f}, balanced accuracy {m['knn_bacc']:.3f}")
     return 0
 
 
@@ -260,17 +261,30 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
                  f" | {float(d['x'][ho, c].std()):.4f} |")
     L.append("\n## Latent space\n")
     L.append("![latent PCA](ae_latent_pca.png)\n")
-    L.append("Separation: R² on the held-out split of an affine least-squares map to the commanded (v_x, v_y), "
-             "fitted on the training split, from the features named (PCA also fitted on the training split; "
-             "x standardised):\n")
-    L.append("| features | dims | R² v_x | R² v_y | R² v_x, 2-D PCA | R² v_y, 2-D PCA | "
-             "R² v_x, 2-D PCA quadratic | R² v_y, 2-D PCA quadratic |")
+    full, plane = rows
+    k = full[0][2]["k"]
+    L.append(f"How well each view sorts the commanded speeds (train/latent_metrics.py), on the held-out split, "
+             f"fitted on the training split (PCA too; x standardised): *k-NN R²* of the commanded v_x (v_y) "
+             f"predicted as the mean of the k = {k} nearest training samples; *balanced accuracy* of the commanded "
+             f"v_x level ({full[0][2]['classes']} levels, chance {1 / full[0][2]['classes']:.2f}) by a k = {k} "
+             "nearest-neighbour vote; *affine R²* of one affine map; *per-stance affine R²* of one affine map per "
+             "stance side (the dataset's stance foot). The paper's claim is the 2-D one: each speed takes its own "
+             "area of the plane.\n")
+    L.append("All dimensions:\n")
+    L.append("| features | dims | k-NN R² v_x | k-NN R² v_y | affine R² v_x | affine R² v_y | balanced accuracy | "
+             "per-stance affine R² v_x |")
     L.append("|---|---|---|---|---|---|---|---|")
-    for label, k, r2f, r2p, r2q in rows:
-        L.append(f"| {label} | {k} | {r2f[0]:.3f} | {r2f[1]:.3f} | {r2p[0]:.3f} | {r2p[1]:.3f} | "
-                 f"{r2q[0]:.3f} | {r2q[1]:.3f} |")
-    L.append("\nThe paper's claim is the PCA one: in 2-D, the latent space sorts the speeds where the full state's "
-             "PCA does not. The all-dims column is the fairer test of what a linear read-out can get.\n")
+    for label, dims, m in full:
+        L.append(f"| {label} | {dims} | {m['knn_r2']:.3f} | {m['knn_r2_vy']:.3f} | {m['affine_r2']:.3f} | "
+                 f"{m['affine_r2_vy']:.3f} | {m['knn_bacc']:.3f} | {m['side_affine_r2']:.3f} |")
+    L.append("\nThe 2-D views of the figure (for N = 2, the PCA of z is z rotated):\n")
+    L.append("| view | of dims | k-NN R² v_x | k-NN R² v_y | balanced accuracy | affine R² v_x | "
+             "per-stance affine R² v_x |")
+    L.append("|---|---|---|---|---|---|---|")
+    for label, dims, m in plane:
+        L.append(f"| {label} | {dims} | {m['knn_r2']:.3f} | {m['knn_r2_vy']:.3f} | {m['knn_bacc']:.3f} | "
+                 f"{m['affine_r2']:.3f} | {m['side_affine_r2']:.3f} |")
+    L.append("")
     L.append("## Notes on the method\n")
     L.append("- Standardisation is per feature with the training split's mean and std, as the paper's MSE on "
              "standardised inputs implies; a feature with std < 1e-6 would only be centred. Some channels "

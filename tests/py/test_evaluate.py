@@ -1,5 +1,6 @@
 """train/evaluate.py: the velocity and RMS arithmetic on known signals, the staircase read-out, the
-push-onset alignment, and `python -m train evaluate --quick` end to end with the real gaitctl (ALIP
+push-onset alignment, the latent-space section's metrics and its sentence on synthetic latents, and
+`python -m train evaluate --quick` end to end with the real gaitctl (ALIP
 walking) producing its figures, RESULTS.md and JSON, with untrained latent policies reported as such."""
 import json
 import os
@@ -69,6 +70,46 @@ def test_push_times_follow_the_logged_phase():
     assert times[0.5] == pytest.approx(3.4, abs=1e-9)
 
 
+def _synthetic_pca(z_of, seed=0, per=120):
+    """evaluate's pca_inputs shape for ALIP with one encoder: 10 speeds, alternating stance sides, a 61-D
+    state whose first two columns carry the speed weakly under noise, and z = z_of(v, side, rng)."""
+    rng = np.random.default_rng(seed)
+    v = np.repeat(np.linspace(-0.75, 1.4, 10), per)
+    side = np.tile([0, 1], len(v) // 2)
+    x = rng.standard_normal((len(v), 61))
+    x[:, 0] += 0.3 * v
+    return {"ALIP": {"x": x, "v": v, "side": side, "z": {2: z_of(v, side, rng)}}}
+
+
+def _lobes(v, side, rng):
+    """The N = 2 latent's shape: two point-symmetric lobes, one per stance side, speed on the radius."""
+    r = 1.5 + v + 0.02 * rng.standard_normal(len(v))
+    th = 0.3 * rng.uniform(-1, 1, len(v))
+    sg = np.where(side == 0, 1.0, -1.0)[:, None]
+    return sg * np.column_stack([r * np.cos(th), r * np.sin(th)])
+
+
+def test_latent_section_measures_the_claim_and_says_what_holds():
+    rows = ev.latent_separation(_synthetic_pca(_lobes))
+    assert len(rows) == 1 and rows[0]["n"] == 2
+    views = {w["view"].split(" (")[0]: w for w in rows[0]["views"]}
+    assert set(views) == {"z", "2-D PCA of the state", "random 2-D projection of the state"}
+    z = views["z"]
+    assert abs(z["affine_r2"]) < 0.1 and z["side_affine_r2"] > 0.8   # the lobes cancel one affine map
+    assert z["knn_r2"] > 0.95 and z["knn_bacc"] > 0.9 and z["classes"] == 10
+    for b in ("2-D PCA of the state", "random 2-D projection of the state"):
+        assert views[b]["knn_bacc"] < 0.5 and views[b]["dims"] == 61
+    said = " ".join(ev.latent_claim(rows))
+    assert "own area of the 2-D latent plane" in said and "for: ALIP, encoder N=2 (" in said
+    assert "than its random 2-D projection) for: ALIP, encoder N=2" in said
+    assert "is the wrong read-out" in said
+    # a latent that carries no speed: the same sentences name it under "Not for"
+    rows = ev.latent_separation(_synthetic_pca(lambda v, side, rng: rng.standard_normal((len(v), 2))))
+    said = " ".join(ev.latent_claim(rows))
+    assert ") for: none. Not for: ALIP, encoder N=2" in said
+    assert "wrong read-out" not in said or "Fitting per stance side does not raise it" in said
+
+
 @pytest.mark.skipif(not os.access(GAITCTL, os.X_OK), reason="gaitctl not built")
 def test_quick_runs_end_to_end(tmp_path):
     out = tmp_path / "docs"
@@ -93,3 +134,14 @@ def test_quick_runs_end_to_end(tmp_path):
             assert f"| {c['name']} | {c['status']} |" in md
     # the profile files really drive the runs: the one in the command is the one written
     assert "profiles/tracking.txt --duration 4 --seed 3" in md
+    # the latent section: every row's views scored, on the quick run's two speeds, and a figure laid out as a
+    # grid (one row per controller and encoder), not a strip
+    assert R["latent"] and "| runs | view | dims |" in md and "**What holds.**" in md
+    for row in R["latent"]:
+        names = [w["view"] for w in row["views"]]
+        assert "2-D PCA of the state" in names and any(n.startswith("random 2-D projection") for n in names)
+        for w in row["views"]:
+            assert w["classes"] == 2 and 0.0 <= w["knn_bacc"] <= 1.0 and w["knn_r2"] <= 1.0
+    import matplotlib.image
+    h, w = matplotlib.image.imread(str(out / "eval_latent_pca.png")).shape[:2]
+    assert h >= 0.2 * w * len(R["latent"])  # a strip of 10 panels would be 0.1 of its width tall
