@@ -597,6 +597,17 @@ def latent_plane(row):
     return lat, [w for w in two if w is not lat]
 
 
+def latent_own_area(rows):
+    """(rows whose 2-D latent plane gives each speed its own area, rows where it does not), by name, or None
+    when no row has a latent plane."""
+    own, not_own = [], []
+    for r in rows:
+        lat, _ = latent_plane(r)
+        if lat is not None:
+            (own if lat["knn_bacc"] >= OWN_AREA_BACC else not_own).append(row_name(r))
+    return (own, not_own) if own or not_own else None
+
+
 def latent_claim(rows):
     """What the numbers say about the paper's claim that each speed takes its own area of the 2-D latent
     plane, as sentences (nothing here is fixed in advance but the thresholds named)."""
@@ -780,6 +791,11 @@ def figures(R, out):
                     w["view"], "random projection of the state")
                 ax.set_title(f"{row_name(r)}: {what}\nk-NN R² {w['knn_r2']:.2f}, balanced acc. {w['knn_bacc']:.2f}",
                              fontsize=8)
+                # the axes span 99 % of the points (a few stumbling steps would otherwise shrink the rest)
+                lo, hi = np.percentile(p2, [0.5, 99.5], axis=0)
+                pad = 0.05 * (hi - lo)
+                ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+                ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
                 ax.set_xlabel(w["_axes"][0], fontsize=8)
                 ax.set_ylabel(w["_axes"][1], fontsize=8)
                 ax.tick_params(labelsize=7)
@@ -788,7 +804,7 @@ def figures(R, out):
         cb.set_label("commanded $v_x$, m/s", fontsize=9)
         cb.ax.tick_params(labelsize=8)
         fig.suptitle("Constant-speed runs in 2-D: the latent plane beside two views of the 61-D state "
-                     "(one colour scale)", fontsize=10)
+                     "(one colour scale; each panel's axes span 99 % of its points)", fontsize=10)
         files.append(_save(fig, out, "eval_latent_pca.png"))
     return files
 
@@ -1138,10 +1154,11 @@ def claims(R, okc, status):
                 th = next((trained_heights(x.get("policy")) for x in R["controllers"] if x["name"] == c), None)
                 out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m")
                            + (f" (its policy trained on {th[0]:g}..{th[1]:g} m)" if th else "") + ".")
-    said = latent_claim(R.get("latent", []))
-    if said:
-        out.append("*Each walking speed takes its own area of the 2-D latent plane* (paper): " + said[0]
-                   + " (section 5)")
+    own = latent_own_area(R.get("latent", []))
+    if own:
+        out.append("*Each walking speed takes its own area of the 2-D latent plane* (paper): holds for "
+                   + (", ".join(own[0]) or "none") + "; not for " + (", ".join(own[1]) or "none")
+                   + f" (k-NN balanced accuracy of the speed level at least {OWN_AREA_BACC:g}; section 5).")
     rows = [r for r in R["push"].get(a, []) if not r["extra"]]
     if rows:
         ext = [r for r in R["push"].get(a, []) if r["extra"]]

@@ -101,7 +101,7 @@ def test_latent_section_measures_the_claim_and_says_what_holds():
         assert views[b]["knn_bacc"] < 0.5 and views[b]["dims"] == 61
     said = " ".join(ev.latent_claim(rows))
     assert "own area of the 2-D latent plane" in said and "for: ALIP, encoder N=2 (" in said
-    assert "than its random 2-D projection) for: ALIP, encoder N=2" in said
+    assert "against the baseline with the higher accuracy) for: ALIP, encoder N=2" in said
     assert "is the wrong read-out" in said
     # a latent that carries no speed: the same sentences name it under "Not for"
     rows = ev.latent_separation(_synthetic_pca(lambda v, side, rng: rng.standard_normal((len(v), 2))))
