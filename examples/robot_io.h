@@ -1,4 +1,4 @@
-/* The robot, as examples/robot_loop.c sees it: replace these four functions with your robot's own
+/* The robot, as examples/robot_loop.c sees it: replace these five functions with your robot's own
  * driver (encoders + state estimator in, motor torques out). examples/robot_sim.c implements them on
  * libgait's simulated Digit so that the example runs anywhere. */
 #ifndef ROBOT_IO_H
