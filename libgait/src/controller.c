@@ -616,7 +616,7 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   gait_command clamped;
   double cv[GAIT_CMD_AXES] = {cmd->vx, cmd->vy, height};
   d->cmd_clamped = m->cfg.planner == GAIT_PLANNER_LATENT && !d->plan_fn &&
-                   gait_latent_clamp(&m->latent, d->terms.yaw, cv);
+                   gait_latent_clamp(&m->latent, d->terms.yaw - d->turn, cv);  /* cv is in the command frame */
   if (d->cmd_clamped) {
     clamped = *cmd;
     clamped.vx = cv[GAIT_CMD_VX];

@@ -47,6 +47,14 @@ def test_lateral_past_the_envelope_is_clamped_counted_and_reported():
     assert abs(x - xe) < 0.05 and abs(y - ye) < 0.05, ((x, y), (xe, ye))
 
 
+def test_turning_command_inside_the_envelope_is_not_clamped():
+    # the command is in the turning command frame: 0.5 m/s forward stays forward in the heading frame
+    # however far the robot has turned (here 1 rad), so nothing is clamped
+    out = sim("--planner", "latent", "--latent", "2", "--speed", "0.5", "--yaw-rate", "0.25")
+    assert "result: walked" in out
+    assert clamps(out) == 0
+
+
 def test_alip_is_not_clamped():
     out = sim("--planner", "alip", "--lateral", "0.3")
     assert "commands:" not in out and "result: walked" in out
