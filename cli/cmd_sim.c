@@ -42,7 +42,8 @@ static const char *USAGE =
   "A fall (torso pitch or roll > 1 rad against gravity, base height over the ground beneath it < 0.8 m)\n"
   "ends the run: exit status 1.\n"
   "Velocity error: mean |vwin - v^d| over the last half of the run, at most its last 10 s.\n"
-  "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.\n\n" WORLD_OPTS_HELP;
+  "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.\n\n" WORLD_OPTS_HELP
+  " The controller keeps --model.";
 
 #define MAX_PUSH 64
 typedef struct { double t, fx, fy, dur; } sim_push;

@@ -35,7 +35,8 @@ static const char *USAGE =
   "--max-rtf R bounds it to R times real time, for listeners outside the loop (lcm-logger) that must\n"
   "keep up. The real-time options apply before LCM starts; each exits with status 2 when refused.\n"
   "The motor-side PD reads the joints as the robot's encoders report them (the world's encoder noise,\n"
-  "bias and offsets included); the damping gains come from the motor limits of --model.\n\n" WORLD_OPTS_HELP;
+  "bias and offsets included); its damping gains come from the plant's motor limits, or --model's when\n"
+  "the plant goes through the adapter.\n\n" WORLD_OPTS_HELP;
 
 typedef struct {
   double arrival;   /* monotonic s, from the kernel's receive stamp */

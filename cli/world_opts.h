@@ -38,9 +38,9 @@ int world_opts_make_plant(const char *cmd, const world_opts *wo, const char *mod
                           const struct mjModel_ *model_mj, gait_plant **out);
 /* The help paragraph of the world options (a string literal, for a command's usage text). */
 #define WORLD_OPTS_HELP \
-  "World options (--plant and those after it) set the simulated robot and its ground; the controller\n" \
-  "keeps --model. Each is range-checked (one line naming the option and its range, exit 2); the options\n" \
-  "given are recorded in the summary. Sensor noise and bias act on the state the controller reads; the\n" \
+  "World options (--plant and those after it) set the simulated robot and its ground. Each is range-\n" \
+  "checked (one line naming the option and its range, exit 2); the options given are recorded in the\n" \
+  "summary. Sensor noise and bias act on the state the robot reports, which the controller reads; the\n" \
   "base position is reported exactly, and the fall check uses the true base pose against the ground\n" \
   "beneath it."
 #endif

@@ -259,3 +259,24 @@ def test_sim_lcm_world(tmp_path):
     assert w["seed"] == 5 and w["delay_ticks"] == 1 and w["enc_noise"] == 0.001
     assert w["slope_pitch"] == pytest.approx(math.radians(-3))
     assert j["z_min"] < 1.0 - 0.5 * j["dx"] * math.tan(math.radians(3)), j  # walked down the slope
+
+
+def test_robustness_quick(tmp_path):
+    """make robustness's script end to end in --quick mode: a failure point found where survival drops, the
+    closed-loop row, the report and the raw results with the commands, and no path of this machine in them."""
+    env = dict(os.environ, GAITCTL=os.path.abspath(GAITCTL))
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "robustness.py"), "--quick", "--quiet",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    md = (tmp_path / "ROBUSTNESS.md").read_text()
+    res = json.load(open(tmp_path / "robustness_results.json"))
+    assert (tmp_path / "robustness_survival.png").stat().st_size > 1000
+    # the 25 degree slope is past ALIP's failure point, 4 degrees is not
+    fp = res["failure"]["slope pitch"]["ALIP"]["up"]
+    assert fp["at"] == "25" and fp["last_ok"] == "4", fp
+    runs = res["runs"]
+    assert all(x["command"].startswith("gaitctl sim ") for x in runs)
+    assert any("--plant models/digit_closed.xml" in x["command"] for x in runs)
+    assert "## The closed-loop plant" in md and "| ALIP | closed |" in md
+    for text in (md, json.dumps(res)):
+        assert ROOT not in text and "/tmp/" not in text.replace(str(tmp_path), "")
