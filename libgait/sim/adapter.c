@@ -11,6 +11,20 @@
 
 #define SOLVE_TOL 1e-12  /* m: loop residual at which reset's solve stops */
 #define SOLVE_ITERS 50
+#define READ_TOL 1e-10   /* m, rad: loop and foot-pose residual at which a read's solve stops */
+#define READ_ITERS 10    /* from the measured state, a few steps reach it */
+
+/* The damping gain of each motor's drive (N m s/rad at the joint), as Digit's low-level interface
+ * takes one with every torque: the gains that osudrl/roadrunner's Digit stack sends with its policy on
+ * the same closed-loop MJCF (hip roll, yaw, pitch, knee 8, 8, 10, 12). The drive damps the motor's
+ * measured rate toward the rate the rigid-equivalent state gives it (sim_adapter_read): zero where no
+ * spring lies between (the arms), and against a motor swinging on its spring, which the controller's
+ * rigid model cannot see and its torques alone would not damp. The toe motors drive cranks through
+ * rods with no spring before the foot: no damping. */
+static const double DRIVE_KD[GAIT_NJ] = {
+  8, 8, 10, 12, 0, 0, 0, 0, 0, 0, 0, 0,
+  8, 8, 10, 12, 0, 0, 0, 0, 0, 0, 0, 0,
+};
 
 /* the MJCF name of reduced joint j: "l_toe_pitch" -> "left-toe-pitch" */
 static void joint_mjcf_name(int j, char *out, size_t n) {
@@ -41,7 +55,7 @@ void sim_adapter_free(sim_adapter *a) {
   free(a->conn); free(a->dep); free(a->dep_of); free(a->key);
   free(a->jacp); free(a->jacr); free(a->C); free(a->r); free(a->A); free(a->AAt);
   free(a->y); free(a->x); free(a->dq);
-  free(a->held); free(a->free_dof); free(a->B); free(a->BBt); free(a->bv); free(a->bx);
+  free(a->held); free(a->col); free(a->col_of); free(a->E); free(a->EEt); free(a->e); free(a->sol);
   if (a->kin) mj_deleteData(a->kin);
   memset(a, 0, sizeof *a);
 }
@@ -106,37 +120,44 @@ int sim_adapter_make(gait_plant *p, char *err, int errlen) {
   a->x = malloc(sizeof(double) * nd);
   a->dq = malloc(sizeof(double) * nv);
   if (!a->jacp || !a->jacr || !a->C || !a->r || !a->A || !a->AAt || !a->y || !a->x || !a->dq) return GAIT_E_NOMEM;
-  /* springs, and the reduced joints no motor drives */
-  a->held = calloc((size_t)m->nv, sizeof *a->held);
-  a->free_dof = malloc(sizeof(int) * nv);
-  if (!a->held || !a->free_dof) return GAIT_E_NOMEM;
+  /* springs, the foot sites, and the dofs that place the feet and close the loops */
+  a->held = calloc(nv, sizeof *a->held);
+  a->col = malloc(sizeof(int) * nv);
+  a->col_of = malloc(sizeof(int) * nv);
+  if (!a->held || !a->col || !a->col_of) return GAIT_E_NOMEM;
   a->nspring = 0;
   for (int j = 0; j < m->njnt; j++)
     if (m->jnt_stiffness[j] > 0 && (m->jnt_type[j] == mjJNT_HINGE || m->jnt_type[j] == mjJNT_SLIDE)) {
       a->held[m->jnt_dofadr[j]] = 1;
       a->nspring++;
     }
-  a->npass = 0;
-  for (int j = 0; j < GAIT_NJ; j++) {
-    int driven = 0;
-    for (int i = 0; i < GAIT_NU; i++) driven |= gait_motor_joint(i) == j;
-    if (!driven) a->pass[a->npass++] = j;
+  if (!a->nspring) return GAIT_OK;  /* read as measured */
+  a->nsite = 0;
+  for (int s = 0; s < 2; s++) {
+    const char *site = s ? "right-foot" : "left-foot";
+    if ((a->site[s] = mj_name2id(m, mjOBJ_SITE, site)) < 0) return fail(err, errlen, "has springs but no site %s", site);
+    a->nsite++;
   }
-  a->nfree = 0;
+  /* a dof moves a body when its own body is that body or one of its ancestors */
+  a->ncol = 0;
   for (int i = 0; i < m->nv; i++) {
-    int pass = 0;
-    for (int k = 0; k < a->npass; k++) pass |= a->jv[a->pass[k]] == i;
-    if ((a->dep_of[i] >= 0 || pass) && !a->held[i]) a->free_dof[a->nfree++] = i;
+    a->col_of[i] = -1;
+    if ((i >= a->base_v && i < a->base_v + 6) || a->held[i]) continue;
+    int moves = 0;
+    for (int k = 0; k < 2 * a->nconn + a->nsite && !moves; k++) {
+      int b = k < 2 * a->nconn ? (k % 2 ? m->eq_obj2id[a->conn[k / 2]] : m->eq_obj1id[a->conn[k / 2]])
+                               : m->site_bodyid[a->site[k - 2 * a->nconn]];
+      for (; b > 0 && !moves; b = m->body_parentid[b]) moves = m->dof_bodyid[i] == b;
+    }
+    if (moves) { a->col_of[i] = a->ncol; a->col[a->ncol++] = i; }
   }
-  if (a->nspring && a->nconn && a->npass) {
-    const size_t nf = (size_t)(a->nfree ? a->nfree : 1);
-    a->B = malloc(sizeof(double) * rows * nf);
-    a->BBt = malloc(sizeof(double) * rows * rows);
-    a->bv = malloc(sizeof(double) * rows);
-    a->bx = malloc(sizeof(double) * nf);
-    a->kin = mj_makeData(m);
-    if (!a->B || !a->BBt || !a->bv || !a->bx || !a->kin) return GAIT_E_NOMEM;
-  }
+  const size_t erows = rows + 6 * (size_t)a->nsite, nc = (size_t)(a->ncol ? a->ncol : 1);
+  a->E = malloc(sizeof(double) * erows * nc);
+  a->EEt = malloc(sizeof(double) * erows * erows);
+  a->e = malloc(sizeof(double) * erows);
+  a->sol = malloc(sizeof(double) * nc);
+  a->kin = mj_makeData(m);
+  if (!a->E || !a->EEt || !a->e || !a->sol || !a->kin) return GAIT_E_NOMEM;
   return GAIT_OK;
 }
 
@@ -217,10 +238,102 @@ void sim_adapter_reset(gait_plant *p, const double qpos[GAIT_NQ], const double q
   for (int u = 0; u < a->ndep; u++) d->qvel[a->dep[u]] = a->x[u];
 }
 
-void sim_adapter_read(const gait_plant *p, const double *q, double qpos[GAIT_NQ], double qvel[GAIT_NV]) {
-  /* the adapter's scratch memory (B, kin, C) is written; the plant's state is not */
+/* The rows of E beyond the loops' (loop_rows done): each foot site's Jacobian over the columns, and in
+ * a->e the site's pose error against a->tgt (position, then the world-frame rotation vector). Returns
+ * the largest error, loops included. */
+static double site_rows(const mjModel *m, const mjData *d, sim_adapter *a, double worst) {
+  const int nv = m->nv, nc = a->ncol, r0 = 3 * a->nconn;
+  for (int i = 0; i < r0; i++) {
+    a->e[i] = a->r[i];
+    for (int c = 0; c < nc; c++) a->E[i * nc + c] = a->C[i * nv + a->col[c]];
+  }
+  for (int s = 0; s < a->nsite; s++) {
+    const int site = a->site[s], r = r0 + 6 * s;
+    mj_jacSite(m, d, a->jacp, a->jacr, site);
+    for (int i = 0; i < 3; i++)
+      for (int c = 0; c < nc; c++) {
+        a->E[(r + i) * nc + c] = a->jacp[i * nv + a->col[c]];
+        a->E[(r + 3 + i) * nc + c] = a->jacr[i * nv + a->col[c]];
+      }
+    double quat[4], qerr[4], conj[4];
+    mju_mat2Quat(quat, d->site_xmat + 9 * site);
+    mju_negQuat(conj, a->tgt[s] + 3);
+    mju_mulQuat(qerr, quat, conj);
+    for (int i = 0; i < 3; i++) a->e[r + i] = d->site_xpos[3 * site + i] - a->tgt[s][i];
+    mju_quat2Vel(a->e + r + 3, qerr, 1);
+  }
+  for (int i = 0; i < r0 + 6 * a->nsite; i++) worst = fmax(worst, fabs(a->e[i]));
+  return worst;
+}
+
+/* sol = E^T (E E^T)^-1 y: the minimum-norm column vector with E sol = y (y overwritten; EEt factored) */
+static void e_min_norm(sim_adapter *a, double *y) {
+  const int n = 3 * a->nconn + 6 * a->nsite;
+  mju_cholSolve(y, a->EEt, y, n);
+  mju_mulMatTVec(a->sol, a->E, y, n, a->ncol);
+}
+
+/* The rigid-equivalent legs of the state (q, v) into qpos/qvel (the measured state there already). The
+ * reduced layout holds shin and tarsus to the motor joints, so a spring's deflection or swing reported as
+ * it is would be motion that model cannot have: a knee motor swinging on its shin spring while the foot
+ * stays put reads, on that model, as a whole leg moving. */
+static void rigid_equivalent(const gait_plant *p, const double *q, const double *v, double qpos[GAIT_NQ],
+                             double qvel[GAIT_NV]) {
   sim_adapter *a = (sim_adapter *)&p->ad;
   const mjModel *m = p->m;
+  const int nv = m->nv, nc = a->ncol, n = 3 * a->nconn + 6 * a->nsite;
+  mjData *k = a->kin;
+  memcpy(k->qpos, q, sizeof(double) * (size_t)m->nq);
+  mj_kinematics(m, k);
+  mj_comPos(m, k);
+  double twist[12];  /* each foot site's measured twist from the joints (the base's motion is common) */
+  for (int s = 0; s < a->nsite; s++) {
+    const int site = a->site[s];
+    memcpy(a->tgt[s], k->site_xpos + 3 * site, 3 * sizeof(double));
+    mju_mat2Quat(a->tgt[s] + 3, k->site_xmat + 9 * site);
+    mj_jacSite(m, k, a->jacp, a->jacr, site);
+    for (int i = 0; i < 3; i++) {
+      double lin = 0, ang = 0;
+      for (int c = 0; c < nv; c++) {
+        if (c >= a->base_v && c < a->base_v + 6) continue;
+        lin += a->jacp[i * nv + c] * v[c];
+        ang += a->jacr[i * nv + c] * v[c];
+      }
+      twist[6 * s + i] = lin;
+      twist[6 * s + 3 + i] = ang;
+    }
+  }
+  /* Gauss-Newton from the measured configuration with the springs at rest, minimum-norm steps (the
+   * rods' spins are the only freedom left) */
+  for (int j = 0; j < m->njnt; j++)
+    if (a->held[m->jnt_dofadr[j]]) k->qpos[m->jnt_qposadr[j]] = m->qpos_spring[m->jnt_qposadr[j]];
+  for (int it = 0;; it++) {
+    mj_kinematics(m, k);
+    mj_comPos(m, k);
+    const double worst = site_rows(m, k, a, loop_rows(m, k, a));
+    mju_mulMatMatT(a->EEt, a->E, a->E, n, nc, n);
+    mju_cholFactor(a->EEt, n, 1e-14);
+    if (worst < READ_TOL || it == READ_ITERS) break;
+    for (int i = 0; i < n; i++) a->e[i] = -a->e[i];
+    e_min_norm(a, a->e);
+    mju_zero(a->dq, nv);
+    for (int c = 0; c < nc; c++) a->dq[a->col[c]] = a->sol[c];
+    mj_integratePos(m, k->qpos, a->dq, 1);
+  }
+  /* the rates: loops closed, the feet's twists as measured */
+  for (int i = 0; i < n; i++) a->e[i] = i < 3 * a->nconn ? 0 : twist[i - 3 * a->nconn];
+  e_min_norm(a, a->e);
+  for (int j = 0; j < GAIT_NJ; j++) {
+    const int dof = a->jv[j], c = a->col_of[dof];
+    if (!a->held[dof] && c < 0) continue;  /* not in a leg: as measured */
+    qpos[GAIT_QPOS_J(j)] = k->qpos[a->jq[j]];
+    qvel[GAIT_QVEL_J(j)] = a->held[dof] ? 0 : a->sol[c];
+  }
+}
+
+void sim_adapter_read(const gait_plant *p, const double *q, double qpos[GAIT_NQ], double qvel[GAIT_NV]) {
+  /* the adapter's scratch memory (kin, E, C) is written; the plant's state is not */
+  const sim_adapter *a = &p->ad;
   const double *v = p->d->qvel;
   memcpy(qpos, q + a->base_q, 7 * sizeof(double));
   memcpy(qvel, v + a->base_v, 6 * sizeof(double));
@@ -228,38 +341,7 @@ void sim_adapter_read(const gait_plant *p, const double *q, double qpos[GAIT_NQ]
     qpos[GAIT_QPOS_J(j)] = q[a->jq[j]];
     qvel[GAIT_QVEL_J(j)] = v[a->jv[j]];
   }
-  if (!a->kin) return;
-  /* The passive joints' rates that the loops give with the springs held: B qd_free = -C qd_known,
-   * minimum norm (the rods' spins are the only freedom left). The reduced model holds shin and
-   * tarsus to the motor joints; a spring's oscillation in their measured rates is motion that model
-   * cannot have, and a controller on it would feed it back through the torques. */
-  mjData *k = a->kin;
-  memcpy(k->qpos, q, sizeof(double) * (size_t)m->nq);
-  mj_kinematics(m, k);
-  mj_comPos(m, k);
-  loop_rows(m, k, a);
-  const int rows = 3 * a->nconn, nv = m->nv, nf = a->nfree;
-  for (int i = 0; i < rows; i++) {
-    double s = 0;
-    for (int c = 0; c < nv; c++)
-      if (!a->held[c]) s += a->C[i * nv + c] * v[c];
-    for (int u = 0; u < nf; u++) {
-      const double cu = a->C[i * nv + a->free_dof[u]];
-      a->B[i * nf + u] = cu;
-      s -= cu * v[a->free_dof[u]];
-    }
-    a->bv[i] = -s;
-  }
-  mju_mulMatMatT(a->BBt, a->B, a->B, rows, nf, rows);
-  mju_cholFactor(a->BBt, rows, 1e-14);
-  mju_cholSolve(a->bv, a->BBt, a->bv, rows);
-  mju_mulMatTVec(a->bx, a->B, a->bv, rows, nf);
-  for (int k2 = 0; k2 < a->npass; k2++) {
-    const int j = a->pass[k2], dof = a->jv[j];
-    double r = 0;
-    for (int u = 0; u < nf; u++) if (a->free_dof[u] == dof) r = a->bx[u];
-    qvel[GAIT_QVEL_J(j)] = a->held[dof] ? 0.0 : r;
-  }
+  if (a->kin) rigid_equivalent(p, q, v, qpos, qvel);
 }
 
 /* Solves M^T u = b for u (n x n, row-major M; Gaussian elimination with partial pivoting). */
@@ -298,6 +380,18 @@ void sim_adapter_torque(gait_plant *p, const double tau[GAIT_NU], double applied
   mjData *d = p->d;
   sim_adapter *a = &p->ad;
   gait_plant_prepare(p);  /* the kinematics of the current state (mj_step1; the step completes it) */
+  double with_drive[GAIT_NU];
+  if (a->kin) {
+    /* the drives' damping toward the rates of the rigid-equivalent state (sim_adapter_read) */
+    double qpos[GAIT_NQ], qvel[GAIT_NV];
+    const double *q = p->qpos_pre;  /* staged above: the state before mj_step1 */
+    sim_adapter_read(p, q, qpos, qvel);
+    for (int i = 0; i < GAIT_NU; i++) {
+      const int j = gait_motor_joint(i);
+      with_drive[i] = tau[i] + DRIVE_KD[j] * (qvel[GAIT_QVEL_J(j)] - d->qvel[a->jv[j]]);
+    }
+    tau = with_drive;
+  }
   for (int i = 0; i < GAIT_NU; i++) {
     const int act = a->act[i];
     d->ctrl[act] = clamp_ctrl(m, act, tau[i]);
@@ -318,18 +412,19 @@ void sim_adapter_torque(gait_plant *p, const double tau[GAIT_NU], double applied
   double want[GAIT_NU], u[GAIT_NU], got[GAIT_NU];
   for (int k = 0; k < n; k++) want[k] = tau[a->link_motor[k]];
   solve_transposed(n, a->J, want, u);
-  /* one scale for all linkage motors, so that the joint torques they give keep the direction asked:
-   * clamping each motor alone would turn a toe torque that one crank cannot give into another one */
-  double scale = 1;
+  /* one scale per side for its linkage motors, so that the joint torques they give keep the direction
+   * asked: clamping each motor alone would turn a toe torque that one crank cannot give into another
+   * one (the loops of one leg do not reach the other's) */
+  double scale[2] = {1, 1};
   for (int l = 0; l < n; l++) {
-    const int act = a->act[a->link_motor[l]];
+    const int act = a->act[a->link_motor[l]], side = gait_motor_joint(a->link_motor[l]) >= GAIT_J_R_HIP_ROLL;
     const double c = u[l] / m->actuator_gear[6 * act];
     const double lim = c < 0 ? m->actuator_ctrlrange[2 * act] : m->actuator_ctrlrange[2 * act + 1];
-    if (fabs(c) > fabs(lim)) scale = fmin(scale, lim / c);
+    if (fabs(c) > fabs(lim)) scale[side] = fmin(scale[side], lim / c);
   }
   for (int l = 0; l < n; l++) {
-    const int act = a->act[a->link_motor[l]];
-    d->ctrl[act] = clamp_ctrl(m, act, scale * u[l]);
+    const int act = a->act[a->link_motor[l]], side = gait_motor_joint(a->link_motor[l]) >= GAIT_J_R_HIP_ROLL;
+    d->ctrl[act] = clamp_ctrl(m, act, scale[side] * u[l]);
     got[l] = m->actuator_gear[6 * act] * d->ctrl[act];
   }
   for (int k = 0; k < n; k++) {

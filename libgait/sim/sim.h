@@ -24,13 +24,17 @@ typedef struct {
   double *key;                 /* nq: the "stand" keyframe (or qpos0), where reset's solve starts */
   double *jacp, *jacr, *C, *r, *A, *AAt, *y, *x, *dq; /* jacp 2 x 3nv; C 3nconn x nv; A 3nconn x ndep */
   double J[GAIT_NU * GAIT_NU]; /* d(actuated joint)/d(reduced joint) of the linkage motors, row-major */
-  /* the passive joints' rates with the springs held (sim_adapter_read) */
-  int nspring;                 /* joints with a stiffness (shin, heel spring): their rates are taken as 0 */
+  /* the rigid-equivalent state (sim_adapter_read): the springs at rest, the legs' other joints solved
+   * so that the loops close and each foot keeps its measured pose and twist relative to the base */
+  int nspring;                 /* joints with a stiffness (shin, heel spring) */
   int *held;                   /* nv: 1 for a spring's dof */
-  int npass, pass[GAIT_NJ];    /* the reduced joints that no motor drives (shin, tarsus) */
-  int nfree, *free_dof;        /* the dofs solved from the loops: dep and passive, less the springs */
-  double *B, *BBt, *bv, *bx;   /* B 3nconn x nfree */
-  mjData *kin;                 /* kinematics at the state being read */
+  int nsite, site[2];          /* the foot sites ("left-foot", "right-foot") */
+  int ncol, *col;              /* the dofs solved for: those that move a foot site or a loop, less the
+                                  base and the springs */
+  int *col_of;                 /* nv: index in col, or -1 */
+  double *E, *EEt, *e, *sol;   /* E (3 nconn + 6 nsite) x ncol: loop and foot-site Jacobians */
+  double tgt[2][7];            /* the foot sites' measured position and orientation (quaternion) */
+  mjData *kin;                 /* kinematics of the state being read */
 } sim_adapter;
 
 struct gait_plant {
@@ -77,9 +81,11 @@ int sim_adapter_make(gait_plant *p, char *err, int errlen);
 void sim_adapter_free(sim_adapter *a);
 /* Writes the reduced qpos/qvel into the plant's full state, solving the other joints to close the loops. */
 void sim_adapter_reset(gait_plant *p, const double qpos[GAIT_NQ], const double qvel[GAIT_NV]);
-/* The reduced state from the plant's qpos_full and qvel: the joints' positions as their encoders read
- * them; the passive joints' rates (shin, tarsus) as the loops give them from the other joints' rates
- * with every spring held (a spring's own rate 0), since the reduced layout has no spring motion. */
+/* The reduced state from the plant's qpos_full and qvel, as the robot's encoders (every joint of the
+ * legs, springs included) allow it: the base and the arms as measured; the legs rigid-equivalent: the
+ * springs at rest (the reduced layout has no spring motion), and the joints that place the feet at
+ * their measured pose relative to the base, and move them with their measured twist, through the closed
+ * loops. A plant with no springs reads as measured. */
 void sim_adapter_read(const gait_plant *p, const double *qpos_full, double qpos[GAIT_NQ], double qvel[GAIT_NV]);
 /* ctrl for the 20 joint torques tau at the current (staged) state; applied receives what they give. */
 void sim_adapter_torque(gait_plant *p, const double tau[GAIT_NU], double applied[GAIT_NU]);

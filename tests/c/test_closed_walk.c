@@ -1,5 +1,6 @@
-/* The controller on its own model (models/digit.xml, ALIP) walking the closed-loop plant
- * (models/digit_closed.xml) with its shin and heel springs free, through the adapter. */
+/* The controller on its own model (models/digit.xml) standing and walking (ALIP) on the closed-loop
+ * plant (models/digit_closed.xml) with its shin and heel springs free, through the adapter: the
+ * rigid-equivalent state it reports and its drives' damping. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -60,7 +61,7 @@ static void test_passive_rates(void) {
   gait_plant_free(p);
 }
 
-/* ALIP at 0.5 m/s for 4 s on the closed plant, springs free. */
+/* ALIP at 0.5 m/s for 20 s on the closed plant, springs free. */
 static void test_walk(void) {
   char err[256];
   gait_config cfg;
@@ -86,7 +87,7 @@ static void test_walk(void) {
   const gait_command cmd = {GAIT_MODE_WALK, 0.5, 0, 0};
   gait_output out;
   memset(&out, 0, sizeof out);
-  const int n = 4000;
+  const int n = 20000;
   int fell = 0, k;
   double spring_max = 0;
   for (k = 0; k < n && !fell; k++) {
@@ -102,11 +103,116 @@ static void test_walk(void) {
   const double dist = s.qpos[0] - x0;
   printf("closed walk: ALIP 0.5 m/s on %s, springs free: %s after %.3f s, %.3f m, QP fallbacks %ld, max spring deflection %.4f rad\n",
          CLOSED, fell ? "fell" : "upright", k * 0.001, dist, out.fallbacks, spring_max);
-  CHECK(!fell, "walks 4 s without falling");
-  /* 0.5 m/s for 4 s from standing: the first step starts from rest */
-  CHECK(dist > 1.6 && dist < 2.3, "distance %.3f m in [1.6, 2.3]", dist);
+  CHECK(!fell, "walks 20 s without falling");
+  /* 0.5 m/s for 20 s from standing: the first step starts from rest */
+  CHECK(dist > 9.5 && dist < 10.5, "distance %.3f m in [9.5, 10.5]", dist);
   CHECK(out.fallbacks == 0, "no QP fallbacks (%ld)", out.fallbacks);
   CHECK(spring_max < 0.1, "spring deflection %.4f rad stays within 0.1 rad (the heel spring's range is 0.105)", spring_max);
+done:
+  gait_plant_free(p);
+  gait_data_free(gd);
+  gait_model_free(gm);
+}
+
+
+/* The rigid-equivalent state puts each foot where it is: the controller's model (digit.xml) at the
+ * reported state has its sole sites at the closed plant's, while the springs are deflected by a stand
+ * under load and by a knee that swings. */
+static void test_feet_where_they_are(void) {
+  char err[256];
+  gait_plant *p = NULL;
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  gait_model *gm = NULL;
+  CHECK(gait_model_load(&cfg, &gm, err, sizeof err) == GAIT_OK, "%s", err);
+  CHECK(gait_plant_make(CLOSED, &p, err, sizeof err) == GAIT_OK, "%s", err);
+  if (!p || !gm) goto done;
+  const mjModel *m = gait_plant_mjmodel(p), *rm = gait_model_mjmodel(gm);
+  const mjData *d = gait_plant_mjdata(p);
+  mjData *rd = mj_makeData(rm), *pd = mj_makeData(m);  /* kinematics at the current state of each */
+  const char *sites[2] = {"left-foot", "right-foot"};
+  gait_state s;
+  gait_plant_state(p, &s);
+  double q0[GAIT_NQ], worst = 0, spring = 0;
+  memcpy(q0, s.qpos, sizeof q0);
+  const int shin = qadr(m, "left-shin"), heel = qadr(m, "left-heel-spring");
+  for (int t = 0; t < 1000; t++) {
+    gait_plant_state(p, &s);
+    double tau[GAIT_NU];
+    for (int i = 0; i < GAIT_NU; i++) {  /* joint PD on the stand, the left knee swinging */
+      const int j = gait_motor_joint(i);
+      double target = q0[GAIT_QPOS_J(j)];
+      if (j == GAIT_J_L_KNEE) target += 0.1 * sin(4 * 3.14159265358979 * t * 0.001);
+      tau[i] = 300 * (target - s.qpos[GAIT_QPOS_J(j)]) - 10 * s.qvel[GAIT_QVEL_J(j)];
+    }
+    gait_plant_set_torque(p, tau);
+    CHECK(gait_plant_step(p, 0.001) == GAIT_OK, "step");
+    if (t % 50) continue;
+    gait_plant_state(p, &s);
+    memcpy(rd->qpos, s.qpos, sizeof s.qpos);
+    mj_kinematics(rm, rd);
+    memcpy(pd->qpos, d->qpos, sizeof(double) * (size_t)m->nq);
+    mj_kinematics(m, pd);
+    for (int k = 0; k < 2; k++) {
+      const int a = mj_name2id(m, mjOBJ_SITE, sites[k]), b = mj_name2id(rm, mjOBJ_SITE, sites[k]);
+      for (int i = 0; i < 3; i++) worst = fmax(worst, fabs(pd->site_xpos[3 * a + i] - rd->site_xpos[3 * b + i]));
+    }
+    spring = fmax(spring, fmax(fabs(d->qpos[shin]), fabs(d->qpos[heel])));
+  }
+  printf("closed walk: the reported state's feet within %.2g m of the plant's, springs deflected up to %.4f rad\n", worst, spring);
+  CHECK(spring > 0.005, "the springs deflect (%g rad)", spring);
+  CHECK(worst < 1e-8, "the reported feet are the plant's (%g m)", worst);
+  mj_deleteData(rd);
+  mj_deleteData(pd);
+done:
+  gait_plant_free(p);
+  gait_model_free(gm);
+}
+
+/* The stand (no planner) on the closed plant for 10 s, and a knee motor kicked to 1 rad/s on top of
+ * its spring at 4 s: the drives damp the motor's swing on its spring, which the controller's rigid
+ * model does not see. */
+static void test_stand(void) {
+  char err[256];
+  gait_config cfg;
+  gait_config_default(&cfg);
+  cfg.planner = GAIT_PLANNER_ALIP;
+  gait_model *gm = NULL;
+  gait_data *gd = NULL;
+  gait_plant *p = NULL;
+  CHECK(gait_model_load(&cfg, &gm, err, sizeof err) == GAIT_OK, "%s", err);
+  if (gm) CHECK(gait_data_make(gm, &gd) == GAIT_OK, "data");
+  CHECK(gait_plant_make(CLOSED, &p, err, sizeof err) == GAIT_OK, "%s", err);
+  if (!gm || !gd || !p) goto done;
+  const mjModel *m = gait_plant_mjmodel(p);
+  mjData *d = (mjData *)gait_plant_mjdata(p);
+  const int kv = vadr(m, "left-knee");
+  gait_state s;
+  gait_plant_state(p, &s);
+  CHECK(gait_reset(gm, gd, &s) == GAIT_OK, "reset");
+  const gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  gait_output out;
+  memset(&out, 0, sizeof out);
+  int fell = 0, k;
+  double late = 0, before = 0;
+  for (k = 0; k < 10000 && !fell; k++) {
+    if (k == 4000) d->qvel[kv] += 1.0;
+    gait_plant_state(p, &s);
+    const int rc = gait_tick(gm, gd, &s, &cmd, &out);
+    CHECK(rc == GAIT_OK || rc == GAIT_E_QP, "tick %d: %s", k, gait_strerror(rc));
+    gait_plant_set_torque(p, out.tau);
+    if (gait_plant_step(p, 0.001) != GAIT_OK) { fell = 1; break; }
+    fell = gait_plant_fallen(p) != GAIT_UPRIGHT;
+    if (k >= 3500 && k < 4000) before = fmax(before, fabs(d->qvel[kv]));
+    if (k >= 5000) late = fmax(late, fabs(d->qvel[kv]));
+  }
+  printf("closed walk: stand on %s: %s after %.3f s, QP fallbacks %ld, knee rate before the kick %.3f, from 1 s after it %.3f rad/s, feet %.3f m apart\n",
+         CLOSED, fell ? "fell" : "upright", k * 0.001, out.fallbacks, before, late, out.feet_dy);
+  CHECK(!fell, "stands 10 s");
+  CHECK(out.fallbacks == 0, "no QP fallbacks (%ld)", out.fallbacks);
+  CHECK(late < 0.05, "the kicked knee settles (%g rad/s from 1 s after the kick)", late);
+  CHECK(fabs(out.feet_dy - 0.27) < 0.01, "the feet stay put (%.3f m apart)", out.feet_dy);
 done:
   gait_plant_free(p);
   gait_data_free(gd);
@@ -119,6 +225,8 @@ int main(void) {
     return test_report("test_closed_walk");
   }
   test_passive_rates();
+  test_feet_where_they_are();
+  test_stand();
   test_walk();
   return test_report("test_closed_walk");
 }

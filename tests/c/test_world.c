@@ -554,7 +554,10 @@ static void test_closed_adapter(void) {
   gait_plant_state(r, &sr);
   double d0 = 0;
   for (int i = 0; i < GAIT_NQ; i++) d0 = fmax(d0, fabs(sc.qpos[i] - sr.qpos[i]));
-  CHECK(d0 < 1e-9, "at the stand the adapter's state is the reduced stand (%g)", d0);
+  /* the reduced model's knee-tarsus quartic leaves up to 3.2e-5 rad against the loop it was fitted to
+   * (models/digit.xml); the reset's loop solve takes it up in the heel spring, which the rigid-equivalent
+   * reading puts back at rest */
+  CHECK(d0 < 5e-5, "at the stand the adapter's state is the reduced stand within the coupling fit (%g)", d0);
   /* a pure toe-pitch torque reaches the toe through the rods: the cranks get J^-T of it (the model's
    * recorded stand linkage), and the toe joints get what was asked */
   double tau[GAIT_NU] = {0}, ap[GAIT_NU];

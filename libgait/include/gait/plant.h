@@ -8,12 +8,14 @@
  * any other (models/digit_closed.xml: closed leg loops, springs) goes through an adapter that finds,
  * by name, the free joint `base`, the 24 joints (gait_joint_name's "l_hip_roll" is the MJCF's
  * "left-hip-roll") and the 20 motors (named as their joints, except "left-toe-A"/"left-toe-B" for the
- * motors of toe pitch and roll). The adapter reports the joints as their encoders measure them and
- * leaves out what the reduced state has no place for (heel springs, cranks, rods). A motor whose
- * plant actuator drives another joint than the reduced one (a toe crank) gets the motor torque that
- * gives the controller's joint torque through the loop closures: tau_motor = J^-T tau_joint, with J
- * the derivative of the actuated joints by the reduced ones under the `connect` equalities at the
- * plant's current state. */
+ * motors of toe pitch and roll). The adapter reports the joints from their encoders and leaves out
+ * what the reduced state has no place for (heel springs, cranks, rods); on a plant with springs the
+ * legs are reported rigid-equivalent: springs at rest, the other leg joints placing and moving the
+ * feet as measured (models/README.md). A motor whose plant actuator drives another joint than the
+ * reduced one (a toe crank) gets the motor torque that gives the controller's joint torque through
+ * the loop closures: tau_motor = J^-T tau_joint, with J the derivative of the actuated joints by the
+ * reduced ones under the `connect` equalities at the plant's current state. On a plant with springs
+ * the hip and knee drives add a damping toward the rate the rigid-equivalent state gives the motor. */
 #ifndef GAIT_PLANT_H
 #define GAIT_PLANT_H
 #include <stdint.h>
