@@ -8,7 +8,12 @@ docs/):
                              error of every point, the closed-loop plant's row, the command, wall and CPU time
   robustness_survival.png    survival against the value of each axis, one line per controller
   robustness_velerr.png      the velocity error of the runs that survived, likewise
-  robustness_results.json    every run: its command, outcome and velocity error
+  robustness_results.json    the summary: failure points, every point's survival and error, the closed row
+  robustness_runs.jsonl      every run, one JSON line each: its command, outcome and velocity error
+
+The runs file is written as each run ends: a run stopped before it finished takes up again from it (the runs
+it holds for the same gaitctl binary and arguments are not run again; --fresh starts over), and at the end it
+is rewritten with exactly the runs the report used.
 
 Axes: each perturbation and terrain of gait_world, swept out from nominal (both ways where both exist). A point
 is SPEEDS x SEEDS runs of DURATION s at a constant commanded speed (--seed and --world-seed both the seed).
@@ -19,6 +24,7 @@ the values farther out are not run. The closed-loop row: `make evaluate`'s track
 --plant models/digit_closed.xml beside the same runs on the controller's own model.
 """
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -98,8 +104,10 @@ class Pool:
     yields a batch (a list of run dicts: args, log, planned) and is sent the batch back, run, for its next
     one; it declares `max_runs` so the progress line can bound what is left."""
 
-    def __init__(self, gaitctl, jobs, tmp, quiet):
+    def __init__(self, gaitctl, jobs, tmp, quiet, post, cache, journal, build):
         self.gaitctl, self.jobs, self.tmp, self.quiet = gaitctl, jobs, tmp, quiet
+        self.post, self.cache, self.journal, self.build = post, cache, journal, build
+        self.reused = 0
         self.parse = ev._alip_grid().parse_summary
         self.t0 = time.perf_counter()
         self.done = self.done_planned = 0
@@ -138,6 +146,13 @@ class Pool:
             while ready or procs:
                 while ready and len(procs) < self.jobs:
                     a, j = ready.pop(0)
+                    old = self.cache.get(run_key(self.build, j["args"]))
+                    if old is not None:  # done by an earlier, stopped invocation
+                        j.update({k: v for k, v in old.items() if k in RESULT_FIELDS})
+                        j["reused"] = True
+                        self.reused += 1
+                        self._done(a, j, ready)
+                        continue
                     j["cmd"] = [self.gaitctl, "sim", *j["args"]] + (["--log", j["log"]] if j.get("log") else [])
                     of = tempfile.TemporaryFile("w+", dir=self.tmp)
                     j["_t0"] = time.perf_counter()
@@ -155,14 +170,10 @@ class Pool:
                     text = of.read()
                     of.close()
                     self._finish(j, p.returncode, text)
-                    self.done += 1
-                    self.done_planned += j["planned"]
-                    a[3]["runs"] -= 1
-                    a[3]["sim_s"] -= j["planned"]
-                    a[2] = [x for x in a[2] if x is not j]
-                    if not a[2]:
-                        self._advance(a, ready)
-                    self.progress(f"{j['name']} {'ok' if j['survived'] else 'FELL' if j['fell'] else 'rc %d' % j['rc']}")
+                    self.post(j)
+                    self.journal.write(json.dumps(record(j, self.build), sort_keys=True, separators=(",", ":")) + "\n")
+                    self.journal.flush()
+                    self._done(a, j, ready)
         finally:
             for p, of, _, _ in procs:
                 p.kill()
@@ -171,6 +182,17 @@ class Pool:
         self.progress("", force=True)
         if not self.quiet and sys.stderr.isatty():
             print(file=sys.stderr)
+
+    def _done(self, a, j, ready):
+        self.done += 1
+        self.done_planned += j["planned"]
+        a[3]["runs"] -= 1
+        a[3]["sim_s"] -= j["planned"]
+        a[2] = [x for x in a[2] if x is not j]
+        if not a[2]:
+            self._advance(a, ready)
+        self.progress(f"{j['name']} {'ok' if j['survived'] else 'FELL' if j['fell'] else 'rc %d' % j['rc']}"
+                      + (" (reused)" if j.get("reused") else ""))
 
     def _advance(self, a, ready):
         seq, batch = a[0], a[1]
@@ -203,6 +225,40 @@ class Pool:
 
 def run_dict(name, args, planned, log=None, **kw):
     return dict(name=name, args=args, planned=planned, log=log, **kw)
+
+
+# what a finished run keeps (and a resumed one takes back): gaitctl's outcome and what its log gave
+RESULT_FIELDS = ("rc", "tsim", "fell", "fall_t", "fall_why", "survived", "err", "fault", "wall", "track", "push_times")
+
+
+def run_key(build, args):
+    return json.dumps([build, list(args)])
+
+
+def record(j, build):
+    """One line of robustness_runs.jsonl: the run's identity, command and outcome (no path of this machine)."""
+    r = {k: v for k, v in j.items() if k not in ("cmd", "log", "reused")}
+    r["command"] = cmd_str(j)
+    r["build"] = build
+    return finite(r)
+
+
+def post_run(cfg):
+    """What a run's log gives, taken while the log exists: the tracking run's RMS, the push reference's onsets."""
+    def post(j):
+        if not j.get("log"):
+            return
+        L = ev.read_csv(j["log"])
+        if j["kind"] == "track":
+            j["track"] = {"t_end": float(L["t"][-1]) if L else 0.0}
+            if L:
+                v = ev.window_velocity(L["t"], L["q_base_x"])
+                j["track"]["rms"] = float(ev.rms(v - L["cmd_vx"]))
+                j["track"]["rms_win"] = float(ev.rms(v - ev.window_command(L["cmd_vx"])))
+        elif j["kind"] == "push_ref":
+            times = ev.push_times(L, cfg["push_after_t"], cfg["push_phases"]) if L else {}
+            j["push_times"] = [[float(ph), float(t)] for ph, t in sorted(times.items())]
+    return post
 
 
 def axis_seq(ctrl, axis, direction, values, cfg):
@@ -251,8 +307,7 @@ def closed_seq(ctrl, plant, cfg, tmp, pushes):
     batch = yield first
     if not pushes:
         return
-    ref = ev.read_csv(batch[-1]["log"])
-    times = ev.push_times(ref, cfg["push_after_t"], cfg["push_phases"]) if ref else {}
+    times = {ph: t for ph, t in batch[-1].get("push_times") or []}
     nominal_times = not times
     if nominal_times:  # the reference did not walk to the first onset: evaluate's nominal onsets
         times = {p: round(cfg["push_after_t"] + p * ev.STEP_S, 3) for p in cfg["push_phases"]}
@@ -322,13 +377,8 @@ def analyse(ctrls, axes, runs, cfg):
             e = {}
             t = next((r for r in runs if r["kind"] == "track" and r["ctrl"] == c and r["plant"] == plant), None)
             if t:
-                L = ev.read_csv(t["log"])
                 e["track"] = {"command": cmd_str(t), "survived": t["survived"], "fall_t": t["fall_t"],
-                              "fall_why": t["fall_why"], "fault": t["fault"], "t_end": float(L["t"][-1]) if L else 0.0}
-                if L:
-                    v = ev.window_velocity(L["t"], L["q_base_x"])
-                    e["track"]["rms"] = ev.rms(v - L["cmd_vx"])
-                    e["track"]["rms_win"] = ev.rms(v - ev.window_command(L["cmd_vx"]))
+                              "fall_why": t["fall_why"], "fault": t["fault"], **(t.get("track") or {})}
             w = next((r for r in runs if r["kind"] == "walk" and r["ctrl"] == c and r["plant"] == plant), None)
             if w:
                 e["walk"] = {"command": cmd_str(w), "survived": w["survived"], "fall_t": w["fall_t"],
@@ -431,6 +481,9 @@ def report(R, ctrls, axes, cfg, info, files, out):
       f"cores. The machine was shared: load average {info['load_start'][0]:.2f} at the start, "
       f"{info['load_mean']:.2f} on average (sampled every 10 s), {info['load_end'][0]:.2f} at the end; "
       f"{info['machine']['cores']} cores, {info['machine']['cpu']}.\n")
+    if info["reused"]:
+        A(f"{info['reused']} of the runs were made by an earlier invocation that was stopped (their own wall time "
+          f"{info['reused_wall_s']:.0f} s summed over runs, not in the figure above).\n")
     if cfg["quick"]:
         A("**This is a --quick run (two axes, one speed, one seed, seconds-long runs): a test of the pipeline, "
           "not results.**\n")
@@ -578,6 +631,8 @@ def main():
     ap.add_argument("--jobs", type=int, default=2, help="simulations at a time (default 2: this machine's cores)")
     ap.add_argument("--quick", action="store_true", help="two axes, one speed and seed, seconds-long runs (tests)")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
+    ap.add_argument("--fresh", action="store_true",
+                    help="run everything again (default: take the runs an earlier invocation left in --out's runs file)")
     args = ap.parse_args()
     gaitctl = os.path.abspath(args.gaitctl or os.environ.get("GAITCTL") or os.path.join(TOP, "build", "gaitctl"))
     if not os.access(gaitctl, os.X_OK):
@@ -594,6 +649,20 @@ def main():
     load0 = os.getloadavg()
     git = ev.ds.git_rev()
     tmp = tempfile.mkdtemp(prefix="gait-robust-")
+    with open(gaitctl, "rb") as f:
+        build = hashlib.sha1(f.read()).hexdigest()[:12]
+    runs_path = os.path.join(out, "robustness_runs.jsonl")
+    cache = {}
+    if not args.fresh and os.path.exists(runs_path):
+        with open(runs_path) as f:
+            for line in f:
+                try:
+                    r = json.loads(line)
+                except ValueError:  # a line cut short when the run was stopped
+                    continue
+                if r.get("build") == build and "args" in r:
+                    cache[run_key(build, r["args"])] = r
+    journal = open(runs_path, "a" if cache else "w")
     try:
         allc = ev.controllers(gaitctl, cfg["latents"], tmp)
         ctrls = [c for c in allc if c["status"] == "ok"]
@@ -627,8 +696,9 @@ def main():
                     batch = seq.send(done)
                 except StopIteration:
                     return
-        pool = Pool(gaitctl, args.jobs, tmp, args.quiet)
+        pool = Pool(gaitctl, args.jobs, tmp, args.quiet, post_run(cfg), cache, journal, build)
         pool.run([(recording(s), b) for s, b in seqs])
+        journal.close()
         R = analyse(names, cfg["axes"], runs, cfg)
         R["speeds"], R["seeds"] = cfg["speeds"], cfg["seeds"]
         files = figures(R, names, cfg["axes"], out)
@@ -639,24 +709,31 @@ def main():
                 "cpu_s": (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime), "jobs": args.jobs,
                 "load_start": load0, "load_end": os.getloadavg(),
                 "load_mean": float(np.mean(pool.loads)) if pool.loads else os.getloadavg()[0],
-                "runs": len(runs), "sim_s": sum(r["tsim"] or 0 for r in runs),
+                "runs": len(runs), "sim_s": sum(r["tsim"] or 0 for r in runs), "reused": pool.reused,
+                "reused_wall_s": sum(r.get("wall") or 0 for r in runs if r.get("reused")), "build": build,
                 "machine": {k: v for k, v in ev.machine().items() if k != "loadavg"},
                 "controllers": [{"name": c["name"], "status": c["status"]} for c in allc]}
         report(R, names, cfg["axes"], cfg, info, files, out)
-        public = [{k: (v if k != "cmd" else None) for k, v in r.items() if k not in ("cmd", "log")} | {"command": cmd_str(r)}
-                  for r in runs]
         cfg_out = {k: v for k, v in cfg.items() if k != "axes"}
         cfg_out["axes"] = [{"name": a[0], "option": a[1], "unit": a[2], "nominal": a[3], "down": a[4], "up": a[5]}
                            for a in cfg["axes"]]
         cfg_out.update(rate=RATE, stop_after=STOP_AFTER, adis16470_gyro_std=ADIS_GYRO_STD)
         with open(os.path.join(out, "robustness_results.json"), "w") as f:
             json.dump(finite({"info": info, "config": cfg_out, "nominal": R["nominal"], "failure": R["failure"],
-                              "points": R["points"], "closed": R["closed"], "runs": public}), f, indent=1,
-                      sort_keys=True, allow_nan=False)
+                              "points": R["points"], "closed": R["closed"]}), f, sort_keys=True, allow_nan=False,
+                      separators=(",", ":"))
+            f.write("\n")
+        with open(runs_path + ".new", "w") as f:  # exactly the runs of this report, in the order they were made
+            for r in runs:
+                f.write(json.dumps(record(r, build), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n")
+        os.replace(runs_path + ".new", runs_path)
     finally:
+        if not journal.closed:
+            journal.close()
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"robustness: {info['runs']} runs ({info['sim_s']:.0f} s simulated, {info['cpu_s']:.0f} s CPU) in "
-          f"{wall:.0f} s wall -> {os.path.relpath(out, TOP)}/ROBUSTNESS.md, {', '.join(files)}, robustness_results.json")
+          f"{wall:.0f} s wall" + (f" ({info['reused']} runs taken from an earlier invocation)" if info["reused"] else "") +
+          f" -> {os.path.relpath(out, TOP)}/ROBUSTNESS.md, {', '.join(files)}, robustness_results.json, robustness_runs.jsonl")
     return 0
 
 

@@ -281,9 +281,9 @@ const struct mjData_ *gait_plant_mjdata(const gait_plant *p) { return p ? p->d :
 
 gait_fall gait_plant_fallen(const gait_plant *p) {
   if (!p) return GAIT_FELL_LOW;
-  gait_state s;
-  gait_plant_true_state(p, &s);
-  return gait_fall_test(s.qpos, sim_ground_height(p, s.qpos[0], s.qpos[1]));
+  /* the base pose alone, as gait_plant_true_state has it (the adapter's leg solve is not needed) */
+  const double *q = (p->staged ? p->qpos_pre : p->d->qpos) + (p->adapted ? p->ad.base_q : 0);
+  return gait_fall_test(q, sim_ground_height(p, q[0], q[1]));
 }
 
 int gait_tick_plant(const gait_model *m, gait_data *d, gait_plant *p, const gait_command *cmd,

@@ -263,20 +263,30 @@ def test_sim_lcm_world(tmp_path):
 
 def test_robustness_quick(tmp_path):
     """make robustness's script end to end in --quick mode: a failure point found where survival drops, the
-    closed-loop row, the report and the raw results with the commands, and no path of this machine in them."""
+    closed-loop row, the report and the raw results with the commands, and no path of this machine in them; run
+    again on the same --out it takes every run from the runs file and writes the same results."""
     env = dict(os.environ, GAITCTL=os.path.abspath(GAITCTL))
-    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "robustness.py"), "--quick", "--quiet",
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
+    cmd = [sys.executable, os.path.join(ROOT, "scripts", "robustness.py"), "--quick", "--quiet", "--out", str(tmp_path)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     md = (tmp_path / "ROBUSTNESS.md").read_text()
     res = json.load(open(tmp_path / "robustness_results.json"))
+    lines = (tmp_path / "robustness_runs.jsonl").read_text().splitlines()
     assert (tmp_path / "robustness_survival.png").stat().st_size > 1000
     # the 25 degree slope is past ALIP's failure point, 4 degrees is not
     fp = res["failure"]["slope pitch"]["ALIP"]["up"]
     assert fp["at"] == "25" and fp["last_ok"] == "4", fp
-    runs = res["runs"]
+    runs = [json.loads(x) for x in lines]
+    assert len(runs) == res["info"]["runs"] and res["info"]["reused"] == 0
     assert all(x["command"].startswith("gaitctl sim ") for x in runs)
     assert any("--plant models/digit_closed.xml" in x["command"] for x in runs)
     assert "## The closed-loop plant" in md and "| ALIP | closed |" in md
-    for text in (md, json.dumps(res)):
+    for text in (md, json.dumps(res), "\n".join(lines)):
         assert ROOT not in text and "/tmp/" not in text.replace(str(tmp_path), "")
+    # resumed: nothing is run again, the results are the same
+    r2 = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
+    assert r2.returncode == 0, r2.stdout + r2.stderr
+    res2 = json.load(open(tmp_path / "robustness_results.json"))
+    assert res2["info"]["reused"] == len(runs), res2["info"]
+    assert res2["failure"] == res["failure"] and res2["points"] == res["points"] and res2["closed"] == res["closed"]
+    assert (tmp_path / "robustness_runs.jsonl").read_text().splitlines() == lines
