@@ -54,7 +54,8 @@ static const char *USAGE =
   "the world frame (the command frame turned by the integral of wz).\n"
   "Heading error: RMS over the walk's ticks of the base yaw minus the commanded heading (the start\n"
   "yaw plus the integral of wz), wrapped to (-pi, pi].\n"
-  "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.\n\n" WORLD_OPTS_HELP;
+  "Exit status: 0 ok, 1 fell or failed, 2 bad usage or input.\n\n" WORLD_OPTS_HELP
+  " The controller keeps --model.";
 
 #define MAX_PUSH 64
 typedef struct { double t, fx, fy, dur; } sim_push;
