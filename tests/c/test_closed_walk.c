@@ -191,7 +191,7 @@ static void test_stand(void) {
   gait_state s;
   gait_plant_state(p, &s);
   CHECK(gait_reset(gm, gd, &s) == GAIT_OK, "reset");
-  const gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0};
+  const gait_command cmd = {GAIT_MODE_STAND, 0, 0, 0, 0};
   gait_output out;
   memset(&out, 0, sizeof out);
   int fell = 0, k;
