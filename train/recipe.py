@@ -19,6 +19,11 @@ A recipe (train/recipes/nN.toml) names every stage and its options; the stages i
 The runner passes --seed, the data and checkpoint paths and --lib itself (a recipe that gives them is
 refused). In args, {seed}, {out} and {recipe_dir} are replaced.
 
+Where PPO samples: a [ray] table (address = "local" or the head's host:port, workers = K, and optionally
+worker_cpus = C, ship = true) runs every phase's rollouts on Ray (python -m train ppo --ray ...); --ray
+ADDRESS and --workers K on this command give or replace it. The batch is the same wherever it is
+sampled, so [ray] is no part of the stages' hashes: a run started on one machine may go on on a cluster.
+
 Stopping and resuming: OUT/recipe_state.json records each finished stage with a hash of its options
 and of everything before it. A rerun skips the finished stages (and refuses when a finished stage's
 options have changed: that is another recipe, give another --out), restarts a stage that was stopped
@@ -43,6 +48,10 @@ STAGES = ("collect", "ae", "lib", "imitate", "refit", "ppo", "screen", "export")
 OWN = {"--seed", "--out", "--data", "--lib", "--weights", "--refit", "--init", "--resume", "--latent", "--csv",
        "--max-samples", "--gaitctl", "--recipe"}
 
+# the [ray] table's keys and types, and the ppo options it stands for
+RAY_KEYS = {"address": str, "workers": int, "worker_cpus": int, "ship": bool}
+RAY_ARGS = {"--ray", "--workers", "--worker-cpus", "--ray-ship"}
+
 
 class RecipeError(Exception):
     pass
@@ -60,6 +69,9 @@ def parse(argv):
     p.add_argument("--stop-after", default=None, metavar="STAGE",
                    help="stop once this stage is finished (ppo.K: after the K-th PPO phase)")
     p.add_argument("--dry-run", action="store_true", help="print the stages' commands, run nothing")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="sample PPO's rollouts on this Ray cluster (local: a new instance here): the recipe's [ray] address")
+    p.add_argument("--workers", type=int, default=None, metavar="K", help="Ray sampler actors: the recipe's [ray] workers")
     return p.parse_args(argv)
 
 
@@ -75,9 +87,15 @@ def load(path):
         raise RecipeError(f"{path}: {e}")
     if r.get("latent") not in (2, 4, 8):
         raise RecipeError(f"{path}: latent must be 2, 4 or 8")
-    unknown = set(r) - {"latent", "seed", "collect", "ae", "imitate", "refit", "ppo_all", "ppo", "screen", "export"}
+    unknown = set(r) - {"latent", "seed", "collect", "ae", "imitate", "refit", "ppo_all", "ppo", "screen", "export",
+                        "ray"}
     if unknown:
         raise RecipeError(f"{path}: unknown keys {sorted(unknown)}")
+    ray = r.get("ray", {})
+    bad = set(ray) - set(RAY_KEYS)
+    if bad or not all(isinstance(ray[k], t) and (t is not int or ray[k] >= 1) for k, t in RAY_KEYS.items() if k in ray):
+        raise RecipeError(f"{path}: [ray] takes address (a string), workers and worker_cpus (integers >= 1) and "
+                          f"ship (true/false)")
     for need in ("collect", "ae", "screen"):
         if need not in r:
             raise RecipeError(f"{path}: no [{need}] stage")
@@ -85,6 +103,8 @@ def load(path):
         raise RecipeError(f"{path}: neither [[ppo]] phases nor a [refit] to deploy")
     for st in ("collect", "ae", "imitate", "refit", "ppo_all", "screen", "export"):
         for a in r.get(st, {}).get("args", []):
+            if a.split("=")[0] in RAY_ARGS:
+                raise RecipeError(f"{path}: [{st}] gives {a}: where PPO samples is the [ray] table")
             if a.split("=")[0] in OWN:
                 raise RecipeError(f"{path}: [{st}] gives {a}: the runner sets it")
     last = 0
@@ -94,7 +114,7 @@ def load(path):
                               f"previous phase's")
         last = ph["until"]
         for a in ph.get("args", []):
-            if a.split("=")[0] in OWN:
+            if a.split("=")[0] in OWN | RAY_ARGS:
                 raise RecipeError(f"{path}: [[ppo]] phase {k + 1} gives {a}: the runner sets it")
         if ph.get("init") not in (None, "refit") or (ph.get("init") and (k or "refit" not in r)):
             raise RecipeError(f"{path}: [[ppo]] init = \"refit\" is for the first phase, with a [refit] stage")
@@ -130,6 +150,22 @@ class Runner:
             h = sha(h + json.dumps(cfg, sort_keys=True))
             out[st] = h
         return out
+
+    def ray_args(self):
+        """The ppo options of the [ray] table, with this command's --ray and --workers over it."""
+        ray = dict(self.r.get("ray", {}))
+        if self.a.ray is not None:
+            ray["address"] = self.a.ray
+        if self.a.workers is not None:
+            ray["workers"] = self.a.workers
+        if "address" not in ray:
+            if len(ray):
+                raise RecipeError(f"recipe: {self.path}: [ray] (or --workers) without an address (--ray)")
+            return []
+        out = ["--ray", ray["address"], "--workers", ray.get("workers", 1)]
+        if "worker_cpus" in ray:
+            out += ["--worker-cpus", ray["worker_cpus"]]
+        return out + (["--ray-ship"] if ray.get("ship") else [])
 
     def stages(self):
         return [s for s in STAGES if s in ("lib", "export") or self.r.get(s)]
@@ -243,7 +279,7 @@ class Runner:
             if x == "--critic-warmup":
                 args[i + 1] = str(max(0, int(args[i + 1]) - done_here))
         cmd = [self.py, "-m", "train", "ppo", "--latent", self.N, "--lib", self.lib, "--weights", self.weights,
-               "--out", self.out / "ppo", "--seed", self.seed, "--max-samples", ph["until"], *args]
+               "--out", self.out / "ppo", "--seed", self.seed, "--max-samples", ph["until"], *args, *self.ray_args()]
         if k or (self.out / "ppo" / "state.pt").exists():
             cmd.append("--resume")
         elif ph.get("init") == "refit":
@@ -359,6 +395,9 @@ def _tensor_sha(path):
 
 def main(argv=None):
     a = parse(argv)
+    if a.workers is not None and a.workers < 1:
+        print("recipe: --workers takes K >= 1", file=sys.stderr)
+        return 2
     if a.stop_after and not re.fullmatch(r"(collect|ae|lib|imitate|refit|screen|export|ppo(\.\d+)?)", a.stop_after):
         print(f"recipe: --stop-after {a.stop_after}: not a stage", file=sys.stderr)
         return 2

@@ -575,6 +575,7 @@ struct gait_envs {
   int n, obs_dim;
   gait_env *env[GAIT_ENVS_MAX];
   uint64_t next_seed[GAIT_ENVS_MAX];
+  uint64_t seed_stride;        /* an environment's next episode seed is its last one + this */
   /* the batch in progress: what each environment's job reads and writes (its own rows only) */
   int job;
   const double *actions;
@@ -598,7 +599,7 @@ struct gait_envs {
 static void job_reset(gait_envs *v, int i) {
   gait_env *e = v->env[i];
   int rc = env_reset_here(e, v->next_seed[i], NULL);
-  v->next_seed[i] += (uint64_t)v->n;
+  v->next_seed[i] += v->seed_stride;
   v->rc[i] = rc;
   if (rc) return;
   memcpy(v->obs + (size_t)i * v->obs_dim, e->resp_obs, sizeof(double) * (size_t)v->obs_dim);
@@ -622,7 +623,7 @@ static void job_step(gait_envs *v, int i) {
   memcpy(v->final_priv[i], e->last_priv, sizeof e->last_priv);
   if (inf.done) {
     int r = env_reset_here(e, v->next_seed[i], NULL);
-    v->next_seed[i] += (uint64_t)v->n;
+    v->next_seed[i] += v->seed_stride;
     if (!r) {
       memcpy(o, e->resp_obs, sizeof(double) * (size_t)d);
       if (v->expert) memcpy(v->expert + 4 * i, e->resp_info.expert, sizeof e->resp_info.expert);
@@ -756,8 +757,13 @@ int gait_envs_priv(const gait_envs *v, double *priv, double *final_priv) {
 }
 
 int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert) {
-  if (!v || !obs) return GAIT_E_INVAL;
-  for (int i = 0; i < v->n; i++) v->next_seed[i] = seed + (uint64_t)i;
+  return gait_envs_reset_slice(v, seed, 0, v ? v->n : 0, obs, expert);
+}
+
+int gait_envs_reset_slice(gait_envs *v, uint64_t seed, int first, int total, double *obs, double *expert) {
+  if (!v || !obs || first < 0 || total < first + v->n) return GAIT_E_INVAL;
+  for (int i = 0; i < v->n; i++) v->next_seed[i] = seed + (uint64_t)first + (uint64_t)i;
+  v->seed_stride = (uint64_t)total;
   v->obs = obs;
   v->expert = expert;
   return run_batch(v, JOB_RESET);

@@ -128,3 +128,26 @@ def test_repository_recipes_plan(n, tmp_path):
         assert "--init" in ppo[0] and "refit/model.pt" in ppo[0]
         assert any(" -m train imitate " in ln and "--refit" in ln for ln in r.stdout.splitlines())
     assert not (tmp_path / "dry").exists() or not any((tmp_path / "dry").iterdir())
+
+
+def test_recipe_ray_table_and_flags(tmp_path):
+    rfile = tmp_path / "r.toml"
+    rfile.write_text(TINY + '[ray]\naddress = "local"\nworkers = 2\n')
+    r = recipe(rfile, "--dry-run", "--out", tmp_path / "dry")
+    ppo = [ln for ln in r.stdout.splitlines() if " -m train ppo " in ln]
+    assert r.returncode == 0 and len(ppo) == 2 and all(ln.endswith("--ray local --workers 2") or
+                                                       "--ray local --workers 2 --resume" in ln for ln in ppo), r.stdout
+    # the command's --ray and --workers over the table's; [ray] is no part of a stage's hash
+    r = recipe(rfile, "--dry-run", "--out", tmp_path / "dry", "--ray", "head:6379", "--workers", "8")
+    assert "--ray head:6379 --workers 8" in r.stdout
+    from train.recipe import Runner, parse
+    plain = tmp_path / "plain.toml"
+    plain.write_text(TINY)
+    assert Runner(parse([str(rfile)])).hashes() == Runner(parse([str(plain)])).hashes()
+    for bad, msg in (('[ray]\nworkers = 0\n', "[ray] takes address"), ('[ray]\nnodes = 2\n', "[ray] takes address")):
+        rfile.write_text(TINY + bad)
+        r = recipe(rfile, "--dry-run")
+        assert r.returncode == 2 and msg in r.stderr, r.stderr
+    rfile.write_text(TINY.replace('"--quiet"]\n[[ppo]]', '"--quiet", "--workers", "2"]\n[[ppo]]', 1))
+    r = recipe(rfile, "--dry-run")
+    assert r.returncode == 2 and "where PPO samples is the [ray] table" in r.stderr, r.stderr

@@ -56,6 +56,8 @@ LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "v
               "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
               "epochs", "clamp_frac", "limit_frac", "qp_iter", "cmd_w", "bound_frac", "obs_clip_frac", "sample_s",
               "learn_s"]
+# workers.csv: one row per sampler worker per iteration (worker_rows)
+WORKER_FIELDS = ["iter", "worker", "node", "envs", "sample_s", "sps", "queue_s", "overhead_s", "idle_s"]
 # the producer named in a checkpoint's metadata (a header's PRODUCER); "train/ppo.py PPO" in older ones
 WHAT = "train/ppo PPO"
 
@@ -63,7 +65,9 @@ WHAT = "train/ppo PPO"
 
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
-    p.add_argument("--envs", type=int, default=2, help="parallel environments (<= 8), stepped on one C thread per CPU")
+    p.add_argument("--envs", type=int, default=2,
+                   help="parallel environments (at most the build's QP workspaces per process, 8 by default: with "
+                        "--ray that many per worker), stepped on one C thread per CPU")
     p.add_argument("--threads", type=int, default=0,
                    help="C threads stepping the environments, the caller's included (0: one per CPU, at most --envs)")
     p.add_argument("--steps", type=int, default=1024, help="environment steps per environment per iteration")
@@ -139,6 +143,17 @@ def add_args(p):
     p.add_argument("--progress", action="store_true", help="a progress bar with ETA (tqdm) even when stderr is not a terminal")
     p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
                    help="also keep the policy of every K-th iteration as model_iK.pt (0: none), to evaluate later")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="sample on a Ray cluster (train/ppo/ray_sampler.py): its head's ADDRESS (host:port, or auto), "
+                        "or local (a new instance on this machine, dashboard off); the learner stays here. The batch "
+                        "is the one the in-process sampler draws for the same seeds")
+    p.add_argument("--workers", type=int, default=1, metavar="K",
+                   help="with --ray: sampler actors, each owning a C batch of its share of --envs")
+    p.add_argument("--worker-cpus", type=int, default=1, metavar="C",
+                   help="with --ray: CPUs each actor reserves, and its environments' C threads unless --threads")
+    p.add_argument("--ray-ship", action="store_true",
+                   help="with --ray: send the repository and its build to the nodes as the job's working_dir (else "
+                        "every node must have the build at the learner's path)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -166,7 +181,7 @@ def main(args):
     from train import nets
     from train.runfiles import RunError, load_checkpoint, load_policy, open_log
     from train.ppo.learner import Learner, RunningNorm, make_critic
-    from train.ppo.sampler import Sampler
+    from train.ppo.sampler import Sampler, make_envs
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
@@ -179,8 +194,17 @@ def main(args):
     if args.threads < 0:
         print("ppo: --threads takes T >= 0", file=sys.stderr)
         return 2
-    if not 1 <= args.envs <= 8:
-        print("ppo: --envs must be 1..8 (the TSC has 8 QP workspaces per process)", file=sys.stderr)
+    cap = qp_capacity(genv, args.lib)
+    if args.ray is None and (args.workers != 1 or args.worker_cpus != 1 or args.ray_ship):
+        print("ppo: --workers, --worker-cpus and --ray-ship are for --ray", file=sys.stderr)
+        return 2
+    if args.ray is not None and not (1 <= args.workers <= args.envs and args.worker_cpus >= 1):
+        print("ppo: --workers takes 1..--envs actors and --worker-cpus C >= 1", file=sys.stderr)
+        return 2
+    per_proc = -(-args.envs // args.workers) if args.ray is not None else args.envs
+    if not args.envs >= 1 or per_proc > cap:
+        print(f"ppo: --envs must be 1..{cap}{' per worker' if args.ray is not None else ''} (the build's QP "
+              f"workspaces per process: make TSC_NWORK=N)", file=sys.stderr)
         return 2
 
     import signal
@@ -341,10 +365,25 @@ def main(args):
     from_ppo = bool(init_info and str(init_info["what"]).startswith(("train/ppo.py PPO", WHAT)))
     # the clip of the normalised inputs (training only: the C planner does not clip): kept on --resume
     obs_clip = float(args.obs_clip if args.obs_clip is not None else (st.get("obs_clip", 10.0) if args.resume else 10.0))
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps, threads=args.threads,
-                     action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
-                     w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1])
-    vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
+    env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
+                   v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
+                   height_max=height_range[1])
+    if args.ray is not None:
+        from train.ppo.ray_sampler import BuildMismatch, RaySampler
+        try:
+            sampler = RaySampler(args.ray, args.workers, args.envs, N, args.lib,
+                                 dict(env_cfg, threads=args.threads or args.worker_cpus), priv=priv_critic,
+                                 worker_cpus=args.worker_cpus, ship=args.ray_ship)
+        except (BuildMismatch, ValueError, ConnectionError) as e:
+            print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
+            return 2
+        if not args.quiet:
+            print("ppo: ray workers " + ", ".join(f"{w['worker']}: {w['envs']} envs on {w['node']}"
+                                                  for w in sampler.workers))
+    else:
+        sampler = Sampler(make_envs(genv, args.envs, N, lib=args.lib, **env_cfg), N, priv=priv_critic)
+    ecfg = genv.config(args.lib, **env_cfg)
+    vx_lo, vx_hi = ecfg.vx_min, ecfg.vx_max
     B = genv.VX_BINS
 
     def vx_bin(vx):
@@ -357,11 +396,10 @@ def main(args):
         return cur["floor"] / B + (1 - cur["floor"]) * h / h.sum()
 
     if cur:
-        envs.set_vx_weights(cmd_weights())
+        sampler.set_vx_weights(cmd_weights())
     norm_state = None if fixed_norm else norm
     learner = Learner(torch, pol, critic, opt_pi, opt_v, std, obs_clip, norm=norm_state,
                       priv_norm=priv_norm if priv_critic else None)
-    sampler = Sampler(envs, N, priv=priv_critic)
     reset_seed = lambda it: args.seed * 1000003 + it * 7919
     obs = sampler.reset(reset_seed(it0))
     if not fixed_norm and norm.n == 0:
@@ -373,6 +411,7 @@ def main(args):
     # --- PPO ----------------------------------------------------------------------------------
     T, n = args.steps, args.envs
     logf, logw = open_log(log_path, LOG_FIELDS)
+    workf, workw = open_log(out / "workers.csv", WORKER_FIELDS)
     tb = tb_writer(out / "tb", it0)
     total = args.max_samples or (samples + args.iters * T * n)
     bar = progress(total, samples, "ppo samples", args)
@@ -430,13 +469,20 @@ def main(args):
                 rate = bin_falls / np.maximum(bin_steps, 1)
                 h = cur.get("hazard")
                 cur["hazard"] = (rate if h is None else 0.9 * np.asarray(h) + 0.1 * rate).tolist()
-                envs.set_vx_weights(cmd_weights())
+                sampler.set_vx_weights(cmd_weights())
             logw.writerow(row)
             logf.flush()
+            wrows = worker_rows(sampler, it + 1, t_roll, T)
+            for w in wrows:
+                workw.writerow(w)
+            workf.flush()
             if tb is not None:
                 for k, v in row.items():
                     if k not in ("iter", "samples") and isinstance(v, (int, float)):
                         tb.add_scalar(f"ppo/{k}", v, it + 1)
+                for w in wrows:
+                    for k in ("sps", "queue_s", "overhead_s", "idle_s"):
+                        tb.add_scalar(f"workers/{w['worker']}/{k}", w[k], it + 1)
                 tb.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the
             # return rate of the (all surviving) rollout scaled to a full episode
@@ -502,14 +548,48 @@ def main(args):
                 break
     except KeyboardInterrupt:
         status = 130
+    except RuntimeError as e:
+        if args.ray is None or type(e).__name__ not in ("BuildMismatch", "WeightsMismatch"):
+            raise
+        print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
+        status = 2
     finally:
         logf.close()
-        envs.close()
+        workf.close()
+        sampler.close()
         if tb is not None:
             tb.close()
         if bar is not None:
             bar.close()
     return status
+
+
+def qp_capacity(genv, lib):
+    """Controllers one process can hold: the build's generated QP workspaces (gait_tsc_capacity)."""
+    try:
+        f = genv.load(lib).gait_tsc_capacity
+    except (AttributeError, OSError, FileNotFoundError):
+        return 8
+    return int(f())
+
+
+def worker_rows(sampler, it, t_roll, steps):
+    """workers.csv's rows of an iteration: per sampler worker its slice, throughput (samples per second of
+    its own sampling), queue_s (from the learner's send to its start), overhead_s (its round trip less its
+    sampling: transfers, queueing, (de)serialisation) and idle_s (its result's wait for the slowest
+    worker's). The in-process sampler is worker 0, without overhead."""
+    st = getattr(sampler, "stats", None)
+    if st is None:
+        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "queue_s": 0.0,
+               "rtt_s": t_roll, "idle_s": 0.0}]
+    rows = []
+    for w in st:
+        n = w["envs"] * steps
+        rows.append({"iter": it, "worker": w["worker"], "node": w["node"], "envs": w["envs"],
+                     "sample_s": round(w["sample_s"], 4), "sps": round(n / max(w["sample_s"], 1e-9), 1),
+                     "queue_s": round(w["queue_s"], 4), "overhead_s": round(w["rtt_s"] - w["sample_s"], 4),
+                     "idle_s": round(w["idle_s"], 4)})
+    return rows
 
 
 def tb_writer(path, it0):

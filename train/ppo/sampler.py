@@ -19,26 +19,88 @@ roll holds (T, n, ...) arrays:
             bound, 0 inside
   rew, done (fall or truncation), term (fall), cmd, vbar, r_terms (r_v, r_L, r_a), fell
   priv, next_priv (only with priv=True): the critic's privileged state of obs and next_obs
-and roll["episodes"]: per finished episode its return, length, fell, and the C counters (target
-clamps, retarget limits, ticks, QP iterations).
+and roll["episodes"]: per finished episode its return, length, fell, the C counters (target
+clamps, retarget limits, ticks, QP iterations), the step it ended at (t) and its environment (env).
+
+A batch may be a slice of a larger one (first, total: environments first..first+n-1 of total, each
+sampler in its own process, train/ppo/ray_sampler.py): every environment then draws what it would in
+the whole batch, so merge() of the slices' rollouts equals the whole batch's, array for array:
+  - episode seeds and worlds by the environment's index in the whole batch (gait_envs_reset_slice,
+    world.seed + first: make_envs);
+  - the action noise: step t's (total, 4) draws of one generator, each slice taking its columns;
+  - the policy's mean on blocks of BLOCK rows, each row at its whole-batch position (index mod BLOCK),
+    the rest zeros: a row's float result depends on the shape of the matrix product it is part of and
+    its place there, so every row is computed in the same product whatever the split.
 """
+import ctypes as C
+
 import numpy as np
 
 from train.ppo.learner import clip_action
 
+BLOCK = 8
+EPISODE_KEYS = ("ret", "len", "fell", "target_clamps", "retarget_limits", "ticks", "qp_iters", "t", "env")
+
+
+def make_envs(genv, n, latent, lib=None, first=0, **cfg):
+    """The C batch of environments first..first+n-1 of a larger batch (genv: train/env.py): their worlds
+    seeded as that batch's would be (world.seed + index)."""
+    if first:
+        w = genv.World.from_buffer_copy(cfg["world"] if "world" in cfg else genv.config(lib).world)
+        w.seed += first
+        cfg = dict(cfg, world=w)
+    return genv.Envs(n=n, latent=latent, lib=lib, **cfg)
+
+
+def reset_slice(envs, seed, first, total):
+    """Resets the batch as environments first.. of `total` (gait_envs_reset_slice): (n, obs_dim) observations."""
+    L = envs.L
+    if not getattr(L, "_slice_bound", False):
+        D = C.POINTER(C.c_double)
+        L.gait_envs_reset_slice.argtypes = [C.c_void_p, C.c_uint64, C.c_int, C.c_int, D, D]
+        L._slice_bound = True
+    obs = np.zeros((envs.n, envs.obs_dim))
+    rc = L.gait_envs_reset_slice(envs.h, C.c_uint64(int(seed)), int(first), int(total),
+                                 obs.ctypes.data_as(C.POINTER(C.c_double)), None)
+    if rc:
+        raise RuntimeError(f"gait_envs_reset_slice: {L.gait_strerror(rc).decode()}")
+    return obs
+
+
+def merge(rolls):
+    """The rollout of the whole batch from its slices' (in the order of their environments): arrays joined
+    along the environment axis, episodes in the order the whole batch finishes them (by step, then
+    environment)."""
+    if len(rolls) == 1:
+        return rolls[0]
+    out = {k: np.concatenate([r[k] for r in rolls], axis=1) for k in rolls[0] if k != "episodes"}
+    eps = {k: np.concatenate([r["episodes"][k] for r in rolls]) for k in EPISODE_KEYS}
+    order = np.lexsort((eps["env"], eps["t"]))
+    out["episodes"] = {k: v[order] for k, v in eps.items()}
+    return out
+
 
 class Sampler:
-    def __init__(self, envs, latent, priv=False):
+    def __init__(self, envs, latent, priv=False, first=0, total=None):
         import torch
         from train import nets
         self.torch, self.envs, self.priv = torch, envs, bool(priv)
+        self.first, self.total = int(first), int(total or envs.n)
+        if not (0 <= self.first and self.first + envs.n <= self.total):
+            raise ValueError(f"environments {first}..{first + envs.n - 1} are not in a batch of {self.total}")
         self.pol = nets.Policy(latent)
         self.bound = np.array(envs.cfg.action_bound[:], dtype=np.float64)
         self.obs = self.cur_priv = None
         self.ep_ret, self.ep_len = np.zeros(envs.n), np.zeros(envs.n, dtype=np.int64)
 
+    def set_vx_weights(self, w):
+        self.envs.set_vx_weights(w)
+
+    def close(self):
+        self.envs.close()
+
     def reset(self, seed):
-        self.obs = self.envs.reset(seed)
+        self.obs = reset_slice(self.envs, seed, self.first, self.total)
         self.cur_priv = self.envs.priv()[0] if self.priv else None
         self.ep_ret[:], self.ep_len[:] = 0, 0
         return self.obs
@@ -49,22 +111,34 @@ class Sampler:
         self.reset(reset_seed)
         return self.rollout(policy_state, std, steps, seed, obs_clip)
 
-    def rollout(self, policy_state, std, steps, seed, obs_clip):
+    def mean(self, obs, obs_clip):
+        """The policy's mean action for each row of obs, computed in blocks of BLOCK rows at the rows'
+        whole-batch positions (the module docstring)."""
         torch = self.torch
+        n, d = obs.shape
+        off = self.first % BLOCK
+        x = np.zeros((-(-(off + n) // BLOCK) * BLOCK, d), dtype=np.float32)
+        x[off:off + n] = obs
+        x = torch.from_numpy(x)
+        with torch.no_grad():
+            mu = torch.cat([self.pol(x[i:i + BLOCK], clip=obs_clip) for i in range(0, len(x), BLOCK)])
+        return mu.numpy()[off:off + n].astype(np.float64)
+
+    def rollout(self, policy_state, std, steps, seed, obs_clip):
         self.pol.load_state_dict(policy_state)
         std = np.asarray(std, dtype=np.float64)
-        rng = np.random.default_rng(seed)
+        # the whole batch's noise, step by step from one generator; this slice's columns
+        noise = np.random.default_rng(seed).standard_normal((steps, self.total, 4))[:, self.first:self.first + self.envs.n]
         T, n, d = steps, self.envs.n, self.obs.shape[1]
         z = lambda *s, dt=np.float64: np.zeros((T, n) + s, dtype=dt)
         r = {"obs": z(d), "next_obs": z(d), "mu": z(4), "act": z(4), "side": z(4, dt=np.int8), "rew": z(),
              "done": z(dt=bool), "term": z(dt=bool), "fell": z(dt=bool), "cmd": z(2), "vbar": z(2), "r_terms": z(3)}
         if self.priv:
             r["priv"], r["next_priv"] = z(self.cur_priv.shape[1]), z(self.cur_priv.shape[1])
-        eps = {k: [] for k in ("ret", "len", "fell", "target_clamps", "retarget_limits", "ticks", "qp_iters")}
+        eps = {k: [] for k in EPISODE_KEYS}
         for t in range(T):
-            with torch.no_grad():
-                mu = self.pol(torch.as_tensor(self.obs, dtype=torch.float32), clip=obs_clip).numpy().astype(np.float64)
-            a = mu + std * rng.standard_normal(mu.shape)
+            mu = self.mean(self.obs, obs_clip)
+            a = mu + std * noise[t]
             act, side = clip_action(a, self.bound)  # the environment applies the same clip; stored: what it applied
             r["obs"][t], r["mu"][t], r["act"][t], r["side"][t] = self.obs, mu, act, side
             if self.priv:
@@ -88,7 +162,9 @@ class Sampler:
                 eps["fell"].append(int(fell[i]))
                 for k in ("target_clamps", "retarget_limits", "ticks", "qp_iters"):
                     eps[k].append(int(info[k][i]))
+                eps["t"].append(t)
+                eps["env"].append(self.first + int(i))
                 self.ep_ret[i], self.ep_len[i] = 0, 0
             self.obs = obs
-        r["episodes"] = {k: np.asarray(v) for k, v in eps.items()}
+        r["episodes"] = {k: np.asarray(v, dtype=np.float64 if k == "ret" else np.int64) for k, v in eps.items()}
         return r

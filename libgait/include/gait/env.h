@@ -165,6 +165,10 @@ GAIT_API int gait_envs_priv(const gait_envs *v, double *priv, double *final_priv
 /* obs: n x (N+8). seed: environment i starts from seed + i. expert (n x 4, may be NULL): the ALIP
  * planner's action for each returned observation (imitation data, baselines). */
 GAIT_API int gait_envs_reset(gait_envs *v, uint64_t seed, double *obs, double *expert);
+/* The same for a batch that is environments first..first+n-1 of a larger one of `total` (split across
+ * processes): each environment's episode seeds are those it would have there (seed + first + i, then
+ * + total per episode); made with world.seed + first, it steps as that batch's environment would. */
+GAIT_API int gait_envs_reset_slice(gait_envs *v, uint64_t seed, int first, int total, double *obs, double *expert);
 /* actions n x 4; obs, final_obs n x (N+8); expert n x 4 (for obs); reward n; done n; info n (the
  * finished step's). expert, final_obs and info may be NULL. */
 GAIT_API int gait_envs_step(gait_envs *v, const double *actions, double *obs, double *expert, double *final_obs,

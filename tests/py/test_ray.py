@@ -1,0 +1,146 @@
+"""PPO's rollouts on Ray (train/ppo/ray_sampler.py) against the in-process sampler, on a local Ray instance
+(2 CPUs, no dashboard) and the real C environments: the same seeds give the same batch, array for array;
+a two-iteration PPO run with 2 workers ends where the in-process run does; a worker whose build or
+received weights differ from the learner's refuses."""
+import argparse
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import needs_plain_libgait_so
+
+ray = pytest.importorskip("ray")
+
+ROOT = Path(__file__).resolve().parents[2]
+GAITCTL = os.environ.get("GAITCTL", str(ROOT / "build" / "gaitctl"))
+LIB = os.path.join(os.environ.get("GAIT_BUILD", os.path.dirname(os.path.abspath(GAITCTL))), "libgait_env.so")
+# short episodes: each environment's next episode starts within the rollout (its seed by the batch's stride)
+CFG = dict(max_steps=25, threads=1)
+STD = [0.3, 0.3, 0.3, 0.3]
+
+pytestmark = needs_plain_libgait_so
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING",
+             runtime_env={"env_vars": {"PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}})
+    yield ray
+    ray.shutdown()
+
+
+def assert_same(a, b):
+    assert set(a) == set(b)
+    for k in a:
+        if k == "episodes":
+            assert set(a[k]) == set(b[k])
+            for e in a[k]:
+                assert a[k][e].dtype == b[k][e].dtype and np.array_equal(a[k][e], b[k][e]), f"episodes[{e}]"
+        else:
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+            assert np.array_equal(a[k], b[k]), k
+
+
+def test_ray_batch_equals_the_in_process_one(local_ray):
+    from train import env as genv
+    from train import nets
+    from train.ppo.ray_sampler import RaySampler
+    from train.ppo.sampler import Sampler, make_envs
+    torch.manual_seed(0)
+    pol = nets.Policy(2)
+    n, T = 3, 40  # 2 + 1: slices of unequal sizes
+    here = Sampler(make_envs(genv, n, 2, lib=LIB, **CFG), 2, priv=True)
+    there = RaySampler("local", 2, n, 2, LIB, CFG, priv=True)
+    assert [w["envs"] for w in there.workers] == [2, 1] and len({w["pid"] for w in there.workers}) == 2
+    assert np.array_equal(here.reset(7), there.reset(7)) and np.array_equal(here.cur_priv, there.cur_priv)
+    ends = 0
+    for it in range(2):  # two rollouts, the second with other weights and command weights
+        a = here.sample(pol.state_dict(), STD, T, 100 + it, [5, it], 10.0)
+        b = there.sample(pol.state_dict(), STD, T, 100 + it, [5, it], 10.0)
+        assert_same(a, b)
+        ends += int(a["done"].sum())
+        assert [s["worker"] for s in there.stats] == [0, 1] and all(s["sample_s"] > 0 for s in there.stats)
+        with torch.no_grad():
+            for q in pol.net.parameters():
+                q.add_(0.1 * torch.randn_like(q))
+        w = np.arange(1.0, 9.0)
+        here.set_vx_weights(w)
+        there.set_vx_weights(w)
+    assert ends >= 2 * n  # every environment restarted within each rollout
+    # another seed, another batch: the equality is not two constant arrays
+    c = here.sample(pol.state_dict(), STD, T, 999, [6, 0], 10.0)
+    assert not np.array_equal(c["obs"], a["obs"])
+    there.close()
+    here.close()
+
+
+def ppo_args(out, **kw):
+    from train.ppo import add_args
+    p = argparse.ArgumentParser()
+    add_args(p)
+    argv = ["--latent", "2", "--envs", "4", "--steps", "16", "--iters", "2", "--max-steps", "20", "--epochs", "2",
+            "--minibatch", "32", "--std", "0.2", "--seed", "3", "--out", str(out), "--lib", LIB, "--quiet"]
+    for k, v in kw.items():
+        argv += [f"--{k.replace('_', '-')}", str(v)]
+    return p.parse_args(argv)
+
+
+def test_two_iterations_of_ppo_with_two_workers_end_where_the_in_process_run_does(local_ray, tmp_path):
+    from train.ppo import main
+    assert main(ppo_args(tmp_path / "here")) == 0
+    assert main(ppo_args(tmp_path / "ray", ray="local", workers=2)) == 0
+    a, b = (torch.load(tmp_path / d / "state.pt", weights_only=False) for d in ("here", "ray"))
+    assert a["iter"] == b["iter"] == 2 and a["samples"] == b["samples"] == 2 * 4 * 16
+    for k in ("policy", "critic"):
+        for name in a[k]:
+            assert torch.equal(a[k][name], b[k][name]), f"{k}.{name}"
+    assert np.array_equal(a["norm"]["mean"], b["norm"]["mean"]) and np.array_equal(a["norm"]["m2"], b["norm"]["m2"])
+    # the logs agree but for the timing columns; the Ray run logs each worker per iteration
+    import csv
+    timing = {"wall_s", "sps", "sample_s", "learn_s"}
+    ra, rb = (list(csv.DictReader(open(tmp_path / d / "log.csv"))) for d in ("here", "ray"))
+    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
+           [{k: v for k, v in r.items() if k not in timing} for r in rb]
+    w = list(csv.DictReader(open(tmp_path / "ray" / "workers.csv")))
+    assert [(r["iter"], r["worker"], r["envs"]) for r in w] == [("1", "0", "2"), ("1", "1", "2"), ("2", "0", "2"),
+                                                                ("2", "1", "2")]
+    assert all(float(r["sps"]) > 0 and float(r["overhead_s"]) >= 0 and float(r["queue_s"]) >= 0 for r in w)
+
+
+def test_a_worker_refuses_another_build_and_other_weights(local_ray, tmp_path):
+    from train import nets
+    from train.ppo.ray_sampler import BuildMismatch, SamplerWorker, WeightsMismatch, build_hashes, weights_sha, \
+        with_model
+    learner = build_hashes(LIB, with_model(CFG)["model_path"])
+    other = tmp_path / "build"
+    other.mkdir()
+    for f in ("libgait_env.so", "libgait_sim.so", "libgait.so"):
+        shutil.copy(Path(LIB).parent / f, other / f)
+    with open(other / "libgait.so", "ab") as f:
+        f.write(b"\0")  # another build of the core library: still loads, another hash
+    Actor = ray.remote(SamplerWorker)
+    bad = Actor.remote(0, 0, 1, 1, 2, str(other / "libgait_env.so"), CFG, False, learner)
+    with pytest.raises(BuildMismatch, match=r"ray worker 0 on .*/build/libgait\.so has sha256 [0-9a-f]{12}, the "
+                                            r"learner's [0-9a-f]{12}: every node must run the learner's build"):
+        ray.get(bad.hello.remote())
+    good = Actor.remote(0, 0, 1, 1, 2, LIB, CFG, False, learner)
+    assert ray.get(good.hello.remote())["envs"] == 1
+    st = nets.Policy(2).state_dict()
+    with pytest.raises(WeightsMismatch, match="the weights it received differ from the learner's"):
+        ray.get(good.sample.remote(st, "0" * 64, 0.0, STD, 2, 1, [0, 0], 10.0))
+    r = ray.get(good.sample.remote(st, weights_sha(st), 0.0, STD, 2, 1, [0, 0], 10.0))
+    assert r["obs"].shape == (2, 1, 10)
+
+
+def test_ray_options_need_ray_and_fit_the_workspaces(tmp_path, capsys):
+    from train.ppo import main
+    for extra, msg in (({"workers": 2}, "--workers, --worker-cpus and --ray-ship are for --ray"),
+                       ({"envs": 9}, "--envs must be 1..8 (the build's QP workspaces per process"),
+                       ({"envs": 17, "ray": "local", "workers": 2}, "--envs must be 1..8 per worker")):
+        assert main(ppo_args(tmp_path / "o", **extra)) == 2
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err
