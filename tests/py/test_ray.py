@@ -27,8 +27,15 @@ pytestmark = needs_plain_libgait_so
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING",
-             runtime_env={"env_vars": {"PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}})
+    kw = dict(num_cpus=2, include_dashboard=False, logging_level="WARNING",
+              runtime_env={"env_vars": {"PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}})
+    try:
+        ray.init(**kw)
+    except Exception as e:  # Ray gives its raylet 30 s to register: a second try on a loaded machine
+        if "timed out during startup" not in str(e):
+            raise
+        ray.shutdown()
+        ray.init(**kw)
     yield ray
     ray.shutdown()
 
@@ -108,7 +115,8 @@ def test_two_iterations_of_ppo_with_two_workers_end_where_the_in_process_run_doe
     w = list(csv.DictReader(open(tmp_path / "ray" / "workers.csv")))
     assert [(r["iter"], r["worker"], r["envs"]) for r in w] == [("1", "0", "2"), ("1", "1", "2"), ("2", "0", "2"),
                                                                 ("2", "1", "2")]
-    assert all(float(r["sps"]) > 0 and float(r["overhead_s"]) >= 0 and float(r["queue_s"]) >= 0 for r in w)
+    assert all(float(r["sps"]) > 0 and float(r["cpu_s"]) > 0 and float(r["overhead_s"]) >= 0 and
+               float(r["queue_s"]) >= 0 for r in w)
 
 
 def test_a_worker_refuses_another_build_and_other_weights(local_ray, tmp_path):
@@ -139,8 +147,8 @@ def test_a_worker_refuses_another_build_and_other_weights(local_ray, tmp_path):
 def test_ray_options_need_ray_and_fit_the_workspaces(tmp_path, capsys):
     from train.ppo import main
     for extra, msg in (({"workers": 2}, "--workers, --worker-cpus and --ray-ship are for --ray"),
-                       ({"envs": 9}, "--envs must be 1..8 (the build's QP workspaces per process"),
-                       ({"envs": 17, "ray": "local", "workers": 2}, "--envs must be 1..8 per worker")):
+                       ({"envs": 0}, "--envs takes N >= 1"),
+                       ({"envs": 3, "ray": "local", "workers": 4}, "--workers takes 1..--envs actors")):
         assert main(ppo_args(tmp_path / "o", **extra)) == 2
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err

@@ -75,15 +75,17 @@ def main(argv=None):
                       RaySampler("local", k, a.envs, a.latent, lib, {"threads": max(1, a.threads // k)},
                                  worker_cpus=max(1, a.threads // k))))
     times = {c: [] for c, _ in confs}
+    cpus = {c: [] for c, _ in confs}
     per_worker = {c: [] for c, _ in confs}
     rolls = {c: [] for c, _ in confs}
     for _, s in confs:
         s.sample(state, std, 4, 1, [0, 0], 10.0)  # warm: the first rollout pays for loading and threads
     for r in range(a.repeats):
         for c, s in confs:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             roll = s.sample(state, std, a.steps, 100 + r, [0, r], 10.0)
             times[c].append(time.perf_counter() - t0)
+            cpus[c].append(time.process_time() - c0)  # in process: the sampling's; with Ray: the driver's
             per_worker[c].append(getattr(s, "stats", None))
             rolls[c].append(roll)
     ref = rolls["in process"]
@@ -96,13 +98,17 @@ def main(argv=None):
         sps = M / np.asarray(times[c])
         print(f"  {c:<13} {np.median(sps):7.1f} samples/s median (worst {sps.min():6.1f}); rollout {med:6.3f} s "
               f"median, p99 {p99:6.3f}, max {mx:6.3f}; ratio to in process {med / t_in:4.2f}")
-        if c != "in process":
+        if c == "in process":
+            print(f"    {np.median(cpus[c]) / M * 1e3:6.2f} ms CPU per sample (median; all threads)")
+        else:
             pw = per_worker[c]
             own = [w["envs"] * a.steps / w["sample_s"] for st in pw for w in st]
+            cpu = [w["cpu_s"] / (w["envs"] * a.steps) for st in pw for w in st]
             ovh = [w["rtt_s"] - w["sample_s"] for st in pw for w in st]
             om, op, ox = stats(ovh)
-            print(f"    per worker: {np.median(own):7.1f} samples/s of its own sampling (median); overhead "
-                  f"{om * 1e3:6.1f} ms median, p99 {op * 1e3:6.1f}, max {ox * 1e3:6.1f}")
+            print(f"    per worker: {np.median(own):7.1f} samples/s of its own sampling, {np.median(cpu) * 1e3:6.2f} ms CPU "
+                  f"per sample (medians); overhead {om * 1e3:6.1f} ms median, p99 {op * 1e3:6.1f}, max {ox * 1e3:6.1f}; "
+                  f"the driver's CPU {np.median(cpus[c]) * 1e3:6.1f} ms per rollout")
         s.close()
     ray.shutdown()
     # the learner on batches of the recipes' size, made of the last rollout's samples
@@ -115,16 +121,18 @@ def main(argv=None):
         critic = make_critic(torch, a.latent + nets.POLICY_EXTRA)
         L = Learner(torch, pol, critic, torch.optim.Adam(pol.net.parameters(), lr=1e-5),
                     torch.optim.Adam(critic.parameters(), lr=3e-5), std, 10.0, norm=RunningNorm(a.latent + nets.POLICY_EXTRA))
-        times = []
+        times, cpu = [], []
         for r in range(a.repeats + 1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             adv, ret, _ = L.advantages(big, 0.99, 0.95)
             L.update(big, adv, ret, a.epochs, a.minibatch, 0.2, seed=r)
             L.observe(big)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         med, p99, mx = stats(times[1:])
         print(f"  learner: {B} samples, {a.epochs} epochs of minibatch {a.minibatch}: {med:6.3f} s per update median, "
-              f"p99 {p99:6.3f}, max {mx:6.3f} ({med / B * 1e6:5.1f} us per sample)")
+              f"p99 {p99:6.3f}, max {mx:6.3f} ({med / B * 1e6:5.1f} us per sample); {np.median(cpu[1:]):6.3f} s CPU "
+              f"(median, one thread)")
     print(f"  load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

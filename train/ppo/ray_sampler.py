@@ -34,6 +34,10 @@ class BuildMismatch(RuntimeError):
     """A worker's libgait or model differs from the learner's."""
 
 
+class WorkerError(RuntimeError):
+    """A worker could not make its environments (past its build's QP workspaces, say)."""
+
+
 class WeightsMismatch(RuntimeError):
     """The weights a worker received differ from those the learner sent."""
 
@@ -111,7 +115,7 @@ class SamplerWorker:
         bad = [k for k in sorted(set(mine) | set(expected)) if mine.get(k) != expected.get(k)]
         # refused in every call rather than in the constructor: Ray passes a method's exception on as
         # itself, a constructor's only as text
-        self.refusal = None
+        self.refusal, self.failed = None, BuildMismatch
         if bad:
             k = bad[0]
             path = Path(lib).parent / k if k.endswith(".so") else env_cfg["model_path"]
@@ -119,12 +123,17 @@ class SamplerWorker:
                             f"learner's {str(expected.get(k))[:12]}: every node must run the learner's build "
                             "(docs/TRAINING.md, On a cluster)")
             return
-        self.envs = make_envs(genv, count, latent, lib=lib, first=first, **env_cfg)
+        try:
+            self.envs = make_envs(genv, count, latent, lib=lib, first=first, **env_cfg)
+        except RuntimeError as e:
+            self.refusal = f"ray worker {index} on {self.node}: {count} environments: {e}"
+            self.failed = WorkerError
+            return
         self.sampler = Sampler(self.envs, latent, priv=priv, first=first, total=total)
 
     def _check(self):
         if self.refusal:
-            raise BuildMismatch(self.refusal)
+            raise self.failed(self.refusal)
 
     def hello(self):
         self._check()
@@ -141,17 +150,17 @@ class SamplerWorker:
         return obs, self.sampler.cur_priv
 
     def sample(self, state, sha, t_sent, std, steps, reset_seed, seed, obs_clip):
-        t0 = time.time()
+        t0, c0 = time.time(), time.process_time()
         self._check()
         if weights_sha(state) != sha:
             raise WeightsMismatch(f"ray worker {self.index} on {self.node}: the weights it received differ from "
                                   "the learner's (sha256)")
         roll = self.sampler.sample(state, std, steps, reset_seed, seed, obs_clip)
-        t1 = time.time()
+        t1, cpu = time.time(), time.process_time() - c0
         # queue_s: from the learner's send to the start here (the object's transfer, the actor's queue);
         # wall clocks of two nodes: meaningful to the clocks' agreement
         roll["stats"] = {"worker": self.index, "node": self.node, "envs": self.envs.n, "sample_s": t1 - t0,
-                         "queue_s": max(t0 - t_sent, 0.0), "t_done": t1}
+                         "cpu_s": cpu, "queue_s": max(t0 - t_sent, 0.0), "t_done": t1}
         return roll
 
 
@@ -199,7 +208,7 @@ class RaySampler:
     def _get(self, refs):
         try:
             return self.ray.get(refs)
-        except (BuildMismatch, WeightsMismatch) as e:  # Ray's task error, an instance of its cause too
+        except (BuildMismatch, WeightsMismatch, WorkerError) as e:  # Ray's task error, an instance of its cause too
             raise type(e)(e.args[0] if e.args else str(e)) from None
 
     def set_vx_weights(self, w):

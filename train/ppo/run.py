@@ -57,7 +57,7 @@ LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "v
               "epochs", "clamp_frac", "limit_frac", "qp_iter", "cmd_w", "bound_frac", "obs_clip_frac", "sample_s",
               "learn_s"]
 # workers.csv: one row per sampler worker per iteration (worker_rows)
-WORKER_FIELDS = ["iter", "worker", "node", "envs", "sample_s", "sps", "queue_s", "overhead_s", "idle_s"]
+WORKER_FIELDS = ["iter", "worker", "node", "envs", "sample_s", "cpu_s", "sps", "queue_s", "overhead_s", "idle_s"]
 # the producer named in a checkpoint's metadata (a header's PRODUCER); "train/ppo.py PPO" in older ones
 WHAT = "train/ppo PPO"
 
@@ -66,8 +66,8 @@ WHAT = "train/ppo PPO"
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
     p.add_argument("--envs", type=int, default=2,
-                   help="parallel environments (at most the build's QP workspaces per process, 8 by default: with "
-                        "--ray that many per worker), stepped on one C thread per CPU")
+                   help="parallel environments (at most the build's QP workspaces per process, make TSC_NWORK=N, 8 "
+                        "by default: with --ray that many per worker), stepped on one C thread per CPU")
     p.add_argument("--threads", type=int, default=0,
                    help="C threads stepping the environments, the caller's included (0: one per CPU, at most --envs)")
     p.add_argument("--steps", type=int, default=1024, help="environment steps per environment per iteration")
@@ -194,17 +194,14 @@ def main(args):
     if args.threads < 0:
         print("ppo: --threads takes T >= 0", file=sys.stderr)
         return 2
-    cap = qp_capacity(genv, args.lib)
     if args.ray is None and (args.workers != 1 or args.worker_cpus != 1 or args.ray_ship):
         print("ppo: --workers, --worker-cpus and --ray-ship are for --ray", file=sys.stderr)
         return 2
     if args.ray is not None and not (1 <= args.workers <= args.envs and args.worker_cpus >= 1):
         print("ppo: --workers takes 1..--envs actors and --worker-cpus C >= 1", file=sys.stderr)
         return 2
-    per_proc = -(-args.envs // args.workers) if args.ray is not None else args.envs
-    if not args.envs >= 1 or per_proc > cap:
-        print(f"ppo: --envs must be 1..{cap}{' per worker' if args.ray is not None else ''} (the build's QP "
-              f"workspaces per process: make TSC_NWORK=N)", file=sys.stderr)
+    if args.envs < 1:
+        print("ppo: --envs takes N >= 1", file=sys.stderr)
         return 2
 
     import signal
@@ -369,19 +366,23 @@ def main(args):
                    v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
                    height_max=height_range[1])
     if args.ray is not None:
-        from train.ppo.ray_sampler import BuildMismatch, RaySampler
+        from train.ppo.ray_sampler import BuildMismatch, RaySampler, WorkerError
         try:
             sampler = RaySampler(args.ray, args.workers, args.envs, N, args.lib,
                                  dict(env_cfg, threads=args.threads or args.worker_cpus), priv=priv_critic,
                                  worker_cpus=args.worker_cpus, ship=args.ray_ship)
-        except (BuildMismatch, ValueError, ConnectionError) as e:
+        except (BuildMismatch, WorkerError, ValueError, ConnectionError) as e:
             print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
             return 2
         if not args.quiet:
             print("ppo: ray workers " + ", ".join(f"{w['worker']}: {w['envs']} envs on {w['node']}"
                                                   for w in sampler.workers))
     else:
-        sampler = Sampler(make_envs(genv, args.envs, N, lib=args.lib, **env_cfg), N, priv=priv_critic)
+        try:
+            sampler = Sampler(make_envs(genv, args.envs, N, lib=args.lib, **env_cfg), N, priv=priv_critic)
+        except RuntimeError as e:  # past the build's QP workspaces (make TSC_NWORK=N), say
+            print(f"ppo: --envs {args.envs}: {e}", file=sys.stderr)
+            return 2
     ecfg = genv.config(args.lib, **env_cfg)
     vx_lo, vx_hi = ecfg.vx_min, ecfg.vx_max
     B = genv.VX_BINS
@@ -419,11 +420,11 @@ def main(args):
     status = 0
     try:
         for it in range(it0, it0 + args.iters):
-            t_it = time.time()
+            t_it, c_it = time.time(), time.process_time()
             warmup = it - it0 < args.critic_warmup  # this invocation's first K
             # every rollout starts from a reset of its own seed: a function of (seed, iteration)
             roll = sampler.sample(pol.state_dict(), std, T, reset_seed(it), seed=[args.seed, it], obs_clip=obs_clip)
-            t_roll = time.time() - t_it
+            t_roll, c_roll = time.time() - t_it, time.process_time() - c_it
             adv, ret, _ = learner.advantages(roll, args.gamma, args.lam)
             obs_clipped = learner.clip_frac_obs(roll["obs"])
             up = learner.update(roll, adv, ret, args.epochs, args.minibatch, args.clip, target_kl=args.target_kl,
@@ -472,7 +473,7 @@ def main(args):
                 sampler.set_vx_weights(cmd_weights())
             logw.writerow(row)
             logf.flush()
-            wrows = worker_rows(sampler, it + 1, t_roll, T)
+            wrows = worker_rows(sampler, it + 1, t_roll, c_roll, T)
             for w in wrows:
                 workw.writerow(w)
             workf.flush()
@@ -564,29 +565,20 @@ def main(args):
     return status
 
 
-def qp_capacity(genv, lib):
-    """Controllers one process can hold: the build's generated QP workspaces (gait_tsc_capacity)."""
-    try:
-        f = genv.load(lib).gait_tsc_capacity
-    except (AttributeError, OSError, FileNotFoundError):
-        return 8
-    return int(f())
-
-
-def worker_rows(sampler, it, t_roll, steps):
+def worker_rows(sampler, it, t_roll, c_roll, steps):
     """workers.csv's rows of an iteration: per sampler worker its slice, throughput (samples per second of
-    its own sampling), queue_s (from the learner's send to its start), overhead_s (its round trip less its
+    its own sampling), cpu_s (its process's CPU seconds in it, all threads), queue_s (from the learner's send to its start), overhead_s (its round trip less its
     sampling: transfers, queueing, (de)serialisation) and idle_s (its result's wait for the slowest
     worker's). The in-process sampler is worker 0, without overhead."""
     st = getattr(sampler, "stats", None)
     if st is None:
-        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "queue_s": 0.0,
+        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "cpu_s": c_roll, "queue_s": 0.0,
                "rtt_s": t_roll, "idle_s": 0.0}]
     rows = []
     for w in st:
         n = w["envs"] * steps
         rows.append({"iter": it, "worker": w["worker"], "node": w["node"], "envs": w["envs"],
-                     "sample_s": round(w["sample_s"], 4), "sps": round(n / max(w["sample_s"], 1e-9), 1),
+                     "sample_s": round(w["sample_s"], 4), "cpu_s": round(w["cpu_s"], 4), "sps": round(n / max(w["sample_s"], 1e-9), 1),
                      "queue_s": round(w["queue_s"], 4), "overhead_s": round(w["rtt_s"] - w["sample_s"], 4),
                      "idle_s": round(w["idle_s"], 4)})
     return rows
