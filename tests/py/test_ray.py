@@ -133,8 +133,15 @@ def test_a_worker_refuses_another_build_and_other_weights(local_ray, tmp_path):
     Actor = ray.remote(SamplerWorker)
     bad = Actor.remote(0, 0, 1, 1, 2, str(other / "libgait_env.so"), CFG, False, learner)
     with pytest.raises(BuildMismatch, match=r"ray worker 0 on .*/build/libgait\.so has sha256 [0-9a-f]{12}, the "
-                                            r"learner's [0-9a-f]{12}: every node must run the learner's build"):
+                                            r"learner's sha256 [0-9a-f]{12}: every node must run the learner's build"):
         ray.get(bad.hello.remote())
+    part = tmp_path / "part"  # a node with the learner's libgait_env.so and libgait.so, no libgait_sim.so
+    part.mkdir()
+    for f in ("libgait_env.so", "libgait.so"):
+        shutil.copy(Path(LIB).parent / f, part / f)
+    gone = Actor.remote(0, 0, 1, 1, 2, str(part / "libgait_env.so"), CFG, False, learner)
+    with pytest.raises(BuildMismatch, match=r"/part/libgait_sim\.so is missing, the learner's sha256 [0-9a-f]{12}"):
+        ray.get(gone.hello.remote())
     good = Actor.remote(0, 0, 1, 1, 2, LIB, CFG, False, learner)
     assert ray.get(good.hello.remote())["envs"] == 1
     st = nets.Policy(2).state_dict()

@@ -49,6 +49,9 @@ def lib_files(lib):
 
 
 def file_sha(path):
+    """sha256 of the file (None where there is none)."""
+    if not os.path.isfile(path):
+        return None
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -119,8 +122,9 @@ class SamplerWorker:
         if bad:
             k = bad[0]
             path = Path(lib).parent / k if k.endswith(".so") else env_cfg["model_path"]
-            self.refusal = (f"ray worker {index} on {self.node}: {path} has sha256 {str(mine.get(k))[:12]}, the "
-                            f"learner's {str(expected.get(k))[:12]}: every node must run the learner's build "
+            has = f"has sha256 {mine[k][:12]}" if mine.get(k) else "is missing"
+            self.refusal = (f"ray worker {index} on {self.node}: {path} {has}, the learner's sha256 "
+                            f"{str(expected.get(k))[:12]}: every node must run the learner's build "
                             "(docs/TRAINING.md, On a cluster)")
             return
         try:
@@ -174,15 +178,25 @@ def init_ray(address, cpus=None, ship=False):
         return ray, False
     renv = {"env_vars": {"PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1"}}
     if ship:
+        # the build is git-ignored, and Ray leaves out what .gitignore names unless told otherwise
+        os.environ["RAY_RUNTIME_ENV_IGNORE_GITIGNORE"] = "1"
         renv = {"working_dir": str(REPO), "env_vars": {"OPENBLAS_NUM_THREADS": "1"},
-                "excludes": [".git", ".venv", "train/runs", "build/obj", "build/gen", "build/tests", "build-san",
-                             "*.npz", "*.mp4", "*.pt"]}
+                "excludes": [".git", ".venv", "__pycache__", ".pytest_cache", "/data/", "/out/", "build*/obj/",
+                             "build*/gen/", "build*/tests/", "build-san/", "*.a", "*.o", "*.d", "*.npz", "*.mp4",
+                             "*.pt", "tb/"]}
     kw = dict(include_dashboard=False, runtime_env=renv, logging_level="WARNING", log_to_driver=True)
-    if address == "local":
-        ray.init(num_cpus=cpus, **kw)
-    else:
+    if address != "local":
         ray.init(address=address, **kw)
-    return ray, True
+        return ray, True
+    for tries in (1, 2):  # Ray gives a new raylet 30 s to register: once more on a loaded machine
+        try:
+            ray.init(num_cpus=cpus, **kw)
+            return ray, True
+        except Exception as e:
+            if "timed out during startup" not in str(e):
+                raise
+            ray.shutdown()
+    raise ConnectionError("a local Ray instance did not start within Ray's 30 s, twice (is the machine overloaded?)")
 
 
 class RaySampler:
