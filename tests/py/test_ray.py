@@ -159,3 +159,25 @@ def test_ray_options_need_ray_and_fit_the_workspaces(tmp_path, capsys):
         assert main(ppo_args(tmp_path / "o", **extra)) == 2
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err
+
+
+def test_sweep_runs_the_same_here_and_as_ray_tasks(local_ray, tmp_path):
+    from train import sweep
+    jobs = [["--planner", "alip", "--speed", str(v), "--duration", "0.4", "--seed", str(s), "--push", "0.1,40,0,0.1"]
+            for v, s in ((0.3, 1), (0.5, 2), (0.0, 3))]
+    logs = {}
+    for where in ("here", "ray"):
+        sweep.connect(None if where == "here" else "local")
+        procs = []
+        for k, args in enumerate(jobs):
+            log = tmp_path / where / f"run{k}.csv"
+            log.parent.mkdir(exist_ok=True)
+            of = open(tmp_path / where / f"run{k}.out", "w")
+            procs.append((sweep.popen([GAITCTL, "sim", *args, "--log", log], stdout=of, outputs=[log]), of))
+        for p, of in procs:
+            assert p.wait() == 0
+            of.close()
+        logs[where] = [(tmp_path / where / f"run{k}.csv").read_bytes() for k in range(len(jobs))]
+        assert all("result:" in (tmp_path / where / f"run{k}.out").read_text() for k in range(len(jobs)))
+    sweep.connect(None)
+    assert logs["here"] == logs["ray"] and len(set(logs["here"])) == 3 and all(logs["here"])
