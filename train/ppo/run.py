@@ -8,6 +8,9 @@ as Siekmann et al. 2020 use it, in three parts:
                         state, the policy's weights and a seed)
   train/ppo/learner.py  GAE(lambda), the observation normaliser, the clipped-surrogate update
   train/ppo/run.py      this command: options, resume, logs, snapshots
+With --ray ADDRESS --workers K the rollouts are sampled by K Ray actors (train/ppo/ray_sampler.py), the
+same batch for the same seeds; workers.csv logs each worker's throughput, queue and overhead per iteration
+(docs/TRAINING.md, "On a cluster").
 Input normalisation: running mean/std of s over every rollout sample, kept in the policy's in_mean/in_std
 buffers (so it is exported with the weights), normalised inputs clipped to +-10 in training (--obs-clip).
 The policy: a fixed (not learnt) Gaussian covariance around the tanh-times-scale mean; the environment
@@ -37,7 +40,8 @@ a trained --init or has seen --min-trained-samples samples of PPO: a smoke run f
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
 reads), last.pt (the latest policy), model_iK.pt every K-th iteration with --snapshot-every K, log.csv
-(one row per iteration) and tb/ (the same scalars as TensorBoard event files). A progress line per
+(one row per iteration), workers.csv (one row per sampler worker per iteration) and tb/ (the same
+scalars as TensorBoard event files). A progress line per
 iteration, and a tqdm bar with ETA on a terminal (or with --progress).
 """
 import math
@@ -182,6 +186,7 @@ def main(args):
     from train.runfiles import RunError, load_checkpoint, load_policy, open_log
     from train.ppo.learner import Learner, RunningNorm, make_critic
     from train.ppo.sampler import Sampler, make_envs
+    from train.ppo.ray_sampler import BuildMismatch, WeightsMismatch, WorkerError
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
@@ -366,7 +371,7 @@ def main(args):
                    v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
                    height_max=height_range[1])
     if args.ray is not None:
-        from train.ppo.ray_sampler import BuildMismatch, RaySampler, WorkerError
+        from train.ppo.ray_sampler import RaySampler
         try:
             sampler = RaySampler(args.ray, args.workers, args.envs, N, args.lib,
                                  dict(env_cfg, threads=args.threads or args.worker_cpus), priv=priv_critic,
@@ -549,9 +554,7 @@ def main(args):
                 break
     except KeyboardInterrupt:
         status = 130
-    except RuntimeError as e:
-        if args.ray is None or type(e).__name__ not in ("BuildMismatch", "WeightsMismatch"):
-            raise
+    except (BuildMismatch, WeightsMismatch, WorkerError) as e:
         print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
         status = 2
     finally:
@@ -566,22 +569,18 @@ def main(args):
 
 
 def worker_rows(sampler, it, t_roll, c_roll, steps):
-    """workers.csv's rows of an iteration: per sampler worker its slice, throughput (samples per second of
-    its own sampling), cpu_s (its process's CPU seconds in it, all threads), queue_s (from the learner's send to its start), overhead_s (its round trip less its
-    sampling: transfers, queueing, (de)serialisation) and idle_s (its result's wait for the slowest
-    worker's). The in-process sampler is worker 0, without overhead."""
+    """workers.csv's rows of an iteration: per sampler worker its slice, its own sampling's wall time,
+    CPU time (its process's, all threads) and throughput, queue_s (from the learner's send to its start),
+    overhead_s (its round trip less its sampling: transfers, queueing, (de)serialisation) and idle_s (its
+    result's wait for the slowest worker's). The in-process sampler is worker 0, without overhead."""
     st = getattr(sampler, "stats", None)
     if st is None:
-        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "cpu_s": c_roll, "queue_s": 0.0,
-               "rtt_s": t_roll, "idle_s": 0.0}]
-    rows = []
-    for w in st:
-        n = w["envs"] * steps
-        rows.append({"iter": it, "worker": w["worker"], "node": w["node"], "envs": w["envs"],
-                     "sample_s": round(w["sample_s"], 4), "cpu_s": round(w["cpu_s"], 4), "sps": round(n / max(w["sample_s"], 1e-9), 1),
-                     "queue_s": round(w["queue_s"], 4), "overhead_s": round(w["rtt_s"] - w["sample_s"], 4),
-                     "idle_s": round(w["idle_s"], 4)})
-    return rows
+        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "cpu_s": c_roll,
+               "queue_s": 0.0, "rtt_s": t_roll, "idle_s": 0.0}]
+    return [{"iter": it, "worker": w["worker"], "node": w["node"], "envs": w["envs"],
+             "sample_s": round(w["sample_s"], 4), "cpu_s": round(w["cpu_s"], 4),
+             "sps": round(w["envs"] * steps / max(w["sample_s"], 1e-9), 1), "queue_s": round(w["queue_s"], 4),
+             "overhead_s": round(w["rtt_s"] - w["sample_s"], 4), "idle_s": round(w["idle_s"], 4)} for w in st]
 
 
 def tb_writer(path, it0):
