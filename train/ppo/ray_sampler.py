@@ -164,7 +164,7 @@ class SamplerWorker:
         # queue_s: from the learner's send to the start here (the object's transfer, the actor's queue);
         # wall clocks of two nodes: meaningful to the clocks' agreement
         roll["stats"] = {"worker": self.index, "node": self.node, "envs": self.envs.n, "sample_s": t1 - t0,
-                         "cpu_s": cpu, "queue_s": max(t0 - t_sent, 0.0), "t_done": t1}
+                         "cpu_s": cpu, "queue_s": max(t0 - t_sent, 0.0)}
         return roll
 
 
