@@ -9,8 +9,9 @@ writes into --out (default docs/):
   eval_actions.png    swing-foot landing action p_sw^x at 0.7 and 1.0 m/s
   eval_height.png     constant speed while the commanded base height moves 1.0 -> 0.85 -> 1.1 m
   eval_push.png       survival map of forward/backward pushes (force x duration, at two gait phases)
-  eval_latent_pca.png 2-D PCA of the encoder's z (exported C-header weights, on the logged features)
-                      beside the 2-D PCA of the 61-D state, while walking across speeds
+  eval_latent_pca.png the 2-D latent plane (z for N = 2, its 2-D PCA for N > 2; exported C-header weights on
+                      the logged features) beside the 2-D PCA and a random 2-D projection of the 61-D state,
+                      while walking across speeds; the k-NN and affine metrics of train/latent_metrics.py
   RESULTS.md          the tables, each with its command and seed, the machine and the wall time
   eval_results.json   every number in RESULTS.md, machine-readable
   profiles/*.txt      the velocity / height profiles the runs used (generated, deterministic)
@@ -471,6 +472,7 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
         R["push"][c] = rows
     # latent PCA at run time
     R["pca"] = pca_inputs(cfg, ctrls, R["hold"], features_tool, model, tmp, gaitctl)
+    R["latent"] = latent_separation(R["pca"])
     return R
 
 
@@ -503,17 +505,19 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
     for c in ctrls:
         if c["status"] != "ok":
             continue
-        xs, vs = [], []
+        xs, vs, ss = [], [], []
         for key, e in hold[c["name"]].items():
             if "_log" not in e:
                 continue
-            d = {"t": read_csv(e["_log"])["t"]}
+            log = read_csv(e["_log"])
+            d = {"t": log["t"]}
             collect.add_features(d, e["_log"], tool, model, tmp)
             xs.append(d["x"][e["_sel"]])
             vs.append(np.full(int(e["_sel"].sum()), float(key)))
+            ss.append(log["stance"][e["_sel"]].astype(int))
         if not xs:
             continue
-        x, v = np.concatenate(xs), np.concatenate(vs)
+        x, v, side = np.concatenate(xs), np.concatenate(vs), np.concatenate(ss)
         ns = [c["n"]] if c["n"] else list(cfg["latents"])
         z = {}
         compiled = compiled_weights(gaitctl)
@@ -525,7 +529,123 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
                 continue
             with torch.no_grad():
                 z[n] = enc(torch.from_numpy(x.astype(np.float32))).numpy().astype(np.float64)
-        out[c["name"]] = {"x": x, "v": v, "z": z}
+        out[c["name"]] = {"x": x, "v": v, "z": z, "side": side}
+    return out
+
+
+LATENT_SEED = 0          # the random 2-D projection of the state
+OWN_AREA_BACC = 0.8      # "each speed has its own area": k-NN balanced accuracy of the speed level at least this
+
+
+def latent_separation(pca):
+    """Per walking controller and encoder N, how well each view of its constant-speed samples sorts the
+    commanded speeds (train/latent_metrics.py): z itself, its 2-D PCA (N > 2), and the baselines -- the 2-D
+    PCA of the standardised 61-D state and a seeded random 2-D projection of it. Fitted on the first 60 %
+    of each speed's samples, scored on the rest. Rows carry the 2-D coordinates ('_p2') for the figure."""
+    from train import latent_metrics as lm
+    rows = []
+    for c, e in pca.items():
+        v, side = e["v"], e["side"]
+        tr, te = lm.split_per_class(v)
+
+        def view(name, f, dims, p2=None, evr=None, axes=None):
+            m = lm.separation(f[tr], f[te], v[tr], v[te], v[tr], v[te], side[tr], side[te])
+            m.update(view=name, dims=dims)
+            if evr is not None:
+                m["evr"] = [float(evr[0]), float(evr[1])]
+            if p2 is not None:
+                m["_p2"], m["_v"], m["_axes"] = p2, v, axes
+            return m
+
+        mu, sd = e["x"][tr].mean(0), e["x"][tr].std(0)
+        xs = (e["x"] - mu) / np.where(sd > 1e-9, sd, 1)
+        pm, comp, evr = lm.pca_fit(xs[tr])
+        px = (xs - pm) @ comp.T
+        pr = xs @ lm.random_projection(xs.shape[1], 2, LATENT_SEED)
+        base = [view("2-D PCA of the state", px, xs.shape[1], px, evr,
+                     (f"PC1 ({100 * evr[0]:.0f} %)", f"PC2 ({100 * evr[1]:.0f} %)")),
+                view(f"random 2-D projection of the state (seed {LATENT_SEED})", pr, xs.shape[1], pr, None,
+                     ("projection 1", "projection 2"))]
+        zs = [(n, z) for n, z in e["z"].items() if z is not None]
+        for n, z in zs:
+            views = []
+            if z.shape[1] == 2:
+                views.append(view("z", z, 2, z, None, ("$z_1$", "$z_2$")))
+            else:
+                zm, zc, zevr = lm.pca_fit(z[tr])
+                pz = (z - zm) @ zc.T
+                views.append(view("z", z, z.shape[1]))
+                views.append(view("2-D PCA of z", pz, z.shape[1], pz, zevr,
+                                  (f"PC1 of z ({100 * zevr[0]:.0f} %)", f"PC2 of z ({100 * zevr[1]:.0f} %)")))
+            rows.append({"controller": c, "n": n, "views": views + base,
+                         "speeds": [float(s) for s in np.unique(v)], "samples": [int(len(tr)), int(len(te))]})
+        if not zs:
+            rows.append({"controller": c, "n": None, "views": base,
+                         "speeds": [float(s) for s in np.unique(v)], "samples": [int(len(tr)), int(len(te))]})
+    return rows
+
+
+def row_name(r):
+    """ALIP runs seen through each encoder; a policy's runs through its own."""
+    return f"ALIP, encoder N={r['n']}" if r["controller"] == "ALIP" and r["n"] else r["controller"]
+
+
+def latent_plane(row):
+    """The 2-D latent view of a row (z for N = 2, its 2-D PCA for N > 2) and the two baselines."""
+    two = [w for w in row["views"] if "_p2" in w]
+    lat = next((w for w in two if w["view"] in ("z", "2-D PCA of z")), None)
+    return lat, [w for w in two if w is not lat]
+
+
+def latent_own_area(rows):
+    """(rows whose 2-D latent plane gives each speed its own area, rows where it does not), by name, or None
+    when no row has a latent plane."""
+    own, not_own = [], []
+    for r in rows:
+        lat, _ = latent_plane(r)
+        if lat is not None:
+            (own if lat["knn_bacc"] >= OWN_AREA_BACC else not_own).append(row_name(r))
+    return (own, not_own) if own or not_own else None
+
+
+def latent_claim(rows):
+    """What the numbers say about the paper's claim that each speed takes its own area of the 2-D latent
+    plane, as sentences (nothing here is fixed in advance but the thresholds named)."""
+    name = row_name
+    own, not_own, beats, not_beats, lobes = [], [], [], [], []
+    for r in rows:
+        lat, base = latent_plane(r)
+        if lat is None:
+            continue
+        (own if lat["knn_bacc"] >= OWN_AREA_BACC else not_own).append(f"{name(r)} ({lat['knn_bacc']:.2f})")
+        better = all(lat["knn_bacc"] > b["knn_bacc"] and lat["knn_r2"] > b["knn_r2"] for b in base)
+        best = max(base, key=lambda b: b["knn_bacc"])
+        (beats if better else not_beats).append(
+            f"{name(r)} ({lat['knn_r2']:.2f} / {lat['knn_bacc']:.2f} against {best['knn_r2']:.2f} / "
+            f"{best['knn_bacc']:.2f})")
+        if r["n"] == 2:
+            lobes.append((name(r), lat["affine_r2"], lat["side_affine_r2"]))
+    if not own and not not_own:
+        return []
+    k = next(w["k"] for r in rows for w in r["views"])
+    ncls = max(w["classes"] for r in rows for w in r["views"])
+    join = lambda l: "; ".join(l) if l else "none"
+    out = [f"Each commanded speed takes its own area of the 2-D latent plane (k-NN balanced accuracy of the "
+           f"speed level at least {OWN_AREA_BACC:g}, k = {k}, {ncls} levels, chance {1 / ncls:.2f}) for: "
+           f"{join(own)}. Not for: {join(not_own)}.",
+           f"The 2-D latent plane sorts the speeds better than both baselines (higher k-NN R² of v_x and higher "
+           f"balanced accuracy than the state's 2-D PCA and than its random 2-D projection; in brackets k-NN R² / "
+           f"balanced accuracy, against the baseline with the higher accuracy) for: {join(beats)}. "
+           f"Not for: {join(not_beats)}."]
+    if lobes:
+        up = [l for l in lobes if l[2] > l[1]]
+        out.append("For N = 2, R² of v_x from one affine map over the plane against one affine map per stance side: "
+                   + "; ".join(f"{n}: {a:.2f} against {b:.2f}" for n, a, b in lobes) + ". "
+                   + (("A single affine map " + ("is" if len(up) == len(lobes) else "is, for " +
+                      ", ".join(l[0] for l in up) + ",") +
+                      " the wrong read-out of this plane: the speed lies along different directions on the two stance "
+                      "sides, and one map averages them.")
+                      if up else "Fitting per stance side does not raise it."))
     return out
 
 
@@ -647,47 +767,46 @@ def figures(R, out):
         fig.tight_layout()
         files.append(_save(fig, out, "eval_push.png"))
 
-    # latent PCA
-    from train.latent_report import pca_fit, r2_linear
-    panels = []
-    for c, e in R["pca"].items():
-        for n, z in e["z"].items():
-            if z is not None:
-                panels.append((f"{c}: z of encoder N={n}", z, e["v"]))
-        mu, sd = e["x"].mean(0), e["x"].std(0)
-        panels.append((f"{c}: full state x (61-D)", (e["x"] - mu) / np.where(sd > 1e-9, sd, 1), e["v"]))
-    R["pca_r2"] = []
-    if panels:
-        fig, axs = plt.subplots(1, len(panels), figsize=(3.5 * len(panels), 3.4), dpi=110, squeeze=False,
-                                layout="constrained")
+    # latent space: rows = controller / encoder, columns = the 2-D latent view and the two baselines
+    rows = [r for r in R.get("latent", []) if any("_p2" in w for w in r["views"])]
+    if rows:
+        ncol = max(len([w for w in r["views"] if "_p2" in w]) for r in rows)
+        allv = np.concatenate([w["_v"] for r in rows for w in r["views"] if "_p2" in w])
+        fig, axs = plt.subplots(len(rows), ncol, figsize=(3.3 * ncol + 1.0, 2.9 * len(rows)), dpi=100,
+                                squeeze=False, layout="constrained")
         sc = None
-        allv = np.concatenate([p[2] for p in panels])
-        for ax, (label, f, v) in zip(axs[0], panels):
-            mu, comp, evr = pca_fit(f)
-            p2 = (f - mu) @ comp.T
-            sc = ax.scatter(p2[:, 0], p2[:, 1], c=v, s=2, cmap="viridis", vmin=allv.min(), vmax=allv.max(),
-                            rasterized=True)
-            ax.set_title(label, fontsize=8)
-            ax.set_xlabel(f"PC1 ({100 * evr[0]:.0f} %)", fontsize=8)
-            ax.set_ylabel(f"PC2 ({100 * evr[1]:.0f} %)", fontsize=8)
-            ax.tick_params(labelsize=7)
-            tr, te = _split_per_speed(v)
-            r2 = r2_linear(p2[tr], v[tr, None], p2[te], v[te, None])[0]
-            R["pca_r2"].append({"panel": label, "dims": int(f.shape[1]), "r2_pca2": float(r2),
-                                "evr": [float(evr[0]), float(evr[1])]})
-        cb = fig.colorbar(sc, ax=list(axs[0]), shrink=0.85)
-        cb.set_label("commanded $v_x$, m/s", fontsize=8)
+        for i, r in enumerate(rows):
+            lat, base = latent_plane(r)
+            cells = ([lat] if lat else [None]) + base
+            for k in range(ncol):
+                ax = axs[i][k]
+                w = cells[k] if k < len(cells) else None
+                if w is None:
+                    ax.axis("off")
+                    continue
+                p2 = w["_p2"]
+                sc = ax.scatter(p2[:, 0], p2[:, 1], c=w["_v"], s=3, cmap="viridis", vmin=allv.min(),
+                                vmax=allv.max(), rasterized=True, linewidths=0)
+                what = {"z": "z", "2-D PCA of z": "PCA of z", "2-D PCA of the state": "PCA of the state"}.get(
+                    w["view"], "random projection of the state")
+                ax.set_title(f"{row_name(r)}: {what}\nk-NN R² {w['knn_r2']:.2f}, balanced acc. {w['knn_bacc']:.2f}",
+                             fontsize=8)
+                # the axes span 99 % of the points (a few stumbling steps would otherwise shrink the rest)
+                lo, hi = np.percentile(p2, [0.5, 99.5], axis=0)
+                pad = 0.05 * (hi - lo)
+                ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+                ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+                ax.set_xlabel(w["_axes"][0], fontsize=8)
+                ax.set_ylabel(w["_axes"][1], fontsize=8)
+                ax.tick_params(labelsize=7)
+                ax.grid(alpha=0.25)
+        cb = fig.colorbar(sc, ax=axs.ravel().tolist(), shrink=0.6, aspect=40)
+        cb.set_label("commanded $v_x$, m/s", fontsize=9)
+        cb.ax.tick_params(labelsize=8)
+        fig.suptitle("Constant-speed runs in 2-D: the latent plane beside two views of the 61-D state "
+                     "(one colour scale; each panel's axes span 99 % of its points)", fontsize=10)
         files.append(_save(fig, out, "eval_latent_pca.png"))
     return files
-
-
-def _split_per_speed(v):
-    """First 60 % of each speed's samples to fit, the rest to score (consecutive samples are alike)."""
-    tr = np.zeros(len(v), bool)
-    for s in np.unique(v):
-        idx = np.where(v == s)[0]
-        tr[idx[:int(0.6 * len(idx))]] = True
-    return np.where(tr)[0], np.where(~tr)[0]
 
 
 def _save(fig, out, name):
@@ -941,20 +1060,42 @@ def report(R, args, cfg, files, prof, info):
     A("## 5. Latent space while walking (paper: latent PCA figure)\n")
     if "eval_latent_pca.png" in files:
         A("![latent PCA](eval_latent_pca.png)\n")
-    A(f"Samples: the last {cfg['hold_tail']:g} s of each constant-speed run ({', '.join('%g' % v for v in cfg['sweep'])} "
-      "m/s; fallen runs left out). x: the 61-D encoder input (base pose in the stance-foot frame, "
-      "build/log_features on the logged state), standardised for its PCA; z: the exported encoder "
-      "(weights/encoder_nN.h rebuilt in torch by train/export.py's module_from_header, the function the C "
-      "code computes) applied to x. Separation: R² of an affine map from the 2-D PCA to v^d, fitted on the "
-      "first 60 % of each speed's samples, scored on the rest.\n")
-    A("| panel | dims | PC1, PC2 variance | R² v_x from the 2-D PCA |")
-    A("|---|---|---|---|")
-    for r in R.get("pca_r2", []):
-        A(f"| {r['panel']} | {r['dims']} | {100 * r['evr'][0]:.0f} %, {100 * r['evr'][1]:.0f} % | {r['r2_pca2']:.3f} |")
+    lrows = R.get("latent", [])
+    k = next((w["k"] for r in lrows for w in r["views"]), None)
+    A(f"The paper's claim: each walking speed takes its own area of the 2-D latent plane. Samples: the last "
+      f"{cfg['hold_tail']:g} s of each constant-speed run ({', '.join('%g' % v for v in cfg['sweep'])} m/s; fallen "
+      "runs left out), the first 60 % of each speed's samples to fit, the rest to score"
+      + (f" ({lrows[0]['samples'][0]} and {lrows[0]['samples'][1]} for {lrows[0]['controller']})" if lrows else "")
+      + ". x: the 61-D encoder input (base pose in the stance-foot frame, build/log_features on the logged "
+      "state); z: the exported encoder (weights/encoder_nN.h rebuilt in torch by train/export.py's "
+      "module_from_header, the function the C code computes) applied to x. The target is the run's commanded "
+      "v_x; its level is one of the commanded speeds.\n")
+    A(f"- *k-NN R²*: R² of v_x predicted as the mean v_x of the k = {k} nearest training samples (Euclidean);")
+    A(f"- *balanced accuracy*: the speed level by a vote of the k = {k} nearest training samples, the fraction "
+      "right averaged over the levels (chance: one over the number of levels);")
+    A("- *affine R²*: one affine least-squares map from the view to v_x;")
+    A("- *per-stance affine R²*: one affine map per stance side (the logged stance foot), scored together.\n")
+    A("Views: z itself, its 2-D PCA when N > 2 (for N = 2, z is the plane), and two baselines, the 2-D PCA of the "
+      f"state x standardised with the fitting samples' mean and std, and a random orthonormal 2-D projection of "
+      f"the same standardised x (seed {LATENT_SEED}). PCAs are fitted on the fitting samples. The metrics: "
+      "train/latent_metrics.py. The figure: rows = the runs and the encoder, columns = the 2-D latent plane and the "
+      "two baselines, one colour scale.\n")
+    A("| runs | view | dims | PC1, PC2 variance | k-NN R² v_x | balanced accuracy | affine R² | per-stance affine R² |")
+    A("|---|---|---|---|---|---|---|---|")
+    for r in lrows:
+        for w in r["views"]:
+            ev = f"{100 * w['evr'][0]:.0f} %, {100 * w['evr'][1]:.0f} %" if "evr" in w else "—"
+            A(f"| {row_name(r)} | {w['view']} | {w['dims']} | {ev} | {w['knn_r2']:.3f} | {w['knn_bacc']:.3f} | "
+              f"{w['affine_r2']:.3f} | {w['side_affine_r2']:.3f} |")
+    said = latent_claim(lrows)
+    if said:
+        A("\n**What holds.** " + " ".join(said))
     for n, why in sorted(cfg.get("encoder_skipped", {}).items()):
         A(f"\nEncoder N = {n}: no z panel -- {why}" +
           (" (a random encoder's PCA would mean nothing)." if why == "untrained" else "."))
     A("")
+
+    L += turning_report(R.get("turning", {}), args.quick)
 
     A("## Where the paper's claims stand\n")
     for line in claims(R, okc, status):
@@ -1015,6 +1156,11 @@ def claims(R, okc, status):
                 th = next((trained_heights(x.get("policy")) for x in R["controllers"] if x["name"] == c), None)
                 out.append(f"Base height, {c}: " + ("fell" if h["fell"] else "walked through 0.85..1.1 m")
                            + (f" (its policy trained on {th[0]:g}..{th[1]:g} m)" if th else "") + ".")
+    own = latent_own_area(R.get("latent", []))
+    if own:
+        out.append("*Each walking speed takes its own area of the 2-D latent plane* (paper): holds for "
+                   + (", ".join(own[0]) or "none") + "; not for " + (", ".join(own[1]) or "none")
+                   + f" (k-NN balanced accuracy of the speed level at least {OWN_AREA_BACC:g}; section 5).")
     rows = [r for r in R["push"].get(a, []) if not r["extra"]]
     if rows:
         ext = [r for r in R["push"].get(a, []) if r["extra"]]
@@ -1030,13 +1176,262 @@ def claims(R, okc, status):
     return out
 
 
+# ---- turning (beyond the paper: the yaw-rate command) ------------------------------------------
+
+TURN_CTRLS = ("ALIP", "latent N=2")
+TURN_RAMP = 1.5                # s: speed and yaw rate ramp up together from standing (the radius stays)
+TURN_CIRCLE = (0.5, 0.25, 30.0)  # v m/s, w_z rad/s, s: a 2 m-radius circle
+TURN_INPLACE = (0.5, 10.0)     # w_z rad/s, s: turning in place (after a 0.5 s ramp)
+TURN_EIGHT = (0.5, 0.5)        # v m/s, |w_z| rad/s: a full 1 m-radius circle left, then one right
+TURN_QUICK_S = 3.0             # --quick: each turning run this long
+
+
+def write_turn_profile(path, pts, comment):
+    """pts: (time, vx, vy, wz); the header names the columns, as gaitctl requires for wz."""
+    with open(path, "w") as f:
+        f.write(f"# {comment}\n# columns: time vx vy wz\n")
+        for p in pts:
+            f.write(" ".join(f"{x:.6g}" for x in p) + "\n")
+
+
+def turning_profiles():
+    """{case: (points, description)}. Speed and yaw rate ramp together, so the radius is the nominal one
+    from the first step; each lobe of the figure eight turns exactly 2 pi."""
+    v, w, T = TURN_CIRCLE
+    wi, Ti = TURN_INPLACE
+    ve, we = TURN_EIGHT
+    th_ramp = 0.5 * we * TURN_RAMP
+    t1 = TURN_RAMP + (2 * np.pi - th_ramp) / we
+    t2 = t1 + (2 * np.pi - th_ramp) / we
+    eight = [(0, 0, 0, 0), (TURN_RAMP, ve, 0, we), (t1, ve, 0, we), (t1, ve, 0, -we), (t2, ve, 0, -we),
+             (t2 + TURN_RAMP, 0, 0, 0), (t2 + TURN_RAMP + 1.0, 0, 0, 0)]
+    return {"circle": ([(0, 0, 0, 0), (TURN_RAMP, v, 0, w), (T, v, 0, w)],
+                       f"circle: {v:g} m/s at {w:g} rad/s (radius {v / w:g} m) for {T:g} s"),
+            "in place": ([(0, 0, 0, 0), (0.5, 0, 0, wi), (Ti, 0, 0, wi)], f"turning in place at {wi:g} rad/s"),
+            "figure eight": (eight, f"figure eight: {ve:g} m/s, {we:g} rad/s left for a full circle, then right "
+                                    f"(radius {ve / we:g} m)")}
+
+
+def profile_eval(pts, t):
+    """The piecewise-linear command (vx, vy, wz) at times t, as gaitctl reads a profile (at equal times the
+    later point wins after that time)."""
+    P = np.array(pts, float)
+    out = np.empty((len(t), 3))
+    for k, tt in enumerate(t):
+        if tt <= P[0, 0]:
+            out[k] = P[0, 1:]
+        elif tt >= P[-1, 0]:
+            out[k] = P[-1, 1:]
+        else:
+            i = np.searchsorted(P[:, 0], tt, side="right") - 1
+            a, b = P[i], P[i + 1]
+            out[k] = a[1:] + (tt - a[0]) / (b[0] - a[0]) * (b[1:] - a[1:])
+    return out
+
+
+def commanded_path(pts, t_end, p0, dt=0.001):
+    """The path the command asks for: (vx, vy) in the frame the yaw rate turns (world axes at the start),
+    integrated from p0 at the controller's tick. Returns (t, xy)."""
+    t = np.arange(0, t_end + dt / 2, dt)
+    c = profile_eval(pts, t)
+    th = np.concatenate([[0.0], np.cumsum(c[1:, 2] * dt)])  # the frame turns from the second tick on
+    vw = np.c_[np.cos(th) * c[:, 0] - np.sin(th) * c[:, 1], np.sin(th) * c[:, 0] + np.cos(th) * c[:, 1]]
+    xy = np.asarray(p0, float) + np.concatenate([[[0.0, 0.0]], np.cumsum(vw[:-1] * dt, axis=0)])
+    return t, xy
+
+
+def fit_circle(xy):
+    """Least-squares circle (Kasa): (centre, radius)."""
+    x, y = xy[:, 0], xy[:, 1]
+    A = np.c_[2 * x, 2 * y, np.ones(len(x))]
+    cx, cy, c = np.linalg.lstsq(A, x * x + y * y, rcond=None)[0]
+    return np.array([cx, cy]), float(np.sqrt(c + cx * cx + cy * cy))
+
+
+def cross_track(xy, path):
+    """Distance of each point of xy to the nearest point of the (densely sampled) path."""
+    d = np.empty(len(xy))
+    for k in range(0, len(xy), 256):
+        blk = xy[k:k + 256]
+        d[k:k + 256] = np.sqrt(((blk[:, None, :] - path[None, :, :]) ** 2).sum(-1)).min(1)
+    return d
+
+
+def heading_summary(text):
+    """gaitctl sim's heading line: (RMS, max, turned, commanded) rad, or None."""
+    m = re.search(r"heading error: ([0-9.]+) rad RMS, max ([0-9.]+) rad .*turned (-?[0-9.]+) rad, commanded "
+                  r"(-?[0-9.]+) rad", text)
+    return tuple(float(g) for g in m.groups()) if m else None
+
+
+def turning_plan(cfg, ctrls, pdir, tmp, seed):
+    """The turning runs of ALIP and the latent N = 2 policy, and their profile files."""
+    jobs = []
+    for case, (pts, comment) in turning_profiles().items():
+        path = os.path.join(pdir, "turn_" + case.replace(" ", "_") + ".txt")
+        write_turn_profile(path, pts, comment)
+        for c in ctrls:
+            if c["status"] != "ok" or c["name"] not in TURN_CTRLS:
+                continue
+            name = f"turn {c['name']} {case}"
+            args = [*c["args"], "--profile", path, "--seed", str(seed)]
+            if cfg.get("turn_dur"):
+                args += ["--duration", f"{cfg['turn_dur']:g}"]
+            jobs.append(dict(kind="turn", ctrl=c["name"], case=case, pts=pts, args=args, name=name,
+                             log=os.path.join(tmp, re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv")))
+    return jobs
+
+
+def turning_analyse(jobs):
+    """Per controller and case: heading error (gaitctl's), the path against the commanded one, the circle's
+    fitted radius, the turn in place's drift."""
+    R = {}
+    for j in [j for j in jobs if j["kind"] == "turn"]:
+        L = read_csv(j["log"])
+        s = j.get("summary", {})
+        text = open(j["log"] + ".out").read() if os.path.exists(j["log"] + ".out") else ""
+        e = {"command": " ".join(["gaitctl", "sim", *[os.path.relpath(a, TOP) if os.path.isabs(a) else a
+                                                     for a in j["args"]], "--log", "LOG.csv"]),
+             "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"), "fault": j.get("fault"),
+             "clamps": s.get("clamps"), "feet_min": s.get("feet_min"), "fallbacks": s.get("fallbacks")}
+        hd = heading_summary(text)
+        if hd:
+            e["heading_rms"], e["heading_max"], e["turned"], e["turned_cmd"] = hd
+        if L and len(L["t"]) > 10:
+            t, xy = L["t"], np.c_[L["q_base_x"], L["q_base_y"]]
+            tc, pc = commanded_path(j["pts"], float(t[-1]), xy[0])
+            ct = cross_track(xy, pc)
+            e["t_end"] = float(t[-1])
+            e["cross_track_rms"] = rms(ct)
+            e["cross_track_max"] = float(ct.max())
+            e["end_error"] = float(np.hypot(*(xy[-1] - pc[-1])))
+            yaw_cmd = L["yaw"][0] + np.concatenate([[0.0], np.cumsum(L["cmd_wz"][:-1] * PLANNER_DT)])
+            e["_t"], e["_xy"], e["_path"], e["_yaw"] = t, xy, pc, L["yaw"]
+            e["_herr"] = np.angle(np.exp(1j * (L["yaw"] - yaw_cmd)))
+            if j["case"] == "circle":
+                v, w, _ = TURN_CIRCLE
+                sel = t >= TURN_RAMP + 2.0
+                if sel.sum() > 50:
+                    ctr, rad = fit_circle(xy[sel])
+                    r = np.hypot(*(xy[sel] - ctr).T)
+                    e["radius_cmd"] = v / w
+                    e["radius_fit"] = rad
+                    e["radius_error"] = rad - v / w
+                    e["radius_rms_about_fit"] = rms(r - rad)
+                    nominal = xy[0] + np.array([0.0, v / w])
+                    e["radius_rms_about_nominal"] = rms(np.hypot(*(xy[sel] - nominal).T) - v / w)
+                    e["speed_mean"] = float(np.mean(np.hypot(*np.diff(xy[sel], axis=0).T)) / PLANNER_DT)
+            if j["case"] == "in place":
+                e["drift_max"] = float(np.hypot(*(xy - xy[0]).T).max())
+        R.setdefault(j["ctrl"], {})[j["case"]] = e
+    return R
+
+
+def turning_figure(R, out):
+    if not R:
+        return []
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axs = plt.subplots(1, 4, figsize=(16, 4.2), dpi=110)
+    titles = {"circle": "circle, 2 m radius, 0.5 m/s", "figure eight": "figure eight, 1 m radius, 0.5 m/s",
+              "in place": "turning in place, 0.5 rad/s (base drift)"}
+    for ax, case in zip(axs[:3], ("circle", "figure eight", "in place")):
+        drawn = False
+        for c, cases in R.items():
+            e = cases.get(case)
+            if not e or "_xy" not in e:
+                continue
+            if not drawn and case != "in place":
+                ax.plot(e["_path"][:, 0], e["_path"][:, 1], "k--", lw=1.5, label="commanded")
+                drawn = True
+            lab = c + (f" (fell at {e['fall_t']:.1f} s)" if e["fell"] else "")
+            ax.plot(e["_xy"][:, 0], e["_xy"][:, 1], color=COLORS.get(c), lw=1.1, label=lab)
+            ax.plot(*e["_xy"][0], "o", color=COLORS.get(c), ms=4)
+            if case == "in place":  # the heading every second
+                k = np.arange(0, len(e["_t"]), int(round(1.0 / PLANNER_DT)))
+                ax.quiver(e["_xy"][k, 0], e["_xy"][k, 1], np.cos(e["_yaw"][k]), np.sin(e["_yaw"][k]),
+                          color=COLORS.get(c), angles="xy", scale_units="xy", scale=20, width=0.004, alpha=0.7)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(titles[case], fontsize=9)
+        ax.set_xlabel("x, m", fontsize=8)
+        ax.set_ylabel("y, m", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    ax = axs[3]
+    for c, cases in R.items():
+        for case, ls in (("circle", "-"), ("figure eight", "--"), ("in place", ":")):
+            e = cases.get(case)
+            if e and "_herr" in e:
+                ax.plot(e["_t"], e["_herr"], ls, color=COLORS.get(c), lw=1, label=f"{c}, {case}")
+    ax.set_title("heading error: base yaw minus commanded heading", fontsize=9)
+    ax.set_xlabel("t, s", fontsize=8)
+    ax.set_ylabel("rad", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=6, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.suptitle("Turning, seen from above (dot: start; the command frame starts on the world axes)", fontsize=9)
+    fig.tight_layout()
+    return [_save(fig, out, "eval_turning.png")]
+
+
+def turning_report(R, quick):
+    """The turning section of RESULTS.md, as lines."""
+    L = ["## 6. Turning (beyond the paper: a yaw-rate command)\n"]
+    if not R:
+        return L + ["Not run: neither ALIP nor the latent N = 2 policy ran.\n"]
+    L.append("![turning](eval_turning.png)\n")
+    L.append("The command is (v_x, v_y, ω_z): (v_x, v_y) in the command frame, the world axes turned by the "
+             "integral of ω_z; the torso's held heading turns with it (gaitctl sim `--yaw-rate`, profile column "
+             "`wz`). Profiles `turn_circle.txt`, `turn_in_place.txt`, `turn_figure_eight.txt`: speed and yaw rate "
+             f"ramp up together over {TURN_RAMP:g} s from standing (the in-place turn over 0.5 s)"
+             + (f"; **--quick: each run {TURN_QUICK_S:g} s, not the full cases**" if quick else "") + ".\n")
+    L.append("| controller | case | result | heading error RMS / max, rad | turned / commanded, rad | "
+             "cross-track RMS / max, m | end position error, m | circle: fitted radius (error), m | "
+             "in place: drift, m | landing targets clamped |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    for c, cases in R.items():
+        for case in ("circle", "in place", "figure eight"):
+            e = cases.get(case)
+            if not e:
+                continue
+            res = (f"fell at {e['fall_t']:.2f} s" if e["fell"] else
+                   (e["fault"] if e.get("fault") else f"walked {_f(e.get('t_end'), '%.1f')} s"))
+            rad = (f"{e['radius_fit']:.3f} ({e['radius_error']:+.3f})" if "radius_fit" in e else "")
+            L.append(f"| {c} | {case} | {res} | {_f(e.get('heading_rms'), '%.4f')} / {_f(e.get('heading_max'), '%.3f')} | "
+                     f"{_f(e.get('turned'), '%.2f')} / {_f(e.get('turned_cmd'), '%.2f')} | "
+                     f"{_f(e.get('cross_track_rms'), '%.3f')} / {_f(e.get('cross_track_max'), '%.3f')} | "
+                     f"{_f(e.get('end_error'), '%.3f')} | {rad} | {_f(e.get('drift_max'), '%.3f') if case == 'in place' else ''} | "
+                     f"{e.get('clamps')} |")
+    L.append("\n*Heading error*: gaitctl's, over every tick: base yaw minus the commanded heading (start yaw plus "
+             "the integral of ω_z), wrapped. *Cross-track*: the base's distance to the nearest point of the "
+             "commanded path (the command integrated from the start position, the frame starting on the world "
+             "axes). *End position error*: against where the command would have put it, so it also counts the "
+             "lag along the path. *Fitted radius*: a least-squares circle through the base positions from "
+             f"t = {TURN_RAMP + 2:g} s.\n")
+    L.append("The latent policies are the paper's, trained without turning. Their inputs (velocity error, "
+             "desired velocity, the previous action) and their action are heading-frame quantities, so the "
+             "turning command frame steers them with no change of input layout; how far they follow is what "
+             "the rows above measure. A policy retrained with ω_z drawn in its commands (the environment's "
+             "`wz_min`/`wz_max`, default 0) is not part of this report.\n")
+    L.append("Commands:\n")
+    L.append("```")
+    for c, cases in R.items():
+        for case in ("circle", "in place", "figure eight"):
+            if case in cases:
+                L.append(cases[case]["command"])
+    L.append("```\n")
+    return L
+
+
 # ---- command ------------------------------------------------------------------------------------
 
 def config(args):
     if args.quick:
         return dict(stair_fwd=(0.6, 0.8), stair_bwd=(-0.4, -0.5), stair_hold=1.5, stair_dur=None,
                     track_dur=4.0, sweep=(0.7, 1.0), hold_total=4.0, hold_tail=1.5, height_total=22.0,
-                    height_dur=3.0, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
+                    height_dur=3.0, turn_dur=TURN_QUICK_S, push_forces=(-40, 40), push_durs=(0.1,), push_phases=(0.0,),
                     push_after_t=2.0, push_tail=1.0, push_extra=[(-150, 0.1, 0.0)], latents=args.latent,
                     ood_latent=args.ood_latent)
     return dict(stair_fwd=(0.6, 2.0), stair_bwd=(-0.4, -1.5), stair_hold=4.0, stair_dur=None,
@@ -1086,6 +1481,7 @@ def main(args):
     try:
         ctrls = controllers(gaitctl, args.latent, tmp)
         jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
+        jobs += turning_plan(cfg, ctrls, pdir, tmp, args.seed)
         okc = [c for c in ctrls if c["status"] == "ok"]
         push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
         npush = len(push_ctrl) * (len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"]) +
@@ -1129,7 +1525,9 @@ def main(args):
                   f"  command: {' '.join(j['cmd'])}", file=sys.stderr)
             return 1
         R = analyse(cfg, ctrls, jobs, pushes, tool, model, tmp, gaitctl)
+        R["turning"] = turning_analyse(jobs)
         files = figures(R, args.out)
+        files += turning_figure(R["turning"], args.out)
         wall = time.perf_counter() - t0
         info = {"command": "python -m train evaluate " + " ".join(_argv(args)),
                 "machine": machine(), "load_start": load0, "load_end": os.getloadavg(), "wall_s": wall,

@@ -1,5 +1,6 @@
 """PPO's rollouts on Ray (train/ppo/ray_sampler.py) against the in-process sampler, on a local Ray instance
-(2 CPUs, no dashboard) and the real C environments: the same seeds give the same batch, array for array;
+(2 CPUs, no dashboard) and the real C environments: the same seeds give the same batch, array for array,
+with per-episode randomisation too (its draws and the learner's scale);
 a two-iteration PPO run with 2 workers ends where the in-process run does; a worker whose build or
 received weights differ from the learner's refuses."""
 import argparse
@@ -43,7 +44,9 @@ def local_ray():
 def assert_same(a, b):
     assert set(a) == set(b)
     for k in a:
-        if k == "episodes":
+        if k == "draws":  # one dict per finished episode, in the episodes' order
+            assert a[k] == b[k], k
+        elif k == "episodes":
             assert set(a[k]) == set(b[k])
             for e in a[k]:
                 assert a[k][e].dtype == b[k][e].dtype and np.array_equal(a[k][e], b[k][e]), f"episodes[{e}]"
@@ -81,6 +84,44 @@ def test_ray_batch_equals_the_in_process_one(local_ray):
     # another seed, another batch: the equality is not two constant arrays
     c = here.sample(pol.state_dict(), STD, T, 999, [6, 0], 10.0)
     assert not np.array_equal(c["obs"], a["obs"])
+    there.close()
+    here.close()
+
+
+# pushes and a mass range, ramped in C over the whole batch's samples (until set_rand_scale stops the ramp)
+RAND = dict(push_prob=0.7, push_force=[20, 60], push_dir=3.1, push_onset=[0.05, 0.3], push_dur=[0.05, 0.2],
+            mass_scale=[0.85, 1.15], ramp_samples=200)
+
+
+def test_ray_batch_with_randomisation_equals_the_in_process_one(local_ray):
+    from train import env as genv
+    from train import nets
+    from train.ppo.ray_sampler import RaySampler
+    from train.ppo.sampler import Sampler, make_envs
+    torch.manual_seed(1)
+    pol = nets.Policy(2)
+    cfg = dict(CFG, rand=RAND)
+    n, T = 3, 60  # every environment's second episode ends within the first rollout, started on the ramp
+    here = Sampler(make_envs(genv, n, 2, lib=LIB, **cfg), 2)
+    there = RaySampler("local", 2, n, 2, LIB, cfg)
+    rolls = []
+    for it, scale in enumerate((None, 0.5)):  # the second rollout at the scale the learner sets
+        if scale is not None:
+            here.set_rand_scale(scale)
+            there.set_rand_scale(scale)
+        a = here.sample(pol.state_dict(), STD, T, 200 + it, [8, it], 10.0)
+        b = there.sample(pol.state_dict(), STD, T, 200 + it, [8, it], 10.0)
+        assert_same(a, b)
+        assert len(a["draws"]) == len(a["episodes"]["ret"]) >= n
+        rolls.append(a)
+    ramp, fixed = rolls[0]["draws"], rolls[1]["draws"]
+    # on the ramp: the reset's episodes at 0, later ones by the 3 environments' samples (a slice's own
+    # count would give other scales)
+    assert {d["scale"] for d in ramp if d["scale"] > 0} and all(d["scale"] < 1 for d in ramp)
+    assert all(d["scale"] == 0.5 for d in fixed)
+    masses = [d["world_mass_scale"] for d in fixed]
+    assert len(set(masses)) == len(masses) and all(0.925 - 1e-9 <= m <= 1.075 + 1e-9 for m in masses)
+    assert any(d["push"] and abs(d["push_force_x"]) + abs(d["push_force_y"]) > 0 for d in fixed)
     there.close()
     here.close()
 

@@ -1,6 +1,6 @@
 """PPO's sampler on Ray: the batch of environments split over K actors, each owning a C batch of its slice.
 
-    rs = RaySampler("local", workers=2, n=16, latent=2, lib=..., env_cfg={...})
+    rs = RaySampler("local", workers=2, n=16, latent=2, lib=..., env_cfg={...})   # Envs' config, rand included
     roll = rs.sample(policy_state, std, T, reset_seed, seed, obs_clip)   # as Sampler.sample, whole batch
     rs.stats                                                             # per worker, the last sample's
 
@@ -148,6 +148,10 @@ class SamplerWorker:
         self._check()
         self.sampler.set_vx_weights(w)
 
+    def set_rand_scale(self, s):
+        self._check()
+        self.sampler.set_rand_scale(s)
+
     def reset(self, seed):
         self._check()
         obs = self.sampler.reset(seed)
@@ -200,7 +204,7 @@ def init_ray(address, cpus=None, ship=False):
 
 
 class RaySampler:
-    """Sampler's interface (reset, sample, set_vx_weights, close, cur_priv) over K Ray actors."""
+    """Sampler's interface (reset, sample, set_vx_weights, set_rand_scale, close, cur_priv) over K Ray actors."""
 
     def __init__(self, address, workers, n, latent, lib, env_cfg, priv=False, worker_cpus=1, ship=False):
         from train import env as genv
@@ -228,6 +232,10 @@ class RaySampler:
     def set_vx_weights(self, w):
         w = np.asarray(w, dtype=np.float64)
         self._get([a.set_vx_weights.remote(w) for a in self.actors])
+
+    def set_rand_scale(self, s):
+        """The randomisation's scale on every worker's environments, for the episodes they start from now on."""
+        self._get([a.set_rand_scale.remote(float(s)) for a in self.actors])
 
     def reset(self, seed):
         out = self._get([a.reset.remote(seed) for a in self.actors])

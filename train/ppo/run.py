@@ -44,6 +44,7 @@ reads), last.pt (the latest policy), model_iK.pt every K-th iteration with --sna
 scalars as TensorBoard event files). A progress line per
 iteration, and a tqdm bar with ETA on a terminal (or with --progress).
 """
+import json
 import math
 import os
 import re
@@ -128,6 +129,11 @@ def add_args(p):
                    help="draw v_x^d by its fall rate: the command range in 8 equal bins, each weighted FLOOR/8 + "
                         "(1 - FLOOR) x its share of the falls per step (an average over iterations); 1: uniform "
                         "(the paper's, and the default). Kept on --resume unless given; logged as cmd_w")
+    p.add_argument("--rand", default=None, metavar="JSON",
+                   help="per-episode pushes and worlds: a JSON object of train/env.py set_rand's fields, and "
+                        "\"world\": fixed gait_world fields (docs/TRAINING.md); its ramp_samples counts this "
+                        "run's samples from the iteration it was given, so a resumed run ramps on exactly; '{}': "
+                        "none. Each finished episode's draws go to OUT/draws.csv")
     p.add_argument("--alip-start", type=int, default=None, metavar="K",
                    help="start episodes after ALIP has walked U{0..K} planner steps at the episode's command "
                         "(gait_env_config.init_alip_steps; 0: standing, the paper's and the default). Kept on "
@@ -143,7 +149,7 @@ def add_args(p):
                    help="PPO samples after which a run from scratch counts as trained")
     p.add_argument("--obs-clip", type=float, default=None, metavar="C",
                    help="clip the normalised observation (policy and critic inputs) to +-C in training (default 10, "
-                        "or the resumed run's; 0: no clip). The exported header and the C planner do not clip")
+                        "or the resumed run's; 0: no clip). Recorded in the checkpoint: the exported header's C planner clips the same")
     p.add_argument("--progress", action="store_true", help="a progress bar with ETA (tqdm) even when stderr is not a terminal")
     p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
                    help="also keep the policy of every K-th iteration as model_iK.pt (0: none), to evaluate later")
@@ -365,11 +371,30 @@ def main(args):
     fixed_norm = init_info is not None
     # a PPO run's own policy (e.g. its committed header): a continuation, not a warm start
     from_ppo = bool(init_info and str(init_info["what"]).startswith(("train/ppo.py PPO", WHAT)))
-    # the clip of the normalised inputs (training only: the C planner does not clip): kept on --resume
+    # the clip of the normalised inputs (the exported header records it; the C planner clips the same): kept on --resume
     obs_clip = float(args.obs_clip if args.obs_clip is not None else (st.get("obs_clip", 10.0) if args.resume else 10.0))
+    rands = list(st.get("rands", [])) if args.resume else []
+    if args.rand is not None:
+        try:
+            rd = json.loads(args.rand)
+            genv.set_rand(genv.EnvConfig(), {k: v for k, v in rd.items() if k != "world"})
+        except (ValueError, AttributeError) as e:
+            print(f"ppo: --rand: {e}", file=sys.stderr)
+            return 2
+        if rd != (rands[-1]["rand"] if rands else {}):
+            print(f"ppo: randomisation {json.dumps(rd)} from iteration {it0 + 1}")
+            rands.append({"iter": it0, "samples": samples, "rand": rd})
+    rand = dict(rands[-1]["rand"]) if rands else {}
+    ramp = float(rand.pop("ramp_samples", 0) or 0)  # ramped here, on this run's samples (resumes exactly)
+    world = rand.pop("world", {})  # fixed world fields beside the draws (the heightfield's extent and cell)
     env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
                    v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
-                   height_max=height_range[1])
+                   height_max=height_range[1], rand=rand, world=world)
+    try:
+        ecfg = genv.config(args.lib, **env_cfg)
+    except ValueError as e:
+        print(f"ppo: {e}", file=sys.stderr)
+        return 2
     if args.ray is not None:
         from train.ppo.ray_sampler import RaySampler
         try:
@@ -385,11 +410,12 @@ def main(args):
     else:
         try:
             sampler = Sampler(make_envs(genv, args.envs, N, lib=args.lib, **env_cfg), N, priv=priv_critic)
-        except RuntimeError as e:  # past the build's QP workspaces (make TSC_NWORK=N), say
-            print(f"ppo: --envs {args.envs}: {e}", file=sys.stderr)
+        except RuntimeError as e:  # past the build's QP workspaces (make TSC_NWORK=N), a --rand range, say
+            print(f"ppo: {args.envs} environments: {e}", file=sys.stderr)
             return 2
-    ecfg = genv.config(args.lib, **env_cfg)
+    draws_path = out / "draws.csv"
     vx_lo, vx_hi = ecfg.vx_min, ecfg.vx_max
+    from train.export import DEFAULT_HEIGHT
     B = genv.VX_BINS
 
     def vx_bin(vx):
@@ -427,6 +453,8 @@ def main(args):
         for it in range(it0, it0 + args.iters):
             t_it, c_it = time.time(), time.process_time()
             warmup = it - it0 < args.critic_warmup  # this invocation's first K
+            if ramp > 0:
+                sampler.set_rand_scale(min(1.0, (samples - rands[-1]["samples"]) / ramp))
             # every rollout starts from a reset of its own seed: a function of (seed, iteration)
             roll = sampler.sample(pol.state_dict(), std, T, reset_seed(it), seed=[args.seed, it], obs_clip=obs_clip)
             t_roll, c_roll = time.time() - t_it, time.process_time() - c_it
@@ -482,6 +510,8 @@ def main(args):
             for w in wrows:
                 workw.writerow(w)
             workf.flush()
+            if roll["draws"]:
+                write_draws(draws_path, it + 1, roll["draws"], ep)
             if tb is not None:
                 for k, v in row.items():
                     if k not in ("iter", "samples") and isinstance(v, (int, float)):
@@ -522,12 +552,19 @@ def main(args):
                                       f"{c['iter'] + 1}" if c["steps"] else f"; episodes start standing from "
                                       f"iteration {c['iter'] + 1}" for c in alip_starts)
                             + (f"; privileged critic (x, step phase, stance) from iteration {priv_from + 1}"
-                               if priv_critic else ""),
+                               if priv_critic else "")
+                            + "".join(f"; per-episode randomisation {json.dumps(c['rand'], sort_keys=True)} from "
+                                      f"iteration {c['iter'] + 1}" for c in rands),
                     "encoder_sha256": enc_sha, "samples_train": samples, "iterations_done": it + 1,
                     "lr": opt_pi.param_groups[0]["lr"],
                     "wall_s": round(wall, 1), "device": "cpu",
                     "final_loss": f"mean episode return {score:.4g} (iteration {it + 1})",
-                    "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained}
+                    "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained,
+                    # what the header records: the input clip and the commands drawn (train/export.py)
+                    "obs_clip": obs_clip, "command_envelope": {
+                        "vx": [ecfg.vx_min, ecfg.vx_max], "vy": [ecfg.vy_min, ecfg.vy_max],
+                        "height": [min([DEFAULT_HEIGHT] + [c["range"][0] for c in heights if c["range"][1]]),
+                                   max([DEFAULT_HEIGHT] + [c["range"][1] for c in heights if c["range"][1]])]}}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
             if args.snapshot_every and (it + 1) % args.snapshot_every == 0:
                 nets.save_policy_checkpoint(out / f"model_i{it + 1}.pt", pol, meta)
@@ -539,6 +576,7 @@ def main(args):
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "args": vars(args), "scale_changes": scale_changes, "obs_clip": obs_clip,
                   "v_sigmas": v_sigmas, "w_clamps": w_clamps, "heights": heights, "cmd_curriculum": cur,
+                  "rands": rands,
                   "alip_starts": alip_starts, "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")
@@ -581,6 +619,20 @@ def worker_rows(sampler, it, t_roll, c_roll, steps):
              "sample_s": round(w["sample_s"], 4), "cpu_s": round(w["cpu_s"], 4),
              "sps": round(w["envs"] * steps / max(w["sample_s"], 1e-9), 1), "queue_s": round(w["queue_s"], 4),
              "overhead_s": round(w["rtt_s"] - w["sample_s"], 4), "idle_s": round(w["idle_s"], 4)} for w in st]
+
+
+def write_draws(path, it, draws, ep):
+    """Appends what each finished episode drew (sampler's roll["draws"]) with its return, length and fall."""
+    import csv
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        keys = list(draws[0])
+        if new:
+            w.writerow(["iter", "ep_return", "ep_len", "fell"] + keys)
+        for k, d in enumerate(draws):
+            w.writerow([it, round(float(ep["ret"][k]), 4), int(ep["len"][k]), int(ep["fell"][k])] +
+                       [f"{d[x]:.6g}" if isinstance(d[x], float) else d[x] for x in keys])
 
 
 def tb_writer(path, it0):

@@ -20,13 +20,15 @@ roll holds (T, n, ...) arrays:
   rew, done (fall or truncation), term (fall), cmd, vbar, r_terms (r_v, r_L, r_a), fell
   priv, next_priv (only with priv=True): the critic's privileged state of obs and next_obs
 and roll["episodes"]: per finished episode its return, length, fell, the C counters (target
-clamps, retarget limits, ticks, QP iterations), the step it ended at (t) and its environment (env).
+clamps, retarget limits, ticks, QP iterations), the step it ended at (t) and its environment (env); and
+roll["draws"]: with the environment's per-episode randomisation, what each finished episode drew
+(train/env.py draw_rows, in the episodes' order), else [].
 
 A batch may be a slice of a larger one (first, total: environments first..first+n-1 of total, each
 sampler in its own process, train/ppo/ray_sampler.py): every environment then draws what it would in
 the whole batch, so merge() of the slices' rollouts equals the whole batch's, array for array:
   - episode seeds and worlds by the environment's index in the whole batch (gait_envs_reset_slice,
-    world.seed + first: make_envs);
+    world.seed + first: make_envs), and with them each episode's randomisation draws;
   - the action noise: step t's (total, 4) draws of one generator, each slice taking its columns;
   - the policy's mean on blocks of BLOCK rows, each row at its whole-batch position (index mod BLOCK),
     the rest zeros: a row's float result depends on the shape of the matrix product it is part of and
@@ -45,8 +47,8 @@ EPISODE_KEYS = ("ret", "len", "fell", "target_clamps", "retarget_limits", "ticks
 def make_envs(genv, n, latent, lib=None, first=0, **cfg):
     """The C batch of environments first..first+n-1 of a larger batch (genv: train/env.py): their worlds
     seeded as that batch's would be (world.seed + index)."""
-    if first:
-        w = genv.World.from_buffer_copy(cfg["world"] if "world" in cfg else genv.config(lib).world)
+    if first:  # cfg's world: a World, fields over the default one (a dict) or none
+        w = genv.World.from_buffer_copy(genv.config(lib, **({"world": cfg["world"]} if "world" in cfg else {})).world)
         w.seed += first
         cfg = dict(cfg, world=w)
     return genv.Envs(n=n, latent=latent, lib=lib, **cfg)
@@ -70,13 +72,15 @@ def reset_slice(envs, seed, first, total):
 def merge(rolls):
     """The rollout of the whole batch from its slices' (in the order of their environments): arrays joined
     along the environment axis, episodes in the order the whole batch finishes them (by step, then
-    environment)."""
+    environment), and their draws in the same order."""
     if len(rolls) == 1:
         return rolls[0]
-    out = {k: np.concatenate([r[k] for r in rolls], axis=1) for k in rolls[0] if k != "episodes"}
+    out = {k: np.concatenate([r[k] for r in rolls], axis=1) for k in rolls[0] if k not in ("episodes", "draws")}
     eps = {k: np.concatenate([r["episodes"][k] for r in rolls]) for k in EPISODE_KEYS}
     order = np.lexsort((eps["env"], eps["t"]))
     out["episodes"] = {k: v[order] for k, v in eps.items()}
+    draws = [d for r in rolls for d in r["draws"]]  # each slice's: one per episode, in its episodes' order
+    out["draws"] = [draws[k] for k in order] if draws else []
     return out
 
 
@@ -92,9 +96,14 @@ class Sampler:
         self.bound = np.array(envs.cfg.action_bound[:], dtype=np.float64)
         self.obs = self.cur_priv = None
         self.ep_ret, self.ep_len = np.zeros(envs.n), np.zeros(envs.n, dtype=np.int64)
+        from train import env as genv
+        self.rand = genv.randomised(envs.cfg)
 
     def set_vx_weights(self, w):
         self.envs.set_vx_weights(w)
+
+    def set_rand_scale(self, s):
+        self.envs.set_rand_scale(s)
 
     def close(self):
         self.envs.close()
@@ -136,6 +145,7 @@ class Sampler:
         if self.priv:
             r["priv"], r["next_priv"] = z(self.cur_priv.shape[1]), z(self.cur_priv.shape[1])
         eps = {k: [] for k in EPISODE_KEYS}
+        draws = []
         for t in range(T):
             mu = self.mean(self.obs, obs_clip)
             a = mu + std * noise[t]
@@ -156,6 +166,9 @@ class Sampler:
             r["r_terms"][t] = np.stack([info["r_v"], info["r_L"], info["r_a"]], 1)
             self.ep_ret += rew
             self.ep_len += 1
+            if self.rand and done.any():
+                from train import env as genv
+                draws += genv.draw_rows(self.envs.drawn()[1], np.nonzero(done)[0])
             for i in np.nonzero(done)[0]:
                 eps["ret"].append(float(self.ep_ret[i]))
                 eps["len"].append(int(self.ep_len[i]))
@@ -167,4 +180,5 @@ class Sampler:
                 self.ep_ret[i], self.ep_len[i] = 0, 0
             self.obs = obs
         r["episodes"] = {k: np.asarray(v, dtype=np.float64 if k == "ret" else np.int64) for k, v in eps.items()}
+        r["draws"] = draws
         return r
