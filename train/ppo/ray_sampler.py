@@ -227,7 +227,8 @@ class RaySampler:
         try:
             return self.ray.get(refs)
         except (BuildMismatch, WeightsMismatch, WorkerError) as e:  # Ray's task error, an instance of its cause too
-            raise type(e)(e.args[0] if e.args else str(e)) from None
+            c = getattr(e, "cause", e)  # the worker's own exception, without Ray's traceback text
+            raise type(c)(str(c)) from None
 
     def set_vx_weights(self, w):
         w = np.asarray(w, dtype=np.float64)
