@@ -225,7 +225,9 @@ def draw_dict(draws):
     out["push_force"] = np.array([d.push_force[:] for d in draws])
     for f, t in World._fields_:
         vals = [getattr(d.world, f) for d in draws]
-        out["world_" + f] = np.array([v[:] for v in vals] if issubclass(t, C.Array) else vals)
+        # the field's own type: numpy would take a mix of seeds below and above 2^63 as float64
+        arr = issubclass(t, C.Array)
+        out["world_" + f] = np.array([v[:] for v in vals] if arr else vals, dtype=np.dtype(t._type_ if arr else t))
     return out
 
 

@@ -8,6 +8,9 @@ as Siekmann et al. 2020 use it, in three parts:
                         state, the policy's weights and a seed)
   train/ppo/learner.py  GAE(lambda), the observation normaliser, the clipped-surrogate update
   train/ppo/run.py      this command: options, resume, logs, snapshots
+With --ray ADDRESS --workers K the rollouts are sampled by K Ray actors (train/ppo/ray_sampler.py), the
+same batch for the same seeds; workers.csv logs each worker's throughput, queue and overhead per iteration
+(docs/TRAINING.md, "On a cluster").
 Input normalisation: running mean/std of s over every rollout sample, kept in the policy's in_mean/in_std
 buffers (so it is exported with the weights), normalised inputs clipped to +-10 in training (--obs-clip).
 The policy: a fixed (not learnt) Gaussian covariance around the tanh-times-scale mean; the environment
@@ -37,7 +40,8 @@ a trained --init or has seen --min-trained-samples samples of PPO: a smoke run f
 Output in --out (default train/runs/ppo_nN, git-ignored): state.pt (everything to --resume), model.pt
 (the best policy so far by mean episode return, in the checkpoint format `python -m train export`
 reads), last.pt (the latest policy), model_iK.pt every K-th iteration with --snapshot-every K, log.csv
-(one row per iteration) and tb/ (the same scalars as TensorBoard event files). A progress line per
+(one row per iteration), workers.csv (one row per sampler worker per iteration) and tb/ (the same
+scalars as TensorBoard event files). A progress line per
 iteration, and a tqdm bar with ETA on a terminal (or with --progress).
 """
 import json
@@ -57,6 +61,8 @@ LOG_FIELDS = ["iter", "samples", "wall_s", "episodes", "ep_return", "ep_len", "v
               "r_v", "r_L", "r_a", "fell_frac", "pi_loss", "v_loss", "kl", "clip_frac", "critic_only", "sps",
               "epochs", "clamp_frac", "limit_frac", "qp_iter", "cmd_w", "bound_frac", "obs_clip_frac", "sample_s",
               "learn_s"]
+# workers.csv: one row per sampler worker per iteration (worker_rows)
+WORKER_FIELDS = ["iter", "worker", "node", "envs", "sample_s", "cpu_s", "sps", "queue_s", "overhead_s", "idle_s"]
 # the producer named in a checkpoint's metadata (a header's PRODUCER); "train/ppo.py PPO" in older ones
 WHAT = "train/ppo PPO"
 
@@ -64,7 +70,9 @@ WHAT = "train/ppo PPO"
 
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
-    p.add_argument("--envs", type=int, default=2, help="parallel environments (<= 8), stepped on one C thread per CPU")
+    p.add_argument("--envs", type=int, default=2,
+                   help="parallel environments (at most the build's QP workspaces per process, make TSC_NWORK=N, 8 "
+                        "by default: with --ray that many per worker), stepped on one C thread per CPU")
     p.add_argument("--threads", type=int, default=0,
                    help="C threads stepping the environments, the caller's included (0: one per CPU, at most --envs)")
     p.add_argument("--steps", type=int, default=1024, help="environment steps per environment per iteration")
@@ -145,6 +153,17 @@ def add_args(p):
     p.add_argument("--progress", action="store_true", help="a progress bar with ETA (tqdm) even when stderr is not a terminal")
     p.add_argument("--snapshot-every", type=int, default=0, metavar="K",
                    help="also keep the policy of every K-th iteration as model_iK.pt (0: none), to evaluate later")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="sample on a Ray cluster (train/ppo/ray_sampler.py): its head's ADDRESS (host:port, or auto), "
+                        "or local (a new instance on this machine, dashboard off); the learner stays here. The batch "
+                        "is the one the in-process sampler draws for the same seeds")
+    p.add_argument("--workers", type=int, default=1, metavar="K",
+                   help="with --ray: sampler actors, each owning a C batch of its share of --envs")
+    p.add_argument("--worker-cpus", type=int, default=1, metavar="C",
+                   help="with --ray: CPUs each actor reserves, and its environments' C threads unless --threads")
+    p.add_argument("--ray-ship", action="store_true",
+                   help="with --ray: send the repository and its build to the nodes as the job's working_dir (else "
+                        "every node must have the build at the learner's path)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -172,7 +191,8 @@ def main(args):
     from train import nets
     from train.runfiles import RunError, load_checkpoint, load_policy, open_log
     from train.ppo.learner import Learner, RunningNorm, make_critic
-    from train.ppo.sampler import Sampler
+    from train.ppo.sampler import Sampler, make_envs
+    from train.ppo.ray_sampler import BuildMismatch, WeightsMismatch, WorkerError
 
     N = args.latent
     out = Path(args.out or REPO / "train" / "runs" / f"ppo_n{N}")
@@ -185,8 +205,14 @@ def main(args):
     if args.threads < 0:
         print("ppo: --threads takes T >= 0", file=sys.stderr)
         return 2
-    if not 1 <= args.envs <= 8:
-        print("ppo: --envs must be 1..8 (the TSC has 8 QP workspaces per process)", file=sys.stderr)
+    if args.ray is None and (args.workers != 1 or args.worker_cpus != 1 or args.ray_ship):
+        print("ppo: --workers, --worker-cpus and --ray-ship are for --ray", file=sys.stderr)
+        return 2
+    if args.ray is not None and not (1 <= args.workers <= args.envs and args.worker_cpus >= 1):
+        print("ppo: --workers takes 1..--envs actors and --worker-cpus C >= 1", file=sys.stderr)
+        return 2
+    if args.envs < 1:
+        print("ppo: --envs takes N >= 1", file=sys.stderr)
         return 2
 
     import signal
@@ -361,16 +387,34 @@ def main(args):
     rand = dict(rands[-1]["rand"]) if rands else {}
     ramp = float(rand.pop("ramp_samples", 0) or 0)  # ramped here, on this run's samples (resumes exactly)
     world = rand.pop("world", {})  # fixed world fields beside the draws (the heightfield's extent and cell)
+    env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
+                   v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
+                   height_max=height_range[1], rand=rand, world=world)
     try:
-        envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, max_steps=args.max_steps, threads=args.threads,
-                         action_bound=tuple(float(x) for x in pol.scale), v_sigma=v_sigma, init_alip_steps=alip_start,
-                         w_clamp=w_clamp, height_min=height_range[0], height_max=height_range[1], rand=rand,
-                         world=world)
-    except (RuntimeError, ValueError) as e:
+        ecfg = genv.config(args.lib, **env_cfg)
+    except ValueError as e:
         print(f"ppo: {e}", file=sys.stderr)
         return 2
+    if args.ray is not None:
+        from train.ppo.ray_sampler import RaySampler
+        try:
+            sampler = RaySampler(args.ray, args.workers, args.envs, N, args.lib,
+                                 dict(env_cfg, threads=args.threads or args.worker_cpus), priv=priv_critic,
+                                 worker_cpus=args.worker_cpus, ship=args.ray_ship)
+        except (BuildMismatch, WorkerError, ValueError, ConnectionError) as e:
+            print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
+            return 2
+        if not args.quiet:
+            print("ppo: ray workers " + ", ".join(f"{w['worker']}: {w['envs']} envs on {w['node']}"
+                                                  for w in sampler.workers))
+    else:
+        try:
+            sampler = Sampler(make_envs(genv, args.envs, N, lib=args.lib, **env_cfg), N, priv=priv_critic)
+        except RuntimeError as e:  # past the build's QP workspaces (make TSC_NWORK=N), a --rand range, say
+            print(f"ppo: {args.envs} environments: {e}", file=sys.stderr)
+            return 2
     draws_path = out / "draws.csv"
-    vx_lo, vx_hi = envs.cfg.vx_min, envs.cfg.vx_max
+    vx_lo, vx_hi = ecfg.vx_min, ecfg.vx_max
     from train.export import DEFAULT_HEIGHT
     B = genv.VX_BINS
 
@@ -384,11 +428,10 @@ def main(args):
         return cur["floor"] / B + (1 - cur["floor"]) * h / h.sum()
 
     if cur:
-        envs.set_vx_weights(cmd_weights())
+        sampler.set_vx_weights(cmd_weights())
     norm_state = None if fixed_norm else norm
     learner = Learner(torch, pol, critic, opt_pi, opt_v, std, obs_clip, norm=norm_state,
                       priv_norm=priv_norm if priv_critic else None)
-    sampler = Sampler(envs, N, priv=priv_critic)
     reset_seed = lambda it: args.seed * 1000003 + it * 7919
     obs = sampler.reset(reset_seed(it0))
     if not fixed_norm and norm.n == 0:
@@ -400,6 +443,7 @@ def main(args):
     # --- PPO ----------------------------------------------------------------------------------
     T, n = args.steps, args.envs
     logf, logw = open_log(log_path, LOG_FIELDS)
+    workf, workw = open_log(out / "workers.csv", WORKER_FIELDS)
     tb = tb_writer(out / "tb", it0)
     total = args.max_samples or (samples + args.iters * T * n)
     bar = progress(total, samples, "ppo samples", args)
@@ -407,13 +451,13 @@ def main(args):
     status = 0
     try:
         for it in range(it0, it0 + args.iters):
-            t_it = time.time()
+            t_it, c_it = time.time(), time.process_time()
             warmup = it - it0 < args.critic_warmup  # this invocation's first K
             if ramp > 0:
-                envs.set_rand_scale(min(1.0, (samples - rands[-1]["samples"]) / ramp))
+                sampler.set_rand_scale(min(1.0, (samples - rands[-1]["samples"]) / ramp))
             # every rollout starts from a reset of its own seed: a function of (seed, iteration)
             roll = sampler.sample(pol.state_dict(), std, T, reset_seed(it), seed=[args.seed, it], obs_clip=obs_clip)
-            t_roll = time.time() - t_it
+            t_roll, c_roll = time.time() - t_it, time.process_time() - c_it
             adv, ret, _ = learner.advantages(roll, args.gamma, args.lam)
             obs_clipped = learner.clip_frac_obs(roll["obs"])
             up = learner.update(roll, adv, ret, args.epochs, args.minibatch, args.clip, target_kl=args.target_kl,
@@ -459,15 +503,22 @@ def main(args):
                 rate = bin_falls / np.maximum(bin_steps, 1)
                 h = cur.get("hazard")
                 cur["hazard"] = (rate if h is None else 0.9 * np.asarray(h) + 0.1 * rate).tolist()
-                envs.set_vx_weights(cmd_weights())
+                sampler.set_vx_weights(cmd_weights())
             logw.writerow(row)
             logf.flush()
+            wrows = worker_rows(sampler, it + 1, t_roll, c_roll, T)
+            for w in wrows:
+                workw.writerow(w)
+            workf.flush()
             if roll["draws"]:
                 write_draws(draws_path, it + 1, roll["draws"], ep)
             if tb is not None:
                 for k, v in row.items():
                     if k not in ("iter", "samples") and isinstance(v, (int, float)):
                         tb.add_scalar(f"ppo/{k}", v, it + 1)
+                for w in wrows:
+                    for k in ("sps", "queue_s", "overhead_s", "idle_s"):
+                        tb.add_scalar(f"workers/{w['worker']}/{k}", w[k], it + 1)
                 tb.flush()
             # the score that picks model.pt: mean return per episode when episodes ended, else the
             # return rate of the (all surviving) rollout scaled to a full episode
@@ -511,7 +562,7 @@ def main(args):
                     "stage": ("imitation+ppo" if init_info and not from_ppo else "ppo"), "trained": trained,
                     # what the header records: the input clip and the commands drawn (train/export.py)
                     "obs_clip": obs_clip, "command_envelope": {
-                        "vx": [envs.cfg.vx_min, envs.cfg.vx_max], "vy": [envs.cfg.vy_min, envs.cfg.vy_max],
+                        "vx": [ecfg.vx_min, ecfg.vx_max], "vy": [ecfg.vy_min, ecfg.vy_max],
                         "height": [min([DEFAULT_HEIGHT] + [c["range"][0] for c in heights if c["range"][1]]),
                                    max([DEFAULT_HEIGHT] + [c["range"][1] for c in heights if c["range"][1]])]}}
             nets.save_policy_checkpoint(out / "last.pt", pol, meta)
@@ -541,14 +592,33 @@ def main(args):
                 break
     except KeyboardInterrupt:
         status = 130
+    except (BuildMismatch, WeightsMismatch, WorkerError) as e:
+        print(f"ppo: --ray {args.ray}: {e}", file=sys.stderr)
+        status = 2
     finally:
         logf.close()
-        envs.close()
+        workf.close()
+        sampler.close()
         if tb is not None:
             tb.close()
         if bar is not None:
             bar.close()
     return status
+
+
+def worker_rows(sampler, it, t_roll, c_roll, steps):
+    """workers.csv's rows of an iteration: per sampler worker its slice, its own sampling's wall time,
+    CPU time (its process's, all threads) and throughput, queue_s (from the learner's send to its start),
+    overhead_s (its round trip less its sampling: transfers, queueing, (de)serialisation) and idle_s (its
+    result's wait for the slowest worker's). The in-process sampler is worker 0, without overhead."""
+    st = getattr(sampler, "stats", None)
+    if st is None:
+        st = [{"worker": 0, "node": "local", "envs": sampler.envs.n, "sample_s": t_roll, "cpu_s": c_roll,
+               "queue_s": 0.0, "rtt_s": t_roll, "idle_s": 0.0}]
+    return [{"iter": it, "worker": w["worker"], "node": w["node"], "envs": w["envs"],
+             "sample_s": round(w["sample_s"], 4), "cpu_s": round(w["cpu_s"], 4),
+             "sps": round(w["envs"] * steps / max(w["sample_s"], 1e-9), 1), "queue_s": round(w["queue_s"], 4),
+             "overhead_s": round(w["rtt_s"] - w["sample_s"], 4), "idle_s": round(w["idle_s"], 4)} for w in st]
 
 
 def write_draws(path, it, draws, ep):
