@@ -32,7 +32,6 @@ import re
 import resource
 import shlex
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,6 +41,7 @@ import numpy as np
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, TOP)
 from train import evaluate as ev  # noqa: E402  (helpers only: profiles, push grid, window velocity)
+from train import sweep  # noqa: E402
 
 SPEEDS = (0.25, 0.5, 0.75)
 SEEDS = (0, 1)
@@ -156,7 +156,8 @@ class Pool:
                     j["cmd"] = [self.gaitctl, "sim", *j["args"]] + (["--log", j["log"]] if j.get("log") else [])
                     of = tempfile.TemporaryFile("w+", dir=self.tmp)
                     j["_t0"] = time.perf_counter()
-                    procs.append((subprocess.Popen(j["cmd"], stdout=of, stderr=subprocess.STDOUT, cwd=TOP), of, a, j))
+                    procs.append((sweep.popen(j["cmd"], stdout=of, outputs=[j["log"]] if j.get("log") else [], cwd=TOP),
+                                  of, a, j))
                 time.sleep(0.02)
                 if time.perf_counter() - last_load > 10:
                     last_load = time.perf_counter()
@@ -631,6 +632,9 @@ def main():
     ap.add_argument("--jobs", type=int, default=2, help="simulations at a time (default 2: this machine's cores)")
     ap.add_argument("--quick", action="store_true", help="two axes, one speed and seed, seconds-long runs (tests)")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
+    ap.add_argument("--ray", default=None, metavar="ADDRESS",
+                    help="run the simulations as Ray tasks on the cluster at ADDRESS ('local': a new instance here), "
+                         "--jobs at a time, with the results of a run here; --out must be a path every node sees")
     ap.add_argument("--fresh", action="store_true",
                     help="run everything again (default: take the runs an earlier invocation left in --out's runs file)")
     args = ap.parse_args()
@@ -641,6 +645,12 @@ def main():
     if args.jobs < 1:
         print("robustness: --jobs must be >= 1", file=sys.stderr)
         return 2
+    if args.ray:
+        try:
+            sweep.connect(args.ray)
+        except Exception as e:  # one line, not Ray's traceback
+            print(f"robustness: --ray {args.ray}: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+            return 2
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
     cfg = config(args)

@@ -40,6 +40,8 @@ def _rel(x):
 def _run(cmd, outputs):
     """A Ray task: cmd in this node's repository; (returncode, output, each output's bytes or None)."""
     top = Path(__file__).resolve().parent.parent
+    for o in outputs:  # a log's directory may exist only on the caller's node
+        (top / o).parent.mkdir(parents=True, exist_ok=True)
     r = subprocess.run(cmd, cwd=top, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     return r.returncode, r.stdout, [(top / o).read_bytes() if (top / o).is_file() else None for o in outputs]
 

@@ -222,3 +222,28 @@ def test_sweep_runs_the_same_here_and_as_ray_tasks(local_ray, tmp_path):
         assert all("result:" in (tmp_path / where / f"run{k}.out").read_text() for k in range(len(jobs)))
     sweep.connect(None)
     assert logs["here"] == logs["ray"] and len(set(logs["here"])) == 3 and all(logs["here"])
+
+
+def test_robustness_sweep_on_ray_gives_the_local_results(local_ray, tmp_path):
+    """scripts/robustness.py --ray: its runs as Ray tasks (on this test's instance) give the failure points,
+    the points and the closed-loop row of the same sweep run here, and the same runs but for their wall times."""
+    import json
+    import subprocess
+    import sys
+    address = local_ray.get_runtime_context().gcs_address
+    env = dict(os.environ, GAITCTL=os.path.abspath(GAITCTL))
+    res, runs = {}, {}
+    for where, extra in (("here", []), ("ray", ["--ray", address])):
+        out = tmp_path / where
+        r = subprocess.run([sys.executable, str(ROOT / "scripts" / "robustness.py"), "--quick", "--quiet", "--jobs", "2",
+                            "--out", str(out)] + extra, capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+        res[where] = json.load(open(out / "robustness_results.json"))
+        # every field of every run but its wall time
+        runs[where] = sorted(json.dumps({k: v for k, v in json.loads(x).items() if k != "wall"}, sort_keys=True)
+                             for x in (out / "robustness_runs.jsonl").read_text().splitlines())
+    assert res["here"]["info"]["runs"] == res["ray"]["info"]["runs"] > 0 and res["ray"]["info"]["reused"] == 0
+    for k in ("failure", "points", "closed"):
+        assert res["ray"][k] == res["here"][k], k
+    assert runs["ray"] == runs["here"]
+
