@@ -709,6 +709,9 @@ def main():
         pool = Pool(gaitctl, args.jobs, tmp, args.quiet, post_run(cfg), cache, journal, build)
         pool.run([(recording(s), b) for s, b in seqs])
         journal.close()
+        # in the order of their arguments, not of their ending: the same results and runs file however the
+        # runs were scheduled (in parallel, resumed, on Ray)
+        runs.sort(key=lambda r: (r["name"], run_key(build, r["args"])))
         R = analyse(names, cfg["axes"], runs, cfg)
         R["speeds"], R["seeds"] = cfg["speeds"], cfg["seeds"]
         files = figures(R, names, cfg["axes"], out)
@@ -733,7 +736,7 @@ def main():
                               "points": R["points"], "closed": R["closed"]}), f, sort_keys=True, allow_nan=False,
                       separators=(",", ":"))
             f.write("\n")
-        with open(runs_path + ".new", "w") as f:  # exactly the runs of this report, in the order they were made
+        with open(runs_path + ".new", "w") as f:  # exactly the runs of this report, in the order above
             for r in runs:
                 f.write(json.dumps(record(r, build), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n")
         os.replace(runs_path + ".new", runs_path)

@@ -625,7 +625,15 @@ static void test_recorded_default(void) {
   if (!e) return;
   static traj t;
   CHECK(rollout(e, 7, &t, NULL) == GAIT_OK, "rollout");
-  CHECK(t.rew[0] == rew0 && t.rew[STEPS - 1] == rew_last && t.base[STEPS - 1][0] == base_x,
+#ifdef GAIT_SAN
+  /* the sanitizers' instrumentation changes the generated floating-point code, so a recording of the plain
+   * build holds there only to rounding */
+  const double tol = 1e-9;
+#else
+  const double tol = 0;
+#endif
+  CHECK(fabs(t.rew[0] - rew0) <= tol && fabs(t.rew[STEPS - 1] - rew_last) <= tol &&
+            fabs(t.base[STEPS - 1][0] - base_x) <= tol,
         "the recorded trajectory: reward %.17g / %.17g (recorded %.17g / %.17g), base x %.17g (%.17g)", t.rew[0],
         t.rew[STEPS - 1], rew0, rew_last, t.base[STEPS - 1][0], base_x);
   gait_env_free(e);
