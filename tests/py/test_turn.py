@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import needs_plain_libgait_so
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, ROOT)
 GAITCTL = os.environ.get("GAITCTL", os.path.join(ROOT, "build", "gaitctl"))
@@ -164,6 +166,7 @@ def test_latent_policy_follows_the_turning_frame():
 
 # --- the training environment --------------------------------------------------------------------
 
+@needs_plain_libgait_so
 def test_env_yaw_rate_range():
     from train import env as E
     lib = os.path.join(os.environ.get("GAIT_BUILD", os.path.join(ROOT, "build")), "libgait_env.so")
