@@ -375,6 +375,23 @@ static double clamp_ctrl(const mjModel *m, int act, double tau) {
   return u < lo ? lo : (u > hi ? hi : u);
 }
 
+/* The reduced layout drives each toe joint directly by one motor, with that motor's damping on it
+ * (models/digit.xml); through the rods the cranks' damping D reaches the toe joints as J^T D J, coupled
+ * and unequal (at the stand, toe pitch about 1.9 and toe roll about 0.2 times a crank's). The drives'
+ * velocity feedback gives back the difference, (J^T D J - D) times the toe joints' rates, so that
+ * each toe joint is damped as its direct drive would damp it (J done; k: the linkage motor's index). */
+static double link_damping(const mjModel *m, const mjData *d, const sim_adapter *a, int k) {
+  const int n = a->nlink;
+  double c = 0;
+  for (int k2 = 0; k2 < n; k2++) {
+    double reflected = 0;
+    for (int l = 0; l < n; l++) reflected += a->J[l * n + k] * m->dof_damping[a->link_dof[l]] * a->J[l * n + k2];
+    const double direct = k == k2 ? m->dof_damping[a->link_dof[k]] : 0;
+    c += (reflected - direct) * d->qvel[a->jv[gait_motor_joint(a->link_motor[k2])]];
+  }
+  return c;
+}
+
 void sim_adapter_torque(gait_plant *p, const double tau[GAIT_NU], double applied[GAIT_NU]) {
   const mjModel *m = p->m;
   mjData *d = p->d;
@@ -410,7 +427,7 @@ void sim_adapter_torque(gait_plant *p, const double tau[GAIT_NU], double applied
   }
   /* the joint torques wanted are J^T times the actuated joints' torques */
   double want[GAIT_NU], u[GAIT_NU], got[GAIT_NU];
-  for (int k = 0; k < n; k++) want[k] = tau[a->link_motor[k]];
+  for (int k = 0; k < n; k++) want[k] = tau[a->link_motor[k]] + link_damping(m, d, a, k);
   solve_transposed(n, a->J, want, u);
   /* one scale per side for its linkage motors, so that the joint torques they give keep the direction
    * asked: clamping each motor alone would turn a toe torque that one crank cannot give into another
