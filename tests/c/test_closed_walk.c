@@ -1,6 +1,6 @@
-/* The controller on its own model (models/digit.xml) standing and walking (ALIP) on the closed-loop
- * plant (models/digit_closed.xml) with its shin and heel springs free, through the adapter: the
- * rigid-equivalent state it reports and its drives' damping. */
+/* The controller on its own model (models/digit.xml) standing and walking (ALIP and the latent N = 2
+ * policy) on the closed-loop plant (models/digit_closed.xml) with its shin and heel springs free,
+ * through the adapter: the rigid-equivalent state it reports and its drives' damping. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -61,12 +61,13 @@ static void test_passive_rates(void) {
   gait_plant_free(p);
 }
 
-/* ALIP at 0.5 m/s for 20 s on the closed plant, springs free. */
-static void test_walk(void) {
+/* A planner at 0.5 m/s for 20 s on the closed plant, springs free; the distance within [lo, hi] m. */
+static void test_walk(int planner, double lo, double hi) {
   char err[256];
   gait_config cfg;
   gait_config_default(&cfg);
-  cfg.planner = GAIT_PLANNER_ALIP;
+  cfg.planner = planner;
+  const char *name = planner == GAIT_PLANNER_ALIP ? "ALIP" : "latent N = 2";
   gait_model *gm = NULL;
   gait_data *gd = NULL;
   gait_plant *p = NULL;
@@ -101,19 +102,71 @@ static void test_walk(void) {
   }
   gait_plant_state(p, &s);
   const double dist = s.qpos[0] - x0;
-  printf("closed walk: ALIP 0.5 m/s on %s, springs free: %s after %.3f s, %.3f m, QP fallbacks %ld, max spring deflection %.4f rad\n",
-         CLOSED, fell ? "fell" : "upright", k * 0.001, dist, out.fallbacks, spring_max);
-  CHECK(!fell, "walks 20 s without falling");
-  /* 0.5 m/s for 20 s from standing: the first step starts from rest */
-  CHECK(dist > 9.5 && dist < 10.5, "distance %.3f m in [9.5, 10.5]", dist);
-  CHECK(out.fallbacks == 0, "no QP fallbacks (%ld)", out.fallbacks);
-  CHECK(spring_max < 0.1, "spring deflection %.4f rad stays within 0.1 rad (the heel spring's range is 0.105)", spring_max);
+  printf("closed walk: %s 0.5 m/s on %s, springs free: %s after %.3f s, %.3f m, QP fallbacks %ld, max spring deflection %.4f rad\n",
+         name, CLOSED, fell ? "fell" : "upright", k * 0.001, dist, out.fallbacks, spring_max);
+  CHECK(!fell, "%s walks 20 s without falling", name);
+  CHECK(dist > lo && dist < hi, "%s: distance %.3f m in [%g, %g]", name, dist, lo, hi);
+  CHECK(out.fallbacks == 0, "%s: no QP fallbacks (%ld)", name, out.fallbacks);
+  CHECK(spring_max < 0.1, "%s: spring deflection %.4f rad stays within 0.1 rad (the heel spring's range is 0.105)", name, spring_max);
 done:
   gait_plant_free(p);
   gait_data_free(gd);
   gait_model_free(gm);
 }
 
+/* The toe drives: the reduced layout drives each toe joint by one motor with that motor's damping;
+ * on the closed plant the two cranks drive both toe joints through the rods. With no toe torque asked
+ * and the toe joints moving, the cranks' torques and damping together give each toe joint its direct
+ * drive's damping, -d qd, and nothing on the other. The rods' Jacobian comes from the plant itself: the
+ * cranks' rates that reset solves for a unit rate of one toe joint. */
+static void test_toe_damping(void) {
+  char err[256];
+  gait_plant *p = NULL;
+  CHECK(gait_plant_make(CLOSED, &p, err, sizeof err) == GAIT_OK, "%s", err);
+  if (!p) return;
+  const mjModel *m = gait_plant_mjmodel(p);
+  const mjData *d = gait_plant_mjdata(p);
+  const int toe[2] = {GAIT_J_L_TOE_PITCH, GAIT_J_L_TOE_ROLL};
+  const int crank[2] = {vadr(m, "left-toe-A"), vadr(m, "left-toe-B")};
+  CHECK(crank[0] >= 0 && crank[1] >= 0, "the cranks left-toe-A, left-toe-B");
+  if (crank[0] < 0 || crank[1] < 0) { gait_plant_free(p); return; }
+  gait_state s;
+  gait_plant_state(p, &s);
+  double q0[GAIT_NQ], J[2][2];  /* J[l][k] = d crank l / d toe joint k */
+  memcpy(q0, s.qpos, sizeof q0);
+  for (int k = 0; k < 2; k++) {
+    double v[GAIT_NV] = {0};
+    v[GAIT_QVEL_J(toe[k])] = 1;
+    CHECK(gait_plant_reset(p, q0, v) == GAIT_OK, "reset");
+    for (int l = 0; l < 2; l++) J[l][k] = d->qvel[crank[l]];
+  }
+  const double qd[2] = {1.0, -0.5};
+  double v[GAIT_NV] = {0};
+  for (int k = 0; k < 2; k++) v[GAIT_QVEL_J(toe[k])] = qd[k];
+  CHECK(gait_plant_reset(p, q0, v) == GAIT_OK, "reset");
+  gait_plant_prepare(p);
+  const double tau[GAIT_NU] = {0};
+  CHECK(gait_plant_set_torque(p, tau) == GAIT_OK, "torque");
+  double applied[GAIT_NU];
+  gait_plant_applied_torque(p, applied);
+  double worst = 0, reflected[2] = {0, 0};
+  for (int k = 0; k < 2; k++) {
+    int mi = -1;
+    for (int i = 0; i < GAIT_NU; i++) if (gait_motor_joint(i) == toe[k]) mi = i;
+    double net = mi >= 0 ? applied[mi] : 0;  /* the cranks' torques on toe joint k */
+    for (int l = 0; l < 2; l++) {
+      const double damp = -m->dof_damping[crank[l]] * d->qvel[crank[l]];
+      net += J[l][k] * damp;
+      reflected[k] += J[l][k] * damp;
+    }
+    worst = fmax(worst, fabs(net + m->dof_damping[crank[k]] * qd[k]));
+  }
+  printf("closed walk: toe rates (%.1f, %.1f) rad/s: the cranks' damping alone gives the toe joints (%.3f, %.3f) N m, with the drives' feedback within %.2g N m of the direct drives' (%.3f, %.3f)\n",
+         qd[0], qd[1], reflected[0], reflected[1], worst, -m->dof_damping[crank[0]] * qd[0], -m->dof_damping[crank[1]] * qd[1]);
+  CHECK(fabs(reflected[0] + m->dof_damping[crank[0]] * qd[0]) > 0.1, "the rods alone do not damp the toe as a direct drive");
+  CHECK(worst < 1e-6, "each toe joint damped as its direct drive (%g N m off)", worst);
+  gait_plant_free(p);
+}
 
 /* The rigid-equivalent state puts each foot where it is: the controller's model (digit.xml) at the
  * reported state has its sole sites at the closed plant's, while the springs are deflected by a stand
@@ -226,7 +279,11 @@ int main(void) {
   }
   test_passive_rates();
   test_feet_where_they_are();
+  test_toe_damping();
   test_stand();
-  test_walk();
+  /* ALIP walks at the command; the N = 2 policy misses constant speeds (0.42 m/s on the reduced plant,
+   * about 0.7 here): a forward walk at half to one and a half times the command */
+  test_walk(GAIT_PLANNER_ALIP, 9.5, 10.5);
+  test_walk(GAIT_PLANNER_LATENT, 5.0, 15.0);
   return test_report("test_closed_walk");
 }
