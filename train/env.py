@@ -5,7 +5,7 @@ this module only moves numpy arrays in and out. `Envs` is a batch stepped in par
 thread per environment, at most gait_tsc_capacity() = 8 per process).
 
     envs = Envs(n=2, latent=2, lib="build/libgait_env.so")
-    obs = envs.reset(seed=0)                  # (n, N + 8)
+    obs = envs.reset(seed=0)                  # (n, N + 8); Envs(..., layout="turn"): (n, N + 9)
     obs, rew, done, final_obs, info = envs.step(actions)   # actions (n, 4)
     envs.expert                               # ALIP's action for the last returned obs (n, 4)
 """
@@ -59,7 +59,7 @@ class Draw(C.Structure):
 
 
 class EnvConfig(C.Structure):
-    _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("max_steps", C.c_int),
+    _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("policy_layout", C.c_int), ("max_steps", C.c_int),
                 ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("wz_min", C.c_double), ("wz_max", C.c_double),
@@ -82,6 +82,18 @@ class EnvInfo(C.Structure):
 
 
 INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
+YAW_RATE_MAX = 1.0  # GAIT_YAW_RATE_MAX (gait/controller.h): the bound of a yaw-rate command, rad/s
+# The policy's input layouts (gait_policy_layout, libgait/include/gait/mlp.h): name -> (the C enum, inputs
+# beyond z). The paper's s = (z, e_vbar, v_d, a_prev); "turn" appends the yaw-rate command in the policy's
+# frame, side * cmd_wz (gait_latent_state_layout builds both, for the planner and for this environment).
+LAYOUTS = {"paper": (0, 8), "turn": (1, 9)}
+
+
+def obs_dim(latent, layout="paper"):
+    """The policy's inputs (the environment's observation) for latent size N in this layout."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown policy layout {layout!r} (one of {', '.join(LAYOUTS)})")
+    return latent + LAYOUTS[layout][1]
 VX_BINS = 8  # GAIT_ENV_VX_BINS: equal bins of [vx_min, vx_max]
 PRIV_DIM = 63  # GAIT_ENV_PRIV_DIM: the critic's privileged state (x, step phase, stance sign)
 
@@ -112,6 +124,7 @@ def load(lib=None):
     L.gait_envs_step.argtypes = [C.c_void_p, D, D, D, D, D, I, P(EnvInfo)]
     L.gait_env_make.argtypes = [P(EnvConfig), P(C.c_void_p), C.c_char_p, C.c_int]
     L.gait_env_free.argtypes = [C.c_void_p]
+    L.gait_env_obs_dim.argtypes = [C.c_void_p]
     L.gait_env_reset.argtypes = [C.c_void_p, C.c_uint64, D, D, P(EnvInfo)]
     L.gait_env_step.argtypes = [C.c_void_p, D, D, P(EnvInfo)]
     L.gait_env_set_command.argtypes = [C.c_void_p, D]
@@ -202,6 +215,9 @@ def config(lib=None, rand=None, **kw):
             c.action_bound = (C.c_double * 4)(*v)
         elif k == "vx_weights":
             c.vx_weights = (C.c_double * VX_BINS)(*v)
+        elif k == "layout":  # the policy's input layout by name (LAYOUTS)
+            obs_dim(2, v)
+            c.policy_layout = LAYOUTS[v][0]
         elif k in ("model_path", "plant_path"):
             setattr(c, k, (v if isinstance(v, bytes) else str(v).encode()) if v else None)
         elif k == "world" and isinstance(v, dict):  # fields over the default world (else a World)
@@ -276,11 +292,11 @@ class Envs(_Handle):
     per CPU, at most n). Episodes restart by themselves."""
     _FREE = "gait_envs_free"
 
-    def __init__(self, n=2, latent=2, lib=None, **cfg):
+    def __init__(self, n=2, latent=2, lib=None, layout="paper", **cfg):
         self.L = load(lib)
-        self.cfg = config(lib, latent_n=latent, **cfg)
-        self.n, self.latent = n, latent
-        self.obs_dim = latent + 8
+        self.obs_dim = obs_dim(latent, layout)
+        self.cfg = config(lib, latent_n=latent, layout=layout, **cfg)
+        self.n, self.latent, self.layout = n, latent, layout
         self.h = C.c_void_p()
         err = C.create_string_buffer(600)
         rc = self.L.gait_envs_make(C.byref(self.cfg), n, C.byref(self.h), err, 600)
@@ -351,15 +367,19 @@ class Env(_Handle):
     """One environment with an explicit reset(seed, command) and set_command (evaluation)."""
     _FREE = "gait_env_free"
 
-    def __init__(self, latent=2, lib=None, **cfg):
+    def __init__(self, latent=2, lib=None, layout="paper", **cfg):
         self.L = load(lib)
-        self.cfg = config(lib, latent_n=latent, **cfg)
-        self.obs_dim = latent + 8
+        self.obs_dim = obs_dim(latent, layout)
+        self.cfg = config(lib, latent_n=latent, layout=layout, **cfg)
+        self.layout = layout
         self.h = C.c_void_p()
         err = C.create_string_buffer(600)
         rc = self.L.gait_env_make(C.byref(self.cfg), C.byref(self.h), err, 600)
         if rc:
             raise RuntimeError(f"gait_env_make: {self.L.gait_strerror(rc).decode()}: {err.value.decode()}")
+        if self.L.gait_env_obs_dim(self.h) != self.obs_dim:
+            raise RuntimeError(f"gait_env_make: observation of {self.L.gait_env_obs_dim(self.h)} values, "
+                               f"train/env.py's layout {layout!r} has {self.obs_dim}")
         self._obs = np.zeros(self.obs_dim)
         self._info = EnvInfo()
         self._a = np.zeros(4)

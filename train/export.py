@@ -13,6 +13,10 @@ this, so "retrain, then `make weights`" regenerates the headers.
     python -m train export HEADER [...]            (a header again, from its own contents: the same
                                                      numbers, with the metadata fields this export writes)
 
+A policy of the turning input layout (train/env.py LAYOUTS; its checkpoint's "layout") is
+weights/policy_n<N>_turn.h, whose <P>_LAYOUT names GAIT_POLICY_LAYOUT_TURN; the paper's headers name no
+layout (libgait reads them as the paper's).
+
 Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, the clip of the
 normalised inputs, output scale, the tensors, a sha256 of the tensors, metadata strings and, for a policy,
 the command envelope it was trained on) and weights/vectors/<kind>_n<N>.h (inputs and torch's outputs
@@ -62,11 +66,11 @@ DEFAULT_HEIGHT = 1.0
 # a network to write: tensors in the C layout plus metadata strings
 class Spec:
     def __init__(self, kind, n, mlp, in_mean, in_std, out_scale, out_bias, meta, trained, source, encoder_sha256="",
-                 in_clip=0.0, envelope=None):
+                 in_clip=0.0, envelope=None, layout="paper"):
         import torch
         from train import nets
-        self.kind, self.n = kind, int(n)
-        self.dims = nets.dims(kind, self.n)
+        self.kind, self.n, self.layout = kind, int(n), layout
+        self.dims = nets.dims(kind, self.n, layout)
         self.mlp = mlp.eval()
         lin = nets.linears(mlp)
         if [lin[0].in_features] + [m.out_features for m in lin] != self.dims:
@@ -103,7 +107,7 @@ class Spec:
 
     @property
     def name(self):
-        return f"{self.kind}_n{self.n}"
+        return f"{self.kind}_n{self.n}" + ("" if self.layout == "paper" else f"_{self.layout}")
 
     def tensors(self):
         out = []
@@ -246,12 +250,14 @@ def from_checkpoint(path):
         enc = Spec("encoder", n, ae.encoder, mean, std, one, zero, meta, trained, src)
         return [enc, Spec("decoder", n, ae.decoder, zero, one, std, mean, meta, trained, src, enc.sha256)]
     if ck["kind"] == "policy":
-        pol = nets.Policy(n)
+        layout = ck.get("layout", "paper")
+        pol = nets.Policy(n, layout=layout)
         pol.load_state_dict(ck["state_dict"])
         raw = ck.get("meta") or {}
         meta, trained = _meta_strings(raw, "policy checkpoint")
         return [Spec("policy", n, pol.net, pol.in_mean, pol.in_std, pol.scale, np.zeros(4, np.float32),
-                     meta, trained, src, _encoder_sha(raw), in_clip=input_clip(raw), envelope=command_envelope(raw))]
+                     meta, trained, src, _encoder_sha(raw), in_clip=input_clip(raw), envelope=command_envelope(raw),
+                     layout=layout)]
     raise ValueError(f"{path}: unknown checkpoint kind {ck['kind']!r}")
 
 
@@ -267,7 +273,10 @@ def from_header(path):
         raise ValueError(f"{path}: not a weight header of train/export.py")
     P = kinds[0]
     name = _c_string_value(defs[f"{P}_NAME"])
-    kind, n = name.rsplit("_n", 1)
+    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(turn))?", name)
+    if not m:
+        raise ValueError(f"{path}: {name!r} is not a network name of train/export.py")
+    kind, n, layout = m.group(1), m.group(2), m.group(3) or "paper"
     p = f"gait_w_{name}"
     st = lambda k, d="": _c_string_value(defs[f"{P}_{k}"]) if f"{P}_{k}" in defs else d
     meta = dict(producer=st("PRODUCER"), data=st("DATA"), training=st("TRAINING"), final_loss=st("FINAL_LOSS"))
@@ -286,7 +295,7 @@ def from_header(path):
     with torch.no_grad():
         sp = Spec(kind, int(n), mod.mlp, arrays[f"{p}_in_mean"], arrays[f"{p}_in_std"], arrays[f"{p}_out_scale"],
                   arrays[f"{p}_out_bias"], meta, defs[f"{P}_TRAINED"].strip() == "1", st("SOURCE"),
-                  st("ENCODER_SHA256"), in_clip=clip, envelope=env)
+                  st("ENCODER_SHA256"), in_clip=clip, envelope=env, layout=layout)
     if sp.sha256 != st("SHA256"):
         raise ValueError(f"{path}: its tensors hash to {sp.sha256}, not its SHA256 {st('SHA256')}")
     if f"{P}_RECIPE" in defs:
@@ -378,6 +387,8 @@ def header_text(sp):
          f" * goes with:  encoder sha256 {sp.encoder_sha256 or '(not recorded)'}",
          f" * input clip: " + (f"normalised inputs clipped to +-{sp.in_clip:g}, as in training" if sp.in_clip
                                else "none (training did not clip the normalised inputs)"),
+         *([f" * inputs:     the turning layout: the paper's N + 8, then the yaw-rate command in the policy's frame"]
+           if sp.layout != "paper" else []),
          *([f" * commands:   {envelope_text(sp) or 'not recorded'}"
             + (f" ({comment_safe(sp.envelope[1])})" if sp.envelope else "")] if sp.kind == "policy" else []),
          *([f" * recipe:     sha256 {hashlib.sha256(sp.recipe.encode()).hexdigest()} (the text: {P}_RECIPE)"]
@@ -401,6 +412,8 @@ def header_text(sp):
           f"#define {P}_FINAL_LOSS {c_string(sp.meta['final_loss'])}",
           f"#define {P}_SOURCE {c_string(sp.source)}",
           f"#define {P}_IN_CLIP {c_float(sp.in_clip)}"]
+    if sp.layout != "paper":  # the paper's headers name no layout (libgait reads them as the paper's)
+        o.append(f"#define {P}_LAYOUT GAIT_POLICY_LAYOUT_{sp.layout.upper()}")
     if sp.kind == "policy":
         # the commands it was trained on, in gait_cmd_axis order (gait_cmd_envelope)
         env = sp.envelope[0] if sp.envelope else {a: (0.0, 0.0) for a, _ in CMD_AXES}

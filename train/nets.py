@@ -5,7 +5,8 @@
     Autoencoder  decoder(encoder(x)), on standardised x (train/ae.py standardises; the checkpoint
                  carries mean/std and the exported C encoder/decoder take/return raw units)
     Policy       N+8 -> 128 -> 128 -> 4            ReLU hidden, tanh output times a per-output scale,
-                 with its input normalisation (in_mean, in_std) as buffers
+                 with its input normalisation (in_mean, in_std) as buffers; N+9 inputs in the turning
+                 layout (train/env.py LAYOUTS: the paper's inputs, then the yaw-rate command)
 
 Encoder/Decoder are nn.Sequential (state_dict keys "0.weight", "2.weight", ...), the layout
 train/ae.py's checkpoints use. The C side (libgait/include/gait/mlp.h) computes, per network,
@@ -15,8 +16,8 @@ and `Normalised` below is that same function in torch (export's reference for th
 Checkpoints that `python -m train export` reads:
   autoencoder: {"kind": "autoencoder", "latent": N, "encoder": sd, "decoder": sd (or "state_dict" of
                 Autoencoder), "mean": (61,), "std": (61,), "meta": {...}}   (train/ae.py writes it)
-  policy:      {"kind": "policy", "latent": N, "state_dict": Policy.state_dict(), "meta": {...}}
-               (save_policy_checkpoint writes it)
+  policy:      {"kind": "policy", "latent": N, "layout": "paper" or "turn", "state_dict":
+               Policy.state_dict(), "meta": {...}} (save_policy_checkpoint writes it; no "layout": the paper's)
 meta keys export reads when present: what, command, git, data, data_sha256, epochs_done, epochs,
 iterations_done, wall_s, device, loss_train, loss_heldout, final_loss, trained (bool), and for a policy
 encoder_sha256: the sha256 (weights/encoder_nN.h's GAIT_W_..._SHA256) of the encoder whose z it was
@@ -24,6 +25,8 @@ trained on, so the controller can refuse a policy paired with another encoder.
 """
 import torch
 from torch import nn
+
+from train.env import obs_dim
 
 NX = 61
 AE_HIDDEN = (128, 64, 32)
@@ -38,13 +41,13 @@ LATENTS = (2, 4, 8)
 POLICY_SCALE = (0.8, 0.8, 0.5, 0.5)
 
 
-def dims(kind, n):
+def dims(kind, n, layout="paper"):
     if kind == "encoder":
         return [NX, *AE_HIDDEN, n]
     if kind == "decoder":
         return [n, *AE_HIDDEN[::-1], NX]
     if kind == "policy":
-        return [n + POLICY_EXTRA, *POLICY_HIDDEN, ACTION_DIM]
+        return [obs_dim(n, layout), *POLICY_HIDDEN, ACTION_DIM]
     raise ValueError(f"unknown network kind {kind!r}")
 
 
@@ -89,10 +92,10 @@ class Autoencoder(nn.Module):
 class Policy(nn.Module):
     """a = scale * tanh(net((s - in_mean) / in_std)); PPO's fixed-covariance Gaussian uses a as its mean."""
 
-    def __init__(self, n, scale=POLICY_SCALE):
+    def __init__(self, n, scale=POLICY_SCALE, layout="paper"):
         super().__init__()
-        self.latent = n
-        d = dims("policy", n)
+        self.latent, self.layout = n, layout
+        d = dims("policy", n, layout)
         self.net = nn.Sequential(*_layers(d))
         self.register_buffer("in_mean", torch.zeros(d[0]))
         self.register_buffer("in_std", torch.ones(d[0]))
@@ -105,6 +108,34 @@ class Policy(nn.Module):
         if clip:
             x = x.clamp(-clip, clip)
         return self.scale * torch.tanh(self.net(x))
+
+
+# The turning layout's yaw-rate input is normalised by this fixed spread (rad/s): about the standard
+# deviation of a uniform draw over +-0.5 rad/s, so the input is of order one.
+TURN_WZ_STD = 0.3
+
+
+def widen(policy, layout):
+    """A Policy of `layout` that computes exactly what `policy` (the paper's layout) does: its first
+    layer's weights, with a zero column for each appended input, whose normalisation is mean 0 and std
+    TURN_WZ_STD. A fine-tune then starts at the paper's policy for every command."""
+    if policy.layout != "paper":
+        raise ValueError(f"widen: the policy is of the {policy.layout!r} layout, not the paper's")
+    out = Policy(policy.latent, scale=tuple(float(x) for x in policy.scale), layout=layout)
+    k = obs_dim(policy.latent, "paper")
+    with torch.no_grad():
+        for src, dst in zip(linears(policy.net), linears(out.net)):
+            if dst.weight.shape[1] == src.weight.shape[1]:
+                dst.weight.copy_(src.weight)
+            else:
+                dst.weight.zero_()
+                dst.weight[:, :k] = src.weight
+            dst.bias.copy_(src.bias)
+        out.in_mean.zero_()
+        out.in_std.fill_(TURN_WZ_STD)
+        out.in_mean[:k] = policy.in_mean
+        out.in_std[:k] = policy.in_std
+    return out
 
 
 def linears(seq):
@@ -138,6 +169,8 @@ def save_policy_checkpoint(path, policy, meta):
     """The policy checkpoint `python -m train export` reads (meta: see the module docstring)."""
     import os
     tmp = str(path) + ".tmp"
-    torch.save({"kind": "policy", "latent": int(policy.latent), "state_dict": policy.state_dict(),
-                "meta": dict(meta)}, tmp)
+    ck = {"kind": "policy", "latent": int(policy.latent), "state_dict": policy.state_dict(), "meta": dict(meta)}
+    if getattr(policy, "layout", "paper") != "paper":  # the paper's checkpoints stay as they were
+        ck["layout"] = policy.layout
+    torch.save(ck, tmp)
     os.replace(tmp, path)

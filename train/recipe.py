@@ -20,6 +20,12 @@ A recipe (train/recipes/nN.toml) names every stage and its options; the stages i
 The runner passes --seed, the data and checkpoint paths and --lib itself (a recipe that gives them is
 refused). In args, {seed}, {out} and {recipe_dir} are replaced.
 
+A fine-tune (train/recipes/n2_turn.toml): a top-level `init = "weights/policy_n2.h"` (a policy header or
+checkpoint, relative to the repository) starts the first [[ppo]] phase from that policy. There is then no
+collect, ae, imitate or refit: the environment is the build's own (its encoder is weights/'s, which the
+policy must have been trained on), so `lib` builds nothing. Without a [screen] the export takes the PPO
+run's last policy (OUT/ppo/last.pt) and copies only the policy header (and its test vectors).
+
 Where PPO samples: a [ray] table (address = "local" or the head's host:port, workers = K, and optionally
 worker_cpus = C, ship = true) runs every phase's rollouts on Ray (python -m train ppo --ray ...); --ray
 ADDRESS and --workers K on this command give or replace it. The batch is the same wherever it is
@@ -89,7 +95,7 @@ def load(path):
     if r.get("latent") not in (2, 4, 8):
         raise RecipeError(f"{path}: latent must be 2, 4 or 8")
     unknown = set(r) - {"latent", "seed", "collect", "ae", "imitate", "refit", "ppo_all", "ppo", "screen", "export",
-                        "rand", "ray"}
+                        "rand", "ray", "init"}
     if unknown:
         raise RecipeError(f"{path}: unknown keys {sorted(unknown)}")
     ray = r.get("ray", {})
@@ -97,7 +103,13 @@ def load(path):
     if bad or not all(isinstance(ray[k], t) and (t is not int or ray[k] >= 1) for k, t in RAY_KEYS.items() if k in ray):
         raise RecipeError(f"{path}: [ray] takes address (a string), workers and worker_cpus (integers >= 1) and "
                           f"ship (true/false)")
-    for need in ("collect", "ae", "screen"):
+    if "init" in r:
+        if not isinstance(r["init"], str) or not r.get("ppo"):
+            raise RecipeError(f"{path}: init names the policy (a path) the [[ppo]] phases fine-tune")
+        for st in ("collect", "ae", "imitate", "refit"):
+            if st in r:
+                raise RecipeError(f"{path}: [{st}] with init: a fine-tune starts from the policy and weights/'s encoder")
+    for need in () if "init" in r else ("collect", "ae", "screen"):
         if need not in r:
             raise RecipeError(f"{path}: no [{need}] stage")
     if not r.get("ppo") and "refit" not in r:
@@ -129,10 +141,16 @@ class Runner:
         self.text, self.r = load(self.path)
         self.N = self.r["latent"]
         self.seed = a.seed if a.seed is not None else int(self.r.get("seed", 0))
-        self.out = Path(a.out or REPO / "train" / "runs" / f"recipe_n{self.N}_s{self.seed}").resolve()
+        # a fine-tune's folder is named by its recipe (recipe_n2_turn_s0), beside the from-nothing recipe_nN_sS
+        stem = self.path.stem if self.r.get("init") else f"n{self.N}"
+        self.out = Path(a.out or REPO / "train" / "runs" / f"recipe_{stem}_s{self.seed}").resolve()
         self.core_lib = self.out / "lib" / "libgait.so"  # rebuilt with this run's encoder
         self.lib = self.out / "lib" / "libgait_env.so"  # what the environment loads; finds the core beside it
         self.weights = self.out / "weights"
+        self.init = self.r.get("init")
+        if self.init:  # a fine-tune: the build's environment, weights/'s encoder
+            self.lib = Path(a.build).resolve() / "libgait_env.so"
+            self.weights = REPO / "weights"
         self.state_path = self.out / "recipe_state.json"
         self.py = sys.executable
 
@@ -143,7 +161,8 @@ class Runner:
 
     def hashes(self):
         """Each stage's hash: its options, the seed and latent size, and the hash before it."""
-        h, out = sha(json.dumps({"latent": self.N, "seed": self.seed})), {}
+        h = sha(json.dumps({"latent": self.N, "seed": self.seed, **({"init": self.init} if self.init else {})}))
+        out = {}
         for st in self.stages():
             cfg = self.r.get(st) if st != "lib" else {"build": "lib"}
             if st == "ppo":
@@ -199,6 +218,12 @@ class Runner:
                   self.out / "ae", "--seed", self.seed, "--force", *self.sub(self.r["ae"].get("args", []))])
 
     def build_lib(self):
+        if self.init:
+            print(f"recipe: a fine-tune of {self.init}: the environment is {self.lib}, the encoder weights/'s")
+            return
+        self.build_private_lib()
+
+    def build_private_lib(self):
         """OUT/weights: weights/'s headers with this run's encoder and decoder; OUT/lib/libgait.so linked from
         the build's objects with weights.o compiled against OUT/weights (the Makefile's own commands), beside
         copies of the build's libgait_sim.so and libgait_env.so, which load the libgait.so beside them."""
@@ -289,6 +314,8 @@ class Runner:
             cmd.append("--resume")
         elif ph.get("init") == "refit":
             cmd += ["--init", self.out / "refit" / "model.pt"]
+        elif self.init:
+            cmd += ["--init", REPO / self.sub([self.init])[0]]
         if sys.stderr.isatty():
             cmd.append("--progress")
         self.run(cmd)
@@ -317,6 +344,8 @@ class Runner:
         return best["name"]
 
     def export(self, state):
+        if self.init:
+            return self.export_policy()
         pick = "PICK" if self.a.dry_run else state["stages"]["screen"]["pick"]
         final = self.out / "final"
         shutil.rmtree(final, ignore_errors=True)
@@ -336,6 +365,22 @@ class Runner:
             shutil.copy(src, dst / name)
             shutil.copy(src.parent / "vectors" / name, dst / "vectors" / name)
         print(f"recipe: {', '.join(name for _, name in files)} -> {dst} (policy: {pick})")
+
+    def export_policy(self):
+        """A fine-tune's export: its policy (the screen's pick, else the run's last) with the recipe; the
+        policy header alone goes to --weights-out."""
+        final = self.out / "final"
+        shutil.rmtree(final, ignore_errors=True)
+        pick = self.out / "ppo" / "last.pt"
+        self.run([self.py, "-m", "train", "export", pick, "--out", final, "--recipe", self.out / "recipe.toml"])
+        if self.a.dry_run:
+            return
+        dst = Path(self.a.weights_out)
+        (dst / "vectors").mkdir(parents=True, exist_ok=True)
+        for h in final.glob("policy_*.h"):
+            shutil.copy(h, dst / h.name)
+            shutil.copy(final / "vectors" / h.name, dst / "vectors" / h.name)
+            print(f"recipe: {h.name} -> {dst} (policy: {pick})")
 
     # --- the whole run ---------------------------------------------------------------------------
     def go(self):

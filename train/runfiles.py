@@ -63,7 +63,7 @@ def load_policy(torch, path, latent, what):
     path = Path(path)
     if path.suffix != ".h":
         ck = load_checkpoint(torch, path, latent, what, kind="policy")
-        pol = nets.Policy(latent)
+        pol = nets.Policy(latent, layout=ck.get("layout", "paper"))
         pol.load_state_dict(ck["state_dict"])
         return pol, dict(ck.get("meta", {}))
     if not path.exists():
@@ -76,10 +76,11 @@ def load_policy(torch, path, latent, what):
     P = kinds[0]
     p = "gait_w_" + _c_string_value(defs[f"{P}_NAME"])
     dims = [int(defs[f"{P}_DIM{i}"]) for i in range(int(defs[f"{P}_NLAYERS"]) + 1)]
-    if (dims != nets.dims("policy", latent) or defs.get(f"{P}_OUT_ACT", "").strip() != "GAIT_ACT_TANH"
+    layout = {"GAIT_POLICY_LAYOUT_TURN": "turn"}.get(defs.get(f"{P}_LAYOUT", "").strip(), "paper")
+    if (dims != nets.dims("policy", latent, layout) or defs.get(f"{P}_OUT_ACT", "").strip() != "GAIT_ACT_TANH"
             or np.any(arrays[f"{p}_out_bias"] != 0)):
         raise RunError(f"{what}: {path} is not the layout of nets.Policy (N + 8 -> 128 -> 128 -> 4, tanh, no output bias)")
-    pol = nets.Policy(latent, scale=tuple(float(v) for v in arrays[f"{p}_out_scale"]))
+    pol = nets.Policy(latent, scale=tuple(float(v) for v in arrays[f"{p}_out_scale"]), layout=layout)
     with torch.no_grad():
         for l, lin in enumerate(nets.linears(pol.net)):
             w = arrays[f"{p}_w{l}"].reshape(dims[l], dims[l + 1]).T

@@ -400,7 +400,7 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
     return GAIT_OK;
   }
   double obs[GAIT_ENV_OBS_MAX];
-  int rc = gait_latent_state(e->encoder, in, obs);
+  int rc = gait_latent_state_layout(e->encoder, e->cfg.policy_layout, in, obs);
   if (rc) return rc;
   memcpy(e->last_priv, in->x, sizeof in->x);
   e->last_priv[GAIT_NX] = in->T > 0 ? in->t / in->T : 0;
@@ -616,7 +616,7 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
             !(c.height_min == 0 && c.height_max == 0 ? 1 : c.height_min > 0.5 && c.height_max < 1.3 &&
               c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
-  bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0;
+  bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0 || !gait_policy_in(1, c.policy_layout);
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
@@ -642,7 +642,7 @@ static int env_make(const gait_env_config *cfg, const mjModel *mj, const mjModel
     free(e);
     return rc;
   }
-  e->obs_dim = GAIT_POLICY_IN(c.latent_n);
+  e->obs_dim = gait_policy_in(c.latent_n, c.policy_layout);
   gait_config gc;
   gait_config_default(&gc);
   gc.model_path = c.model_path;

@@ -136,9 +136,12 @@ INLINE void forward(const gait_net *net, const float *restrict in, float *restri
     forward(net, in, out, 4, n, GAIT_AE_H3, GAIT_AE_H2, GAIT_AE_H1, GAIT_NX, 0); }
 #define POL(n) NOINLINE void fwd_policy_##n(const gait_net *net, const float *in, float *out) { \
     forward(net, in, out, 3, GAIT_POLICY_IN(n), GAIT_POLICY_H, GAIT_POLICY_H, GAIT_ACTION_DIM, 0, 1); }
+#define POLT(n) NOINLINE void fwd_policy_turn_##n(const gait_net *net, const float *in, float *out) { \
+    forward(net, in, out, 3, GAIT_POLICY_IN_TURN(n), GAIT_POLICY_H, GAIT_POLICY_H, GAIT_ACTION_DIM, 0, 1); }
 ENC(2) ENC(4) ENC(8)
 DEC(2) DEC(4) DEC(8)
 POL(2) POL(4) POL(8)
+POLT(2) POLT(4) POLT(8)
 
 typedef void (*fwd_fn)(const gait_net *, const float *, float *);
 
@@ -167,9 +170,11 @@ static fwd_fn kernel_for(const gait_net *net) {
         return NULL;
       return idx == 0 ? fwd_decoder_2 : idx == 1 ? fwd_decoder_4 : fwd_decoder_8;
     case GAIT_NET_POLICY:
-      if (net->n_layers != 3 || d[0] != GAIT_POLICY_IN(n) || d[1] != GAIT_POLICY_H ||
+      if (net->n_layers != 3 || d[0] != gait_policy_in(n, net->layout) || d[1] != GAIT_POLICY_H ||
           d[2] != GAIT_POLICY_H || d[3] != GAIT_ACTION_DIM || net->out_act != GAIT_ACT_TANH)
         return NULL;
+      if (net->layout == GAIT_POLICY_LAYOUT_TURN)
+        return idx == 0 ? fwd_policy_turn_2 : idx == 1 ? fwd_policy_turn_4 : fwd_policy_turn_8;
       return idx == 0 ? fwd_policy_2 : idx == 1 ? fwd_policy_4 : fwd_policy_8;
   }
   return NULL;
@@ -202,6 +207,23 @@ int gait_net_forward_d(const gait_net *net, const double *in, double *out) {
   if (rc) return rc;
   for (int o = 0; o < nout; o++) out[o] = fo[o];
   return GAIT_OK;
+}
+
+int gait_policy_in(int n, int layout) {
+  if (n < 1 || n > GAIT_LATENT_MAX) return 0;
+  switch (layout) {
+    case GAIT_POLICY_LAYOUT_PAPER: return GAIT_POLICY_IN(n);
+    case GAIT_POLICY_LAYOUT_TURN: return GAIT_POLICY_IN_TURN(n);
+  }
+  return 0;
+}
+
+const char *gait_policy_layout_name(int layout) {
+  switch (layout) {
+    case GAIT_POLICY_LAYOUT_PAPER: return "paper";
+    case GAIT_POLICY_LAYOUT_TURN: return "turn";
+  }
+  return "?";
 }
 
 int gait_policy_state(int n, const double *z, const double e_vbar[2], const double v_d[2],

@@ -8,18 +8,7 @@ static void set_err(char *err, int n, const char *msg) {
   if (err && n > 0) snprintf(err, (size_t)n, "%s", msg);
 }
 
-int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen) {
-  if (!lp) return GAIT_E_INVAL;
-  memset(lp, 0, sizeof *lp);
-  if (n != 2 && n != 4 && n != 8) {
-    set_err(err, errlen, "latent size must be 2, 4 or 8");
-    return GAIT_E_INVAL;
-  }
-  if (gait_net_find(GAIT_NET_ENCODER, n, &lp->encoder) || gait_net_find(GAIT_NET_POLICY, n, &lp->policy)) {
-    set_err(err, errlen, "no encoder/policy of this latent size in the weights registry");
-    return GAIT_E_INVAL;
-  }
-  lp->n = n;
+static int latent_check(gait_latent *lp, int allow_untrained, char *err, int errlen) {
   char buf[512];
   if (gait_net_require_trained(lp->policy, allow_untrained)) {
     snprintf(buf, sizeof buf, "%s is untrained (%s): the latent planner would walk on random weights",
@@ -36,6 +25,39 @@ int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int
     return pr;
   }
   return GAIT_OK;
+}
+
+int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen) {
+  if (!lp) return GAIT_E_INVAL;
+  memset(lp, 0, sizeof *lp);
+  if (n != 2 && n != 4 && n != 8) {
+    set_err(err, errlen, "latent size must be 2, 4 or 8");
+    return GAIT_E_INVAL;
+  }
+  if (gait_net_find(GAIT_NET_ENCODER, n, &lp->encoder) || gait_net_find(GAIT_NET_POLICY, n, &lp->policy)) {
+    set_err(err, errlen, "no encoder/policy of this latent size in the weights registry");
+    return GAIT_E_INVAL;
+  }
+  lp->n = n;
+  return latent_check(lp, allow_untrained, err, errlen);
+}
+
+int gait_latent_init_policy(gait_latent *lp, const char *policy, int allow_untrained, char *err, int errlen) {
+  if (!lp || !policy) return GAIT_E_INVAL;
+  memset(lp, 0, sizeof *lp);
+  char buf[160];
+  if (gait_net_find_name(policy, &lp->policy) || lp->policy->kind != GAIT_NET_POLICY) {
+    snprintf(buf, sizeof buf, "no policy named %.64s in the weights registry", policy);
+    set_err(err, errlen, buf);
+    lp->policy = NULL;
+    return GAIT_E_INVAL;
+  }
+  if (gait_net_find(GAIT_NET_ENCODER, lp->policy->latent_n, &lp->encoder)) {
+    set_err(err, errlen, "no encoder of the policy's latent size in the weights registry");
+    return GAIT_E_INVAL;
+  }
+  lp->n = lp->policy->latent_n;
+  return latent_check(lp, allow_untrained, err, errlen);
 }
 
 /* sign of the swing foot's side: +1 when the left foot swings (right stance) */
@@ -57,8 +79,9 @@ static int frame_map(const gait_planner_input *in, const double v[4], double out
   return GAIT_OK;
 }
 
-int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s) {
+int gait_latent_state_layout(const gait_net *encoder, int layout, const gait_planner_input *in, double *s) {
   if (!encoder || !in || !s) return GAIT_E_INVAL;
+  if (layout != GAIT_POLICY_LAYOUT_PAPER && layout != GAIT_POLICY_LAYOUT_TURN) return GAIT_E_INVAL;
   if (encoder->kind != GAIT_NET_ENCODER || encoder->latent_n < 1 || encoder->latent_n > GAIT_LATENT_MAX)
     return GAIT_E_INVAL;
   const int n = encoder->latent_n;
@@ -77,7 +100,15 @@ int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, dou
   const double ex = in->vbar[0] - in->cmd_v[0], ey = in->vbar[1] - in->cmd_v[1];
   const double e[2] = {c * ex + sn * ey, side * (-sn * ex + c * ey)};
   const double vd[2] = {c * in->cmd_v[0] + sn * in->cmd_v[1], side * (-sn * in->cmd_v[0] + c * in->cmd_v[1])};
+  if (layout == GAIT_POLICY_LAYOUT_TURN) {
+    if (!isfinite(in->cmd_wz)) return GAIT_E_NONFINITE;
+    s[GAIT_POLICY_IN(n)] = side * in->cmd_wz;  /* a yaw rate changes sign in the y mirror */
+  }
   return gait_policy_state(n, z, e, vd, u_prev, s);
+}
+
+int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s) {
+  return gait_latent_state_layout(encoder, GAIT_POLICY_LAYOUT_PAPER, in, s);
 }
 
 int gait_latent_to_action(const gait_planner_input *in, const double u[4], double a[4]) {
@@ -90,8 +121,8 @@ int gait_latent_from_action(const gait_planner_input *in, const double a[4], dou
 
 int gait_latent_plan(const gait_latent *lp, const gait_planner_input *in, double a[4]) {
   if (!lp || !lp->encoder || !lp->policy || !in || !a) return GAIT_E_INVAL;
-  double s[GAIT_POLICY_IN(GAIT_LATENT_MAX)], out[GAIT_ACTION_DIM];
-  int rc = gait_latent_state(lp->encoder, in, s);
+  double s[GAIT_POLICY_IN_MAX(GAIT_LATENT_MAX)], out[GAIT_ACTION_DIM];
+  int rc = gait_latent_state_layout(lp->encoder, lp->policy->layout, in, s);
   if (rc) return rc;
   if ((rc = gait_net_forward_d(lp->policy, s, out))) return rc;
   return gait_latent_to_action(in, out, a);

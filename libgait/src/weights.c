@@ -39,13 +39,19 @@
   LAYER_SA(p, 0, d0, d1); LAYER_SA(p, 1, d1, d2); LAYER_SA(p, 2, d2, d3); LAYER_SA(p, 3, d3, d4); \
   NORM_SA(p, d0, d4)
 
-#define POLICY_SA(P, p, n)                                                                   \
+/* a policy of n_in inputs: GAIT_POLICY_IN(n) in the paper's layout, GAIT_POLICY_IN_TURN(n) in the turning one */
+#define POLICY_SA_IN(P, p, n, n_in)                                                          \
   GAIT_SA(P##_KIND == GAIT_NET_POLICY && P##_LATENT == (n) && P##_NLAYERS == 3, p##_kind);  \
-  GAIT_SA(P##_DIM0 == GAIT_POLICY_IN(n) && P##_DIM1 == GAIT_POLICY_H && P##_DIM2 == GAIT_POLICY_H && \
+  GAIT_SA(P##_DIM0 == (n_in) && P##_DIM1 == GAIT_POLICY_H && P##_DIM2 == GAIT_POLICY_H &&   \
               P##_DIM3 == GAIT_ACTION_DIM, p##_dims);                                       \
   GAIT_SA(P##_HIDDEN_ACT == GAIT_ACT_RELU && P##_OUT_ACT == GAIT_ACT_TANH, p##_acts);        \
-  LAYER_SA(p, 0, GAIT_POLICY_IN(n), GAIT_POLICY_H); LAYER_SA(p, 1, GAIT_POLICY_H, GAIT_POLICY_H); \
-  LAYER_SA(p, 2, GAIT_POLICY_H, GAIT_ACTION_DIM); NORM_SA(p, GAIT_POLICY_IN(n), GAIT_ACTION_DIM)
+  LAYER_SA(p, 0, (n_in), GAIT_POLICY_H); LAYER_SA(p, 1, GAIT_POLICY_H, GAIT_POLICY_H);      \
+  LAYER_SA(p, 2, GAIT_POLICY_H, GAIT_ACTION_DIM); NORM_SA(p, (n_in), GAIT_ACTION_DIM)
+#define POLICY_SA(P, p, n) POLICY_SA_IN(P, p, n, GAIT_POLICY_IN(n))
+/* a header of the turning layout names it (P##_LAYOUT); the paper's headers name none */
+#define POLICY_TURN_SA(P, p, n)                                                              \
+  GAIT_SA(P##_LAYOUT == GAIT_POLICY_LAYOUT_TURN, p##_layout);                                \
+  POLICY_SA_IN(P, p, n, GAIT_POLICY_IN_TURN(n))
 
 #define ENC_SA(P, p, n) NET4_SA(P, p, GAIT_NET_ENCODER, n, GAIT_NX, GAIT_AE_H1, GAIT_AE_H2, GAIT_AE_H3, n)
 #define DEC_SA(P, p, n) NET4_SA(P, p, GAIT_NET_DECODER, n, n, GAIT_AE_H3, GAIT_AE_H2, GAIT_AE_H1, GAIT_NX)
@@ -68,11 +74,13 @@ POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
 #define NET4(P, p)                                                                            \
   {P##_NAME, P##_KIND, P##_LATENT, 4, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, P##_DIM4},      \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, p##_w3}, {p##_b0, p##_b1, p##_b2, p##_b3}, \
-   NORM(P, p), META(P), NO_ENVELOPE}
-#define NET3(P, p)                                                                            \
+   NORM(P, p), META(P), NO_ENVELOPE, GAIT_POLICY_LAYOUT_PAPER}
+#define NET3L(P, p, layout)                                                                   \
   {P##_NAME, P##_KIND, P##_LATENT, 3, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, 0},             \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, NULL}, {p##_b0, p##_b1, p##_b2, NULL}, \
-   NORM(P, p), META(P), P##_CMD_ENVELOPE}
+   NORM(P, p), META(P), P##_CMD_ENVELOPE, layout}
+#define NET3(P, p) NET3L(P, p, GAIT_POLICY_LAYOUT_PAPER)
+#define NET3_TURN(P, p) NET3L(P, p, P##_LAYOUT)
 
 static const gait_net registry[] = {
   NET4(GAIT_W_ENCODER_N2, gait_w_encoder_n2), NET4(GAIT_W_ENCODER_N4, gait_w_encoder_n4),
@@ -94,7 +102,18 @@ int gait_net_get(int i, const gait_net **net) {
 int gait_net_find(gait_net_kind kind, int latent_n, const gait_net **net) {
   if (!net) return GAIT_E_INVAL;
   for (int i = 0; i < N_NETS; i++)
-    if (registry[i].kind == kind && registry[i].latent_n == latent_n) {
+    if (registry[i].kind == kind && registry[i].latent_n == latent_n &&
+        registry[i].layout == GAIT_POLICY_LAYOUT_PAPER) {
+      *net = &registry[i];
+      return GAIT_OK;
+    }
+  return GAIT_E_INVAL;
+}
+
+int gait_net_find_name(const char *name, const gait_net **net) {
+  if (!net || !name) return GAIT_E_INVAL;
+  for (int i = 0; i < N_NETS; i++)
+    if (!strcmp(registry[i].name, name)) {
       *net = &registry[i];
       return GAIT_OK;
     }

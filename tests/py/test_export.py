@@ -268,7 +268,7 @@ def test_c_clips_as_torch(tmp_path):
                     ("out_scale", C.c_void_p), ("out_bias", C.c_void_p), ("in_clip", C.c_float),
                     ("sha256", C.c_char_p), ("trained", C.c_int), ("producer", C.c_char_p), ("data", C.c_char_p),
                     ("training", C.c_char_p), ("final_loss", C.c_char_p), ("source", C.c_char_p),
-                    ("encoder_sha256", C.c_char_p), ("envelope", Envelope)]
+                    ("encoder_sha256", C.c_char_p), ("envelope", Envelope), ("layout", C.c_int)]
 
     L.gait_net_find.argtypes = [C.c_int, C.c_int, C.POINTER(C.POINTER(Net))]
     L.gait_net_forward.argtypes = [C.POINTER(Net), C.POINTER(C.c_float), C.POINTER(C.c_float)]

@@ -102,6 +102,16 @@ def add_args(p):
                    help="stop an iteration's epochs once their mean KL to the rollout policy exceeds 1.5x this "
                         "(0: always run --epochs); keeps a fine-tuned policy near its start between iterations")
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
+    p.add_argument("--layout", choices=("paper", "turn"), default=None,
+                   help="the policy's input layout (train/env.py LAYOUTS): the paper's N + 8 inputs (the default), or "
+                        "turn, which appends the yaw-rate command (N + 9); an --init policy of the paper's layout is "
+                        "widened by a zero-weight column (train/nets.py widen), so the start is that policy exactly. "
+                        "Kept on --resume")
+    p.add_argument("--wz-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="also command yaw rates: each command draw draws wz uniform over [LO, HI] rad/s "
+                        "(gait_env_config.wz_min/max, within +-GAIT_YAW_RATE_MAX; 0 0: none, the paper's and the "
+                        "default); for a --layout turn policy. Kept on --resume unless given; a change is recorded "
+                        "in the metadata")
     p.add_argument("--init", default=None, metavar="CKPT",
                    help="start from this policy checkpoint (e.g. train/runs/imitate_nN/model.pt) or exported "
                         "policy header (.h); its input normalisation is kept fixed")
@@ -219,7 +229,15 @@ def main(args):
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))  # kill: stop cleanly
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
-    pol, critic = nets.Policy(N), make_critic(torch, N + nets.POLICY_EXTRA)
+    st0 = None
+    if args.resume and state_path.exists():
+        st0 = torch.load(state_path, map_location="cpu", weights_only=False)
+    layout = (st0.get("layout", "paper") if st0 else None) or args.layout or "paper"
+    if st0 is not None and args.layout is not None and args.layout != layout:
+        print(f"ppo: --layout {args.layout}: the resumed run's policy is of the {layout} layout", file=sys.stderr)
+        return 2
+    D = genv.obs_dim(N, layout)
+    pol, critic = nets.Policy(N, layout=layout), make_critic(torch, D)
     if args.action_scale is not None and not all(x > 0 for x in args.action_scale):
         print("ppo: --action-scale takes four positive bounds", file=sys.stderr)
         return 2
@@ -244,7 +262,7 @@ def main(args):
     lr = args.lr or 1e-4
     opt_pi = torch.optim.Adam(pol.net.parameters(), lr=lr)
     opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
-    norm = RunningNorm(N + nets.POLICY_EXTRA)
+    norm = RunningNorm(D)
     it0, samples, wall_done, best, init_info = 0, 0, 0.0, -math.inf, None
     if args.resume:
         try:
@@ -255,7 +273,7 @@ def main(args):
         pol.load_state_dict(st["policy"])
         opt_pi.load_state_dict(st["opt_pi"])
         if st.get("priv_critic"):
-            critic = make_critic(torch, N + nets.POLICY_EXTRA + genv.PRIV_DIM)
+            critic = make_critic(torch, D + genv.PRIV_DIM)
             opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
         if st.get("priv_critic") or not args.priv_critic:
             critic.load_state_dict(st["critic"])
@@ -279,6 +297,13 @@ def main(args):
             except RunError as e:
                 print(e, file=sys.stderr)
                 return 2
+            if init_pol.layout != layout:
+                try:
+                    init_pol = nets.widen(init_pol, layout)
+                except ValueError as e:
+                    print(f"ppo: --init: {e}", file=sys.stderr)
+                    return 2
+                print(f"ppo: --init: {args.init} widened to the {layout} layout (its new inputs' weights 0)")
             pol.load_state_dict(init_pol.state_dict())
             init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
                          "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),
@@ -304,7 +329,7 @@ def main(args):
     if priv_critic and args.resume and st.get("priv_critic"):
         priv_norm.load(st["priv_norm"])
     elif priv_critic:
-        critic = make_critic(torch, N + nets.POLICY_EXTRA + genv.PRIV_DIM)
+        critic = make_critic(torch, D + genv.PRIV_DIM)
         opt_v = torch.optim.Adam(critic.parameters(), lr=args.critic_lr or lr * 3)
         if it0 or args.init:
             print(f"ppo: a fresh privileged critic from iteration {it0 + 1}")
@@ -347,6 +372,18 @@ def main(args):
         heights.append({"iter": it0, "range": [float(x) for x in args.height_range]})
         best = -math.inf
     height_range = heights[-1]["range"] if heights else [0.0, 0.0]
+    # commanded yaw rates over the run: [{"iter": from_iteration - 1, "range": [LO, HI]}, ...]
+    wzs = list(st.get("wzs", [])) if args.resume else []
+    if args.wz_range is not None and not (-genv.YAW_RATE_MAX <= args.wz_range[0] <= args.wz_range[1] <= genv.YAW_RATE_MAX):
+        print(f"ppo: --wz-range takes -{genv.YAW_RATE_MAX:g} <= LO <= HI <= {genv.YAW_RATE_MAX:g} rad/s", file=sys.stderr)
+        return 2
+    if args.wz_range is not None and list(args.wz_range) != (wzs[-1]["range"] if wzs else [0, 0]):
+        if it0:
+            print(f"ppo: commanded yaw rates {wzs[-1]['range'] if wzs else [0, 0]} -> {list(args.wz_range)} rad/s "
+                  f"from iteration {it0 + 1}")
+        wzs.append({"iter": it0, "range": [float(x) for x in args.wz_range]})
+        best = -math.inf
+    wz_range = wzs[-1]["range"] if wzs else [0.0, 0.0]
     # the command curriculum: {"floor", "hazard" (falls per step per bin, averaged), "from_iter"}
     cur = dict(st["cmd_curriculum"]) if args.resume and st.get("cmd_curriculum") else None
     if args.cmd_curriculum is not None and args.cmd_curriculum < 1:
@@ -390,6 +427,10 @@ def main(args):
     env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
                    v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
                    height_max=height_range[1], rand=rand, world=world)
+    if layout != "paper":
+        env_cfg["layout"] = layout
+    if wz_range != [0.0, 0.0]:
+        env_cfg.update(wz_min=wz_range[0], wz_max=wz_range[1])
     try:
         ecfg = genv.config(args.lib, **env_cfg)
     except ValueError as e:
@@ -546,6 +587,10 @@ def main(args):
                             + "".join(f"; commanded base heights U[{c['range'][0]:g}, {c['range'][1]:g}] m from "
                                       f"iteration {c['iter'] + 1}" if c["range"][1] else f"; base height 1.0 m from "
                                       f"iteration {c['iter'] + 1}" for c in heights)
+                            + "".join(f"; commanded yaw rates U[{c['range'][0]:g}, {c['range'][1]:g}] rad/s from "
+                                      f"iteration {c['iter'] + 1}" if c["range"] != [0, 0] else f"; no yaw rate from "
+                                      f"iteration {c['iter'] + 1}" for c in wzs)
+                            + (f"; policy input layout {layout} (train/env.py LAYOUTS)" if layout != "paper" else "")
                             + (f"; command curriculum (v_x^d bins by fall rate, floor {cur['floor']:g}) from "
                                f"iteration {cur['from_iter'] + 1}" if cur else "")
                             + "".join(f"; episodes start after U{{0..{c['steps']}}} ALIP planner steps from iteration "
@@ -576,7 +621,7 @@ def main(args):
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "args": vars(args), "scale_changes": scale_changes, "obs_clip": obs_clip,
                   "v_sigmas": v_sigmas, "w_clamps": w_clamps, "heights": heights, "cmd_curriculum": cur,
-                  "rands": rands,
+                  "rands": rands, "wzs": wzs, "layout": layout,
                   "alip_starts": alip_starts, "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
             torch.save(st, str(state_path) + ".tmp")

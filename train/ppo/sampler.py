@@ -92,7 +92,7 @@ class Sampler:
         self.first, self.total = int(first), int(total or envs.n)
         if not (0 <= self.first and self.first + envs.n <= self.total):
             raise ValueError(f"environments {first}..{first + envs.n - 1} are not in a batch of {self.total}")
-        self.pol = nets.Policy(latent)
+        self.pol = nets.Policy(latent, layout=getattr(envs, "layout", "paper"))
         self.bound = np.array(envs.cfg.action_bound[:], dtype=np.float64)
         self.obs = self.cur_priv = None
         self.ep_ret, self.ep_len = np.zeros(envs.n), np.zeros(envs.n, dtype=np.int64)

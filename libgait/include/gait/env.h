@@ -50,7 +50,7 @@
 extern "C" {
 #endif
 
-#define GAIT_ENV_OBS_MAX GAIT_POLICY_IN(GAIT_LATENT_MAX)
+#define GAIT_ENV_OBS_MAX GAIT_POLICY_IN_MAX(GAIT_LATENT_MAX)
 #define GAIT_ENVS_MAX 64  /* environments in one batch */
 #define GAIT_ENV_VX_BINS 8 /* equal bins of [vx_min, vx_max] that vx_weights weighs */
 /* The privileged state a critic may see beside the observation (never the policy: deployment has
@@ -107,6 +107,8 @@ typedef struct {
 typedef struct {
   const char *model_path;   /* the controller's MJCF; NULL: gait_default_model_path() */
   int latent_n;             /* 2, 4 or 8: which encoder of weights/ makes z */
+  int policy_layout;        /* the observation's layout (gait_policy_layout, gait/mlp.h): the paper's (0,
+                               the default) or the turning one, which appends the yaw-rate command */
   int max_steps;            /* planner steps per episode (600) */
   double init_q_std;        /* rad, noise on the driven joints about the stand keyframe (0.02) */
   double init_v_std;        /* m/s, noise on the base's horizontal velocity (0.05) */

@@ -16,7 +16,15 @@
  * the nominal step and its lateral feedback are then one function for either stance, and the policy
  * need not infer the side from z. Not in the paper (whose policy must read the side from z): it uses
  * the controller's stance flag. a_prev is mirrored by the current stance, so at a touchdown its
- * lateral landing component changes sign (a cue of the new step). */
+ * lateral landing component changes sign (a cue of the new step).
+ *
+ * The turning layout (GAIT_POLICY_LAYOUT_TURN, named by the policy's header) appends one input, the
+ * commanded yaw rate in the policy's frame, side * in->cmd_wz (a rate about z changes sign in the y
+ * mirror). The paper's inputs already hold the command turned into the base's frame (v^d) and the
+ * heading the TSC holds the torso to follows the command, so the rate is what the policy lacks: how
+ * far the frame turns during the step it places the foot for, and that v^d at the end of the step is
+ * not the one it reads. A yaw error against the held heading is left out: the torso, pelvis and swing
+ * foot yaw tasks correct it, and the planner input does not carry the held heading. */
 #ifndef GAIT_LATENT_H
 #define GAIT_LATENT_H
 #include "gait/api.h"
@@ -32,14 +40,24 @@ typedef struct {
   const gait_net *policy;      /* policy_nN */
 } gait_latent;
 
-/* Finds encoder_nN and policy_nN in the registry. Unless allow_untrained: GAIT_E_UNTRAINED (err
+/* Finds encoder_nN and policy_nN (the paper's layout) in the registry. Unless allow_untrained: GAIT_E_UNTRAINED (err
  * says why) when the policy is marked untrained, GAIT_E_MODEL when the policy records another
  * encoder than the compiled one (gait_net_check_pair: a policy is only meaningful on the latent
  * space it learnt). GAIT_E_INVAL for N not in {2, 4, 8} or lp NULL. */
 GAIT_API int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen);
+/* The same with the policy of this registry name (e.g. "policy_n2_turn", any layout) and the encoder
+ * of its latent size; GAIT_E_INVAL (err says so) when there is no policy of that name. */
+GAIT_API int gait_latent_init_policy(gait_latent *lp, const char *policy, int allow_untrained, char *err,
+                                     int errlen);
 
-/* s[n + 8] from the planner input (z through `encoder`, an encoder network of the registry or of
- * the same shape). GAIT_E_NONFINITE for NaN/inf in what it reads; GAIT_E_INVAL for NULLs. */
+/* s[gait_policy_in(n, layout)] from the planner input (z through `encoder`, an encoder network of
+ * the registry or of the same shape): the paper's n + 8 inputs, then for the turning layout
+ * side * cmd_wz. GAIT_E_NONFINITE for NaN/inf in what it reads; GAIT_E_INVAL for NULLs or an
+ * unknown layout. The deployed planner and the training environment both build the policy's input
+ * with it. */
+GAIT_API int gait_latent_state_layout(const gait_net *encoder, int layout, const gait_planner_input *in,
+                                      double *s);
+/* The paper's layout: gait_latent_state_layout(encoder, GAIT_POLICY_LAYOUT_PAPER, in, s). */
 GAIT_API int gait_latent_state(const gait_net *encoder, const gait_planner_input *in, double *s);
 
 /* u (policy frame) -> a (controller frame) at the planner input in, and back (the same mirror). GAIT_E_INVAL for NULLs or a stance that is neither foot, GAIT_E_NONFINITE for NaN/inf. */

@@ -1,0 +1,158 @@
+"""The turning input layout on the training side: the environment's observation (built in C by
+gait_latent_state_layout, the deployed planner's function) is the paper's inputs then side * wz; a
+policy widened from the paper's computes exactly what it did; checkpoints and headers carry the
+layout; and the C inference of a turning-layout network is torch's."""
+import argparse
+import ctypes as C
+import os
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from conftest import needs_plain_libgait_so  # noqa: E402
+from train import env as genv  # noqa: E402
+from train import export, nets  # noqa: E402
+from train.runfiles import load_policy  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BUILD = os.environ.get("GAIT_BUILD", os.path.join(REPO, "build"))
+
+
+def paper_policy():
+    pol, _ = load_policy(torch, os.path.join(REPO, "weights", "policy_n2.h"), 2, "test")
+    return pol
+
+
+def test_widen_is_the_paper_policy():
+    pol = paper_policy()
+    wide = nets.widen(pol, "turn")
+    assert wide.layout == "turn" and nets.linears(wide.net)[0].in_features == 11
+    g = torch.Generator().manual_seed(0)
+    s = pol.in_mean + pol.in_std * torch.randn(64, 10, generator=g) * 2
+    for wz in (-0.5, 0.0, 0.37):
+        sw = torch.cat([s, torch.full((64, 1), wz)], 1)
+        with torch.no_grad():
+            assert torch.equal(wide(sw), pol(s))
+    with pytest.raises(ValueError):
+        nets.widen(wide, "turn")
+
+
+def test_checkpoint_and_header_carry_the_layout(tmp_path):
+    wide = nets.widen(paper_policy(), "turn")
+    with torch.no_grad():  # a policy that reads wz
+        nets.linears(wide.net)[0].weight[:, 10] = torch.linspace(-0.3, 0.3, 128)
+    ck = tmp_path / "turn.pt"
+    nets.save_policy_checkpoint(ck, wide, {"what": "test", "trained": True})
+    back, _ = load_policy(torch, ck, 2, "test")
+    assert back.layout == "turn"
+    p = argparse.ArgumentParser()
+    export.add_args(p)
+    assert export.main(p.parse_args([str(ck), "--out", str(tmp_path / "w"), "--quiet"])) == 0
+    h = tmp_path / "w" / "policy_n2_turn.h"
+    d = export.read_header(h)[0]
+    assert d["GAIT_W_POLICY_N2_TURN_LAYOUT"] == "GAIT_POLICY_LAYOUT_TURN"
+    assert d["GAIT_W_POLICY_N2_TURN_DIM0"] == "11" and d["GAIT_W_POLICY_N2_TURN_NAME"] == '"policy_n2_turn"'
+    # the header read back (as --init reads it, and as export re-reads it) is the checkpoint's network
+    hp, _ = load_policy(torch, h, 2, "test")
+    assert hp.layout == "turn"
+    x = torch.randn(16, 11)
+    with torch.no_grad():
+        assert torch.equal(hp(x), wide(x))
+    assert export.from_header(h).sha256 == export.from_checkpoint(ck)[0].sha256
+    # the paper's headers name no layout
+    assert not any(k.endswith("_LAYOUT") for k in export.read_header(os.path.join(REPO, "weights", "policy_n2.h"))[0])
+
+
+class Envelope(C.Structure):  # gait_cmd_envelope (gait/mlp.h)
+    _fields_ = [("known", C.c_int), ("lo", C.c_double * 3), ("hi", C.c_double * 3), ("source", C.c_char_p)]
+
+
+class Net(C.Structure):  # gait_net (gait/mlp.h)
+    _fields_ = [("name", C.c_char_p), ("kind", C.c_int), ("latent_n", C.c_int), ("n_layers", C.c_int),
+                ("dims", C.c_int * 5), ("hidden_act", C.c_int), ("out_act", C.c_int), ("w", C.c_void_p * 4),
+                ("b", C.c_void_p * 4), ("in_mean", C.c_void_p), ("in_std", C.c_void_p),
+                ("out_scale", C.c_void_p), ("out_bias", C.c_void_p), ("in_clip", C.c_float),
+                ("sha256", C.c_char_p), ("trained", C.c_int), ("producer", C.c_char_p), ("data", C.c_char_p),
+                ("training", C.c_char_p), ("final_loss", C.c_char_p), ("source", C.c_char_p),
+                ("encoder_sha256", C.c_char_p), ("envelope", Envelope), ("layout", C.c_int)]
+
+
+@needs_plain_libgait_so
+def test_c_inference_of_the_turning_layout(tmp_path):
+    """A turning-layout network exported by train/export.py, given to libgait's gait_net_forward, computes its
+    torch reference (export's Normalised) to 1e-5, and its yaw-rate input moves the output."""
+    lib = os.path.join(BUILD, "libgait.so")
+    if not os.path.exists(lib):
+        pytest.skip(f"{lib} not built")
+    L = C.CDLL(lib)
+    L.gait_net_forward.argtypes = [C.POINTER(Net), C.POINTER(C.c_float), C.POINTER(C.c_float)]
+    wide = nets.widen(paper_policy(), "turn")
+    with torch.no_grad():
+        nets.linears(wide.net)[0].weight[:, 10] = torch.linspace(-0.5, 0.5, 128)
+    sp = export.Spec("policy", 2, wide.net, wide.in_mean, wide.in_std, wide.scale, np.zeros(4, np.float32),
+                     {}, True, "test", layout="turn")
+    keep = [np.ascontiguousarray(a) for _, a in sp.tensors()]
+    ptr = lambda a: a.ctypes.data_as(C.c_void_p)
+    net = Net(name=b"policy_n2_turn", kind=2, latent_n=2, n_layers=3, dims=(C.c_int * 5)(11, 128, 128, 4, 0),
+              hidden_act=1, out_act=2, layout=1)
+    for l in range(3):
+        net.w[l], net.b[l] = ptr(keep[2 * l]).value, ptr(keep[2 * l + 1]).value
+    net.in_mean, net.in_std, net.out_scale, net.out_bias = (ptr(keep[6 + k]).value for k in range(4))
+    ref = sp.reference()
+    rng = np.random.default_rng(1)
+    u = (sp.in_mean + sp.in_std * rng.standard_normal((12, 11)) * 1.5).astype(np.float32)
+    with torch.no_grad():
+        want = ref(torch.from_numpy(u).double().float()).numpy()
+    ys = []
+    for k in range(len(u)):
+        x = np.ascontiguousarray(u[k])
+        y = np.zeros(4, np.float32)
+        assert L.gait_net_forward(C.byref(net), x.ctypes.data_as(C.POINTER(C.c_float)),
+                                  y.ctypes.data_as(C.POINTER(C.c_float))) == 0
+        assert np.allclose(y, want[k], atol=1e-5), (k, y, want[k])
+        ys.append(y)
+    u2 = u.copy()
+    u2[:, 10] += 0.4
+    with torch.no_grad():
+        assert not np.allclose(ref(torch.from_numpy(u2)).numpy(), want, atol=1e-3)
+    net.layout = 0  # an 11-input network read as the paper's layout is no compiled architecture
+    x = np.ascontiguousarray(u[0])
+    assert L.gait_net_forward(C.byref(net), x.ctypes.data_as(C.POINTER(C.c_float)),
+                              np.zeros(4, np.float32).ctypes.data_as(C.POINTER(C.c_float))) != 0
+
+
+@needs_plain_libgait_so
+def test_environment_observation_layout():
+    """Two batches with the same seed and yaw-rate draws, one per layout, step through the same states (the
+    layout changes only what is observed): the turning observation is the paper's, then side * wz, with side
+    the stance sign of the privileged state (+1 right stance). Per environment, side * column is the episode's
+    drawn rate: within +-0.5, and constant while the command is (it changes only where v^d does)."""
+    lib = os.path.join(BUILD, "libgait_env.so")
+    if not os.path.exists(lib):
+        pytest.skip(f"{lib} not built")
+    cfg = dict(wz_min=-0.5, wz_max=0.5, threads=1, init_alip_steps=20)
+    et = genv.Envs(n=2, latent=2, lib=lib, layout="turn", **cfg)
+    ep = genv.Envs(n=2, latent=2, lib=lib, **cfg)
+    assert et.obs_dim == 11 and ep.obs_dim == 10
+    ot, op = et.reset(3), ep.reset(3)
+    rates, cmds = [], []
+    for t in range(60):
+        assert np.array_equal(ot[:, :10], op[:, :10])
+        side = et.priv()[0][:, genv.PRIV_DIM - 1]
+        assert set(np.unique(side)) <= {-1.0, 1.0}
+        rates.append(ot[:, 10] * side)
+        a = et.expert
+        ot, _, dt, _, it = et.step(a)
+        op, _, dp, _, _ = ep.step(a)
+        assert np.array_equal(dt, dp)
+        cmds.append(it["cmd"].copy())
+    r = np.array(rates)
+    assert np.all(np.abs(r) <= 0.5) and np.any(np.abs(r) > 0.01)
+    # the world-frame command turns with wz, so compare the rate between consecutive steps directly
+    same = np.abs(np.diff(r, axis=0)) < 1e-12
+    assert same.mean() > 0.9  # a new command (and rate) only every ~150 steps on average
+    assert len(np.unique(np.round(r[:, 0], 12))) <= 3
+    with pytest.raises(ValueError):
+        genv.obs_dim(2, "sideways")
