@@ -3,7 +3,8 @@
     python -m train export --all [--ae N=CKPT ...] [--policy N=CKPT ...] [--runs train/runs] [--out weights]
     python -m train export CKPT [CKPT ...]          (just the networks in these checkpoints)
 
---all writes every network libgait registers (encoder, decoder, policy for N = 2, 4, 8). For each it
+--all writes every network libgait registers (encoder, decoder, policy for N = 2, 4, 8, and any turning
+variant policy_nN_turn.h in --out, written again from itself). For each of the paper's it
 takes the checkpoint given, else the one found in --runs (ae_nN/model.pt for the autoencoder,
 ppo_nN/model.pt for the policy), else a seeded random initialisation marked untrained -- except that
 a header already marked trained is kept (checkpoints are not committed, so a fresh clone must not
@@ -560,6 +561,11 @@ def main(args):
                                 print(f"export: kept {k}_n{m}.h (trained; no checkpoint here to regenerate it from)")
                         else:
                             specs.append(random_spec(k, m, args.seed))
+            # the turning variants (no checkpoint of theirs is looked for): written again from themselves
+            named = {s.name for s in specs}
+            for f in sorted(os.listdir(args.out)) if os.path.isdir(args.out) else []:
+                if re.fullmatch(r"policy_n\d+_turn\.h", f) and f[:-2] not in named:
+                    specs.append(from_header(os.path.join(args.out, f)))
         elif not args.checkpoints:
             print("export: give checkpoints or --all (python -m train export --help)", file=sys.stderr)
             return 2

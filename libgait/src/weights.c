@@ -15,6 +15,7 @@
 #include "policy_n2.h"
 #include "policy_n4.h"
 #include "policy_n8.h"
+#include "policy_n2_turn.h"
 
 /* C99 static assert: a negative array size stops the build, naming the failed check. */
 #define GAIT_SA(cond, tag) typedef char gait_sa_##tag[(cond) ? 1 : -1]
@@ -65,6 +66,7 @@ DEC_SA(GAIT_W_DECODER_N8, gait_w_decoder_n8, 8);
 POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
+POLICY_TURN_SA(GAIT_W_POLICY_N2_TURN, gait_w_policy_n2_turn, 2);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
@@ -88,6 +90,8 @@ static const gait_net registry[] = {
   NET4(GAIT_W_DECODER_N4, gait_w_decoder_n4), NET4(GAIT_W_DECODER_N8, gait_w_decoder_n8),
   NET3(GAIT_W_POLICY_N2, gait_w_policy_n2),   NET3(GAIT_W_POLICY_N4, gait_w_policy_n4),
   NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),
+  /* beside the paper's: a policy that reads the yaw rate (gaitctl sim --policy policy_n2_turn) */
+  NET3_TURN(GAIT_W_POLICY_N2_TURN, gait_w_policy_n2_turn),
 };
 #define N_NETS ((int)(sizeof registry / sizeof registry[0]))
 

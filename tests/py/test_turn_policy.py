@@ -156,3 +156,26 @@ def test_environment_observation_layout():
     assert len(np.unique(np.round(r[:, 0], 12))) <= 3
     with pytest.raises(ValueError):
         genv.obs_dim(2, "sideways")
+
+
+def test_turn_recipe_plan(tmp_path):
+    """train/recipes/n2_turn.toml: a fine-tune of weights/policy_n2.h in the turning layout with yaw-rate draws,
+    on the build's own environment (no collect, ae or private library), exporting the run's last policy; a
+    fine-tune recipe with a stage that builds a new encoder is refused."""
+    import subprocess
+    import sys
+    run = lambda *a: subprocess.run([sys.executable, "-m", "train.recipe", *map(str, a)], cwd=REPO,
+                                    capture_output=True, text=True)
+    r = run(os.path.join(REPO, "train", "recipes", "n2_turn.toml"), "--dry-run", "--out", tmp_path / "dry")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    ppo = [ln for ln in lines if " -m train ppo " in ln]
+    assert len(ppo) == 1 and ppo[0].endswith("--init " + os.path.join(REPO, "weights", "policy_n2.h"))
+    for opt in ("--layout turn", "--wz-range -0.5 0.5", "--obs-clip 0", "--latent 2 ", "--lib " + BUILD):
+        assert opt in ppo[0], opt
+    assert not any(" -m train collect " in ln or " -m train ae " in ln for ln in lines)
+    assert any(" -m train export " in ln and "ppo/last.pt" in ln for ln in lines)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('latent = 2\ninit = "weights/policy_n2.h"\n[ae]\nargs = []\n[[ppo]]\nuntil = 10\nargs = []\n')
+    r = run(bad, "--dry-run", "--out", tmp_path / "dry2")
+    assert r.returncode == 2 and "[ae] with init" in r.stderr
