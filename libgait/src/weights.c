@@ -15,7 +15,6 @@
 #include "policy_n2.h"
 #include "policy_n4.h"
 #include "policy_n8.h"
-#include "policy_n2_turn.h"
 
 /* C99 static assert: a negative array size stops the build, naming the failed check. */
 #define GAIT_SA(cond, tag) typedef char gait_sa_##tag[(cond) ? 1 : -1]
@@ -49,7 +48,8 @@
   LAYER_SA(p, 0, (n_in), GAIT_POLICY_H); LAYER_SA(p, 1, GAIT_POLICY_H, GAIT_POLICY_H);      \
   LAYER_SA(p, 2, GAIT_POLICY_H, GAIT_ACTION_DIM); NORM_SA(p, (n_in), GAIT_ACTION_DIM)
 #define POLICY_SA(P, p, n) POLICY_SA_IN(P, p, n, GAIT_POLICY_IN(n))
-/* a header of the turning layout names it (P##_LAYOUT); the paper's headers name none */
+/* a header of the turning layout names it (P##_LAYOUT); the paper's headers name none. A turning
+ * policy_nN_turn.h joins the registry with POLICY_TURN_SA(...) and NET3_TURN(...) beside the paper's */
 #define POLICY_TURN_SA(P, p, n)                                                              \
   GAIT_SA(P##_LAYOUT == GAIT_POLICY_LAYOUT_TURN, p##_layout);                                \
   POLICY_SA_IN(P, p, n, GAIT_POLICY_IN_TURN(n))
@@ -66,7 +66,6 @@ DEC_SA(GAIT_W_DECODER_N8, gait_w_decoder_n8, 8);
 POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
-POLICY_TURN_SA(GAIT_W_POLICY_N2_TURN, gait_w_policy_n2_turn, 2);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
@@ -90,8 +89,6 @@ static const gait_net registry[] = {
   NET4(GAIT_W_DECODER_N4, gait_w_decoder_n4), NET4(GAIT_W_DECODER_N8, gait_w_decoder_n8),
   NET3(GAIT_W_POLICY_N2, gait_w_policy_n2),   NET3(GAIT_W_POLICY_N4, gait_w_policy_n4),
   NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),
-  /* beside the paper's: a policy that reads the yaw rate (gaitctl sim --policy policy_n2_turn) */
-  NET3_TURN(GAIT_W_POLICY_N2_TURN, gait_w_policy_n2_turn),
 };
 #define N_NETS ((int)(sizeof registry / sizeof registry[0]))
 

@@ -45,7 +45,7 @@ typedef struct {
  * encoder than the compiled one (gait_net_check_pair: a policy is only meaningful on the latent
  * space it learnt). GAIT_E_INVAL for N not in {2, 4, 8} or lp NULL. */
 GAIT_API int gait_latent_init(gait_latent *lp, int n, int allow_untrained, char *err, int errlen);
-/* The same with the policy of this registry name (e.g. "policy_n2_turn", any layout) and the encoder
+/* The same with the policy of this registry name (any layout: a turning variant policy_nN_turn) and the encoder
  * of its latent size; GAIT_E_INVAL (err says so) when there is no policy of that name. */
 GAIT_API int gait_latent_init_policy(gait_latent *lp, const char *policy, int allow_untrained, char *err,
                                      int errlen);

@@ -114,7 +114,7 @@ GAIT_API int gait_net_get(int i, const gait_net **net);
 /* The network of a kind and latent size, for a policy the one of the paper's layout; GAIT_E_INVAL if
  * there is none. */
 GAIT_API int gait_net_find(gait_net_kind kind, int latent_n, const gait_net **net);
-/* The network of this name ("policy_n2_turn"); GAIT_E_INVAL if there is none or name is NULL. */
+/* The network of this name ("policy_n2", or a turning variant "policy_n2_turn"); GAIT_E_INVAL if there is none or name is NULL. */
 GAIT_API int gait_net_find_name(const char *name, const gait_net **net);
 /* Inputs of a policy of latent size n in this layout (n + 8 or n + 9); 0 for an unknown layout or n
  * outside 1..GAIT_LATENT_MAX. */
