@@ -594,6 +594,7 @@ static int env_reset_here(gait_env *e, uint64_t seed, const double cmd[2]) {
   if (cmd && (!isfinite(cmd[0]) || !isfinite(cmd[1]))) return GAIT_E_NONFINITE;
   e->req_seed = seed;
   e->req_has_cmd = cmd != NULL;
+  e->req_has_override = 0;  /* a set_command of the last episode: the new one starts on its own command */
   if (cmd) { e->req_cmd[0] = cmd[0]; e->req_cmd[1] = cmd[1]; }
   e->req = REQ_RESET;
   resume(e);

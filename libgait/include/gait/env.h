@@ -192,7 +192,7 @@ GAIT_API int gait_env_reset(gait_env *e, uint64_t seed, const double cmd[2], dou
  * then the base-velocity offsets), clipped to config.action_bound. GAIT_E_STATE when no episode runs
  * (never reset, or done). */
 GAIT_API int gait_env_step(gait_env *e, const double a[4], double *obs, gait_env_info *info);
-/* Overrides the command from the next step on (evaluation profiles). */
+/* Overrides the command from the next step on (evaluation profiles); a reset drops an override not yet taken. */
 GAIT_API int gait_env_set_command(gait_env *e, const double cmd[2]);
 /* The privileged state (GAIT_ENV_PRIV_DIM values) of the last observation returned. */
 GAIT_API int gait_env_priv(const gait_env *e, double *priv);
