@@ -194,7 +194,7 @@ def init_ray(address, cpus=None, ship=False):
         return ray, True
     for tries in (1, 2):  # Ray gives a new raylet 30 s to register: once more on a loaded machine
         try:
-            ray.init(num_cpus=cpus, **kw)
+            ray.init(address="local", num_cpus=cpus, **kw)  # new, whatever RAY_ADDRESS or `ray start` name
             return ray, True
         except Exception as e:
             if "timed out during startup" not in str(e):
