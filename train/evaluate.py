@@ -19,7 +19,15 @@ writes into --out (default docs/):
 A latent policy whose weights are marked untrained (gaitctl refuses it without --allow-untrained) is
 reported as "not trained" and never run. Measured velocity: the base's x displacement over the last
 two steps (0.8 s) divided by 0.8 s, from the logged base position -- what `gaitctl sim` calls vwin.
---quick shrinks every experiment (seconds, a 2 x 1 push grid) for the tests.
+--quick shrinks every experiment (seconds, a 2 x 1 push grid) for the tests; with --latent 2 it runs ALIP and
+N = 2 only (24 runs, about 30 s on two cores).
+
+--ray ADDRESS runs the simulations as Ray tasks (train/sweep.py; `local`: a new instance here), --jobs at a
+time: the profiles travel with the tasks and the logs come back, and eval_results.json is the local run's
+for the same seeds but for the fields of wall time and the machine's load: info.wall_s, info.load_start,
+info.load_end, info.machine.loadavg, and each tracking run's wall and rtf (its wall time and real-time
+factor). The command recorded leaves --ray out: where a run ran changes no result. The probes of which
+policies are trained, and the analysis, run here.
 """
 import argparse
 import importlib.util
@@ -37,6 +45,7 @@ import numpy as np
 
 from train import collect
 from train import dataset as ds
+from train import sweep
 
 TOP = os.path.dirname(ds.TRAIN_DIR)
 
@@ -242,7 +251,8 @@ def controllers(gaitctl, latents, tmp):
 # ---- running ------------------------------------------------------------------------------------
 
 class Runner:
-    """Runs gaitctl sim jobs, `jobs` at a time, with one progress line on stderr."""
+    """Runs gaitctl sim jobs, `jobs` at a time (subprocesses, or Ray tasks once sweep is connected), with
+    one progress line on stderr."""
 
     def __init__(self, gaitctl, jobs, total, quiet):
         self.gaitctl, self.jobs, self.total, self.quiet = gaitctl, jobs, total, quiet
@@ -270,7 +280,8 @@ class Runner:
                     j = pending.pop(0)
                     j["cmd"] = [self.gaitctl, "sim", *j["args"], "--log", j["log"]]
                     of = open(j["log"] + ".out", "w+")
-                    procs.append((subprocess.Popen(j["cmd"], stdout=of, stderr=subprocess.STDOUT), of, j))
+                    prof = [a for k, a in zip(j["args"], j["args"][1:]) if k == "--profile"]
+                    procs.append((sweep.popen(j["cmd"], stdout=of, outputs=[j["log"]], inputs=prof), of, j))
                 time.sleep(0.05)
                 for item in list(procs):
                     p, of, j = item
@@ -295,7 +306,10 @@ class Runner:
         finally:
             for p, of, _ in procs:
                 p.kill()
-                p.wait()
+                try:
+                    p.wait()
+                except sweep.BuildMismatch:
+                    pass
                 of.close()
         return batch
 
@@ -1453,6 +1467,10 @@ def add_args(p):
     p.add_argument("--quick", action="store_true", help="seconds-long experiments and a 2-point push grid (tests)")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep every CSV log in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the simulations as Ray tasks on the cluster at ADDRESS (host:port or auto; 'local': "
+                        "a new instance here, a CPU per core, no dashboard), --jobs at a time; the same "
+                        "eval_results.json as a run here but for its wall-time and load fields")
 
 
 def main(args):
@@ -1469,6 +1487,24 @@ def main(args):
     if args.jobs < 1 or any(n not in (2, 4, 8) for n in args.latent):
         print("evaluate: --jobs must be >= 1 and --latent values 2, 4 or 8", file=sys.stderr)
         return 2
+    if args.ray:
+        try:
+            sweep.connect(args.ray)
+        except Exception as e:  # one line, not Ray's traceback
+            print(f"evaluate: --ray {args.ray}: {str(e).splitlines()[0] if str(e) else type(e).__name__}",
+                  file=sys.stderr)
+            return 2
+    try:
+        return _main(args, gaitctl, tool)
+    except sweep.BuildMismatch as e:
+        print(f"evaluate: --ray {args.ray}: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if args.ray:
+            sweep.connect(None)
+
+
+def _main(args, gaitctl, tool):
     model = os.path.join(TOP, "models", "digit.xml")
     args.out = os.path.abspath(args.out)
     pdir = os.path.join(args.out, "profiles")
