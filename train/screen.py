@@ -21,6 +21,13 @@ seconds (default 600). --plot PNG draws, per iteration, how long the gate's firs
 profile's length for a snapshot that walked every gate seed), with a vertical line at each --mark K.
 A .csv path is an earlier screen's --csv output: its rows are read back (for the pick and the plot),
 not screened again.
+
+--ray ADDRESS screens the snapshots as Ray tasks (train/sweep.py; `local`: a new instance here, a CPU per
+core, no dashboard), one task per snapshot on a CPU of its own: the snapshot's bytes and the profiles
+travel with the task, each task checks that its node's libgait_env.so (and the libraries beside it) and
+models/digit.xml are the caller's (sha256), and the rows come back in the snapshots' order, so the lines,
+the --csv and the pick are those of a run here. A short screen (a user's quick look, and the tests): a
+short --profile, one gate seed and one rank seed.
 """
 import argparse
 import csv
@@ -88,6 +95,49 @@ def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds
             rr.append(ep.score(r, rank_prof)[0])
         row["rank_rms"] = float(np.mean(rr)) if rr else math.nan
     return row
+
+
+def screen_file(envs, torch, path, n, lib, gate_prof, gate_seeds, rank_prof, rank_seeds):
+    """screen_one on an environment of envs ({latent: Env}, made on first use), for a run here or a task."""
+    from train.env import Env
+    if n not in envs:
+        envs[n] = Env(latent=n, lib=lib, cmd_change_prob=0.0, max_steps=100000)
+    return screen_one(envs[n], torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds)
+
+
+def expected_build(lib):
+    from train.ppo.ray_sampler import build_hashes
+    return build_hashes(lib, REPO / "models" / "digit.xml")
+
+
+def ray_task(name, data, n, lib, want, gate_prof, gate_seeds, rank_prof, rank_seeds):
+    """A Ray task: one snapshot (its file's bytes, data) screened on this node: (row, None, None); (None,
+    refusal, None) on another build; (None, None, error) for a file that is not an N = n policy."""
+    import os
+    import socket
+    import tempfile
+    import torch
+    from train.runfiles import RunError
+    torch.set_num_threads(1)
+    lib = lib if os.path.isabs(lib) else str(REPO / lib)
+    have = expected_build(lib)
+    bad = [k for k in sorted(set(have) | set(want)) if have.get(k) != want.get(k)]
+    if bad:
+        has = f"has sha256 {have[bad[0]][:12]}" if have.get(bad[0]) else "is missing"
+        return None, (f"on {socket.gethostname()}: {bad[0].replace('model:', 'models/')} {has}, the caller's sha256 "
+                      f"{str(want.get(bad[0]))[:12]}: every node must run the caller's build "
+                      "(docs/TRAINING.md, On a cluster)"), None
+    envs = {}
+    with tempfile.TemporaryDirectory(prefix="gait-screen-") as d:
+        f = Path(d) / Path(name).name  # its suffix tells a checkpoint from a header
+        f.write_bytes(data)
+        try:
+            return screen_file(envs, torch, f, n, lib, gate_prof, gate_seeds, rank_prof, rank_seeds), None, None
+        except RunError as e:
+            return None, None, str(e).replace(str(f), name)
+        finally:
+            for e in envs.values():
+                e.close()
 
 
 def line(row):
@@ -168,6 +218,10 @@ def main(argv=None):
                    help="with --plot: a vertical line at iteration K (a change of the run)")
     p.add_argument("--watch", action="store_true", help="keep polling the run folders for new snapshots")
     p.add_argument("--idle", type=float, default=600, help="with --watch: stop after this long without one (s)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="screen the snapshots as Ray tasks on the cluster at ADDRESS (host:port or auto; 'local': "
+                        "a new instance here, a CPU per core, no dashboard), one per snapshot; the same rows and "
+                        "pick as a run here")
     a = p.parse_intermixed_args(argv)
     try:
         gate_seeds = [int(x) for x in a.gate_seeds.split(",")]
@@ -187,9 +241,21 @@ def main(argv=None):
     rank_prof = ep.Profile.builtin()
 
     import torch
-    from train.env import Env
+    from train import sweep
+    from train.env import default_lib
+    from train.ppo.ray_sampler import rel_lib
     from train.runfiles import RunError, policy_latent
     torch.set_num_threads(1)
+    if a.ray:
+        lib = str(Path(a.lib or default_lib()).resolve())
+        if not Path(lib).is_file():
+            p.error(f"--lib {lib}: not found (build it: make)")
+        try:
+            sweep.connect(a.ray)
+        except Exception as e:  # one line, not Ray's traceback
+            print(f"screen: --ray {a.ray}: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+            return 2
+        want, task = expected_build(lib), sweep.task(ray_task)
     envs, rows, seen = {}, [], set()
     out = open(a.csv, "w", newline="") if a.csv else None
     wr = csv.DictWriter(out, fieldnames=FIELDS) if out else None
@@ -206,13 +272,32 @@ def main(argv=None):
     try:
         while True:
             todo = [(k, f) for q in a.paths for k, f in snapshots(q, a.lo, a.hi, a.every) if f not in seen]
+            refs = {}
+            if a.ray:  # every new snapshot's task at once; their rows below, in order
+                for k, f in todo:
+                    try:
+                        n = policy_latent(torch, str(f))
+                    except RunError as e:
+                        refs[f] = e
+                        continue
+                    refs[f] = task.remote(str(f), f.read_bytes(), n, rel_lib(lib), want, gate_prof, gate_seeds,
+                                          rank_prof, rank_seeds)
             for k, f in todo:
                 seen.add(f)
                 try:
-                    n = policy_latent(torch, str(f))
-                    if n not in envs:
-                        envs[n] = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
-                    row = screen_one(envs[n], torch, f, n, gate_prof, gate_seeds, rank_prof, rank_seeds)
+                    if a.ray:
+                        if isinstance(refs[f], RunError):
+                            raise refs[f]
+                        row, refusal, error = sweep.get(refs[f])
+                        if refusal:
+                            print(f"screen: --ray {a.ray}: {refusal}", file=sys.stderr)
+                            return 2
+                        if error:
+                            print(f"screen: {f}: {error}", file=sys.stderr)
+                            continue
+                    else:
+                        row = screen_file(envs, torch, f, policy_latent(torch, str(f)), a.lib, gate_prof,
+                                          gate_seeds, rank_prof, rank_seeds)
                 except RunError as e:
                     print(f"screen: {f}: {e}", file=sys.stderr)
                     continue
@@ -234,6 +319,8 @@ def main(argv=None):
             e.close()
         if out:
             out.close()
+        if a.ray:
+            sweep.connect(None)
     best = pick(rows)
     if a.plot:
         plot(rows, gate_prof.t_end, a.plot, a.profile, gate_seeds, a.mark)
