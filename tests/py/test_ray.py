@@ -2,10 +2,18 @@
 (2 CPUs, no dashboard) and the real C environments: the same seeds give the same batch, array for array,
 with per-episode randomisation too (its draws and the learner's scale);
 a two-iteration PPO run with 2 workers ends where the in-process run does; a worker whose build or
-received weights differ from the learner's refuses."""
+received weights differ from the learner's refuses. The sweeps on Ray tasks (train/sweep.py) against their
+runs here: gaitctl logs, scripts/robustness.py --quick, `python -m train evaluate --quick --latent 2` (the
+results file) and `python -m train.screen` of three snapshots (rows and pick); a bad --ray address is a
+one-line refusal."""
 import argparse
+import json
 import os
 import shutil
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +63,7 @@ def assert_same(a, b):
             assert np.array_equal(a[k], b[k]), k
 
 
-def test_ray_batch_equals_the_in_process_one(local_ray):
+def test_ray_batch_equals_the_in_process_one(local_ray, request):
     from train import env as genv
     from train import nets
     from train.ppo.ray_sampler import RaySampler
@@ -65,6 +73,7 @@ def test_ray_batch_equals_the_in_process_one(local_ray):
     n, T = 3, 40  # 2 + 1: slices of unequal sizes
     here = Sampler(make_envs(genv, n, 2, lib=LIB, **CFG), 2, priv=True)
     there = RaySampler("local", 2, n, 2, LIB, CFG, priv=True)
+    request.addfinalizer(there.close)  # a failure here must not leave actors holding the CPUs
     assert [w["envs"] for w in there.workers] == [2, 1] and len({w["pid"] for w in there.workers}) == 2
     assert np.array_equal(here.reset(7), there.reset(7)) and np.array_equal(here.cur_priv, there.cur_priv)
     ends = 0
@@ -93,7 +102,7 @@ RAND = dict(push_prob=0.7, push_force=[20, 60], push_dir=3.1, push_onset=[0.05, 
             mass_scale=[0.85, 1.15], ramp_samples=200)
 
 
-def test_ray_batch_with_randomisation_equals_the_in_process_one(local_ray):
+def test_ray_batch_with_randomisation_equals_the_in_process_one(local_ray, request):
     from train import env as genv
     from train import nets
     from train.ppo.ray_sampler import RaySampler
@@ -104,6 +113,7 @@ def test_ray_batch_with_randomisation_equals_the_in_process_one(local_ray):
     n, T = 3, 60  # every environment's second episode ends within the first rollout, started on the ramp
     here = Sampler(make_envs(genv, n, 2, lib=LIB, **cfg), 2)
     there = RaySampler("local", 2, n, 2, LIB, cfg)
+    request.addfinalizer(there.close)
     rolls = []
     for it, scale in enumerate((None, 0.5)):  # the second rollout at the scale the learner sets
         if scale is not None:
@@ -247,3 +257,121 @@ def test_robustness_sweep_on_ray_gives_the_local_results(local_ray, tmp_path):
         assert res["ray"][k] == res["here"][k], k
     assert runs["ray"] == runs["here"]
 
+
+
+def run_watching(cmd, log, watch=None, timeout=600):
+    """cmd in the repository, its output to log: (returncode, output, the fewest CPUs the instance watch had
+    free while it ran: below its CPUs when tasks ran there)."""
+    env = dict(os.environ, GAITCTL=os.path.abspath(GAITCTL))
+    low, t0 = float("inf"), time.monotonic()
+    with open(log, "w") as f:
+        p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+        while p.poll() is None:
+            if time.monotonic() - t0 > timeout:
+                p.kill()
+                p.wait()
+                raise AssertionError(f"{cmd[:4]} ran past {timeout} s: " + open(log).read()[-2000:])
+            if watch is not None:
+                low = min(low, watch.available_resources().get("CPU", 0.0))
+            time.sleep(0.1)
+    return p.returncode, open(log).read(), low
+
+
+# eval_results.json's fields of wall time and load: the only ones a run on Ray may change
+EVAL_TIMING = [("info", "wall_s"), ("info", "load_start"), ("info", "load_end"), ("info", "machine", "loadavg")]
+EVAL_RUN_TIMING = ("wall", "rtf")  # each tracking run's wall time and real-time factor
+
+
+def without_timing(R):
+    R = json.loads(json.dumps(R))
+    for path in EVAL_TIMING:
+        d = R
+        for k in path[:-1]:
+            d = d[k]
+        assert path[-1] in d, path  # the names are the results file's
+        del d[path[-1]]
+    for c, row in R["tracking"].items():
+        for k in EVAL_RUN_TIMING:
+            assert k in row, (c, k)
+            del row[k]
+    return R
+
+
+def numbers(o):
+    if isinstance(o, dict):
+        return [x for v in o.values() for x in numbers(v)]
+    if isinstance(o, list):
+        return [x for v in o for x in numbers(v)]
+    return [o] if isinstance(o, float) and np.isfinite(o) else []
+
+
+def test_evaluate_on_ray_gives_the_local_results_file(local_ray, tmp_path):
+    """evaluate --quick --latent 2 (ALIP and N = 2, 24 runs) here and with --ray on this test's instance, into
+    the same --out: eval_results.json alike but for the fields of wall time and load, named above."""
+    address = local_ray.get_runtime_context().gcs_address
+    out = tmp_path / "docs"
+    cmd = [sys.executable, "-m", "train", "evaluate", "--quick", "--latent", "2", "--quiet", "--seed", "3",
+           "--gaitctl", os.path.abspath(GAITCTL), "--out", str(out)]
+    res, low = {}, {}
+    for where, extra in (("here", []), ("ray", ["--ray", address])):
+        rc, text, low[where] = run_watching(cmd + extra, tmp_path / f"{where}.log", local_ray)
+        assert rc == 0, text[-3000:]
+        res[where] = json.loads((out / "eval_results.json").read_text())
+    assert low["here"] == 2 and low["ray"] < 2  # the runs were the instance's tasks only with --ray
+    a, b = without_timing(res["here"]), without_timing(res["ray"])
+    assert a["info"]["runs"] == 24 and "--ray" not in b["info"]["command"]
+    assert len(numbers(a)) > 150 and 0 < a["tracking"]["ALIP"]["rms"] < 1 and len(a["push"]["latent N=2"]) == 3
+    for k in sorted(set(a) | set(b)):
+        assert a.get(k) == b.get(k), k
+    assert a == b
+
+
+def test_screen_on_ray_picks_the_local_screen_pick(local_ray, tmp_path):
+    """train.screen of three snapshots (the deployed and the scratch N = 2 headers, an untrained checkpoint)
+    on a 5 s gate profile, seeds 3,4, rank seed 0: here (one environment for all, in turn) and with --ray (a
+    task and an environment per snapshot), the same rows, bit for bit, and the same pick."""
+    from train import nets
+    torch.manual_seed(0)
+    nets.save_policy_checkpoint(tmp_path / "untrained.pt", nets.Policy(2), {})
+    prof = tmp_path / "gate.txt"
+    prof.write_text("# time_s vx_mps vy_mps\n0 0 0\n1 0.5 0\n3 0.5 0\n3 1.0 0\n5 1.0 0\n")
+    snaps = ["weights/policy_n2.h", "weights/scratch/policy_n2.h", str(tmp_path / "untrained.pt")]
+    address = local_ray.get_runtime_context().gcs_address
+    rows, pick, low = {}, {}, {}
+    for where, extra in (("here", []), ("ray", ["--ray", address])):
+        csv = tmp_path / f"{where}.csv"
+        rc, text, low[where] = run_watching([sys.executable, "-m", "train.screen", *snaps, "--profile", str(prof),
+                                             "--gate-seeds", "3,4", "--rank-seeds", "0", "--lib", LIB,
+                                             "--csv", str(csv)] + extra, tmp_path / f"{where}.log", local_ray)
+        assert rc == 0, text[-3000:]
+        rows[where] = csv.read_text()
+        pick[where] = [l for l in text.splitlines() if "; pick: " in l]
+    assert low["here"] == 2 and low["ray"] < 2
+    assert rows["ray"] == rows["here"] and pick["ray"] == pick["here"] and len(pick["here"]) == 1
+    import csv as csvmod
+    r = list(csvmod.DictReader(open(tmp_path / "here.csv")))
+    assert [x["name"] for x in r] == snaps
+    walked = [x for x in r if x["gate_walked"] == "2"]
+    assert len(walked) == 2 and all(0 < float(x["gate_rms"]) < 1 and x["rank_runs"] == "1" for x in walked)
+    assert walked[0]["gate_rms"] != walked[1]["gate_rms"]  # the rank is by real, differing scores
+    assert r[2]["gate_walked"] == "0" and float(r[2]["gate_fall_s"]) > 0
+    best = min(walked, key=lambda x: (-int(x["rank_walked"]), float(x["gate_rms"])))
+    assert f"pick: {best['name']} (gate RMS {float(best['gate_rms']):.3f}" in pick["here"][0]
+
+
+def test_evaluate_and_screen_say_what_ray_does_and_refuse_a_bad_address(tmp_path):
+    with socket.socket() as s:  # a port of this machine that nothing listens on while s holds it
+        s.bind(("127.0.0.1", 0))
+        bad = f"127.0.0.1:{s.getsockname()[1]}"
+        for cmd in ([sys.executable, "-m", "train", "evaluate", "--quick", "--out", str(tmp_path / "o")],
+                    [sys.executable, "-m", "train.screen", "weights/policy_n2.h", "--lib", LIB]):
+            h = subprocess.run(cmd[:4 if "evaluate" in cmd else 3] + ["--help"], cwd=ROOT, capture_output=True,
+                               text=True, timeout=120)
+            assert h.returncode == 0 and "--ray ADDRESS" in h.stdout and "Ray tasks" in " ".join(h.stdout.split())
+            t0 = time.monotonic()
+            r = subprocess.run(cmd + ["--ray", bad], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                               env=dict(os.environ, GAITCTL=os.path.abspath(GAITCTL)))
+            err = r.stderr.strip()
+            assert r.returncode == 2 and err.count("\n") == 0 and f"--ray {bad}: nothing accepts connections" in err, \
+                r.stderr
+            assert time.monotonic() - t0 < 60 and not (tmp_path / "o" / "eval_results.json").exists()
