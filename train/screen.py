@@ -124,7 +124,8 @@ def ray_task(name, data, n, lib, want, gate_prof, gate_seeds, rank_prof, rank_se
     bad = [k for k in sorted(set(have) | set(want)) if have.get(k) != want.get(k)]
     if bad:
         has = f"has sha256 {have[bad[0]][:12]}" if have.get(bad[0]) else "is missing"
-        return None, (f"on {socket.gethostname()}: {bad[0].replace('model:', 'models/')} {has}, the caller's sha256 "
+        where = Path(lib).parent / bad[0] if bad[0].endswith(".so") else REPO / "models" / "digit.xml"
+        return None, (f"on {socket.gethostname()}: {where} {has}, the caller's sha256 "
                       f"{str(want.get(bad[0]))[:12]}: every node must run the caller's build "
                       "(docs/TRAINING.md, On a cluster)"), None
     envs = {}

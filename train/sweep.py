@@ -75,9 +75,20 @@ def _rel(x):
     return s[len(root):] if s.startswith(root) else s
 
 
+_shas = {}
+
+
 def _sha(path):
+    """sha256 of a file, once per version of it (a sweep starts hundreds of runs of one program)."""
     from train.ppo.ray_sampler import file_sha
-    return file_sha(path)
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    if key not in _shas:
+        _shas[key] = file_sha(path)
+    return _shas[key]
 
 
 def _run(cmd, outputs, inputs, want):
@@ -89,7 +100,7 @@ def _run(cmd, outputs, inputs, want):
     have = _sha(exe)
     if have != want:
         has = f"has sha256 {have[:12]}" if have else "is missing"
-        return None, b"", [], (f"sweep: on {socket.gethostname()}: {exe} {has}, the caller's sha256 {want[:12]}: "
+        return None, b"", [], (f"on {socket.gethostname()}: {exe} {has}, the caller's sha256 {want[:12]}: "
                                "every node must run the caller's build (docs/TRAINING.md, On a cluster)")
     for name, data in inputs:
         p = top / name

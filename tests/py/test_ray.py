@@ -5,10 +5,11 @@ a two-iteration PPO run with 2 workers ends where the in-process run does; a wor
 received weights differ from the learner's refuses. The sweeps on Ray tasks (train/sweep.py) against their
 runs here: gaitctl logs, scripts/robustness.py --quick, `python -m train evaluate --quick --latent 2` (the
 results file) and `python -m train.screen` of three snapshots (rows and pick); a bad --ray address is a
-one-line refusal."""
+one-line refusal, and a sweep's or a screen's task on another build refuses."""
 import argparse
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -375,3 +376,20 @@ def test_evaluate_and_screen_say_what_ray_does_and_refuse_a_bad_address(tmp_path
             assert r.returncode == 2 and err.count("\n") == 0 and f"--ray {bad}: nothing accepts connections" in err, \
                 r.stderr
             assert time.monotonic() - t0 < 60 and not (tmp_path / "o" / "eval_results.json").exists()
+
+
+def test_a_sweep_task_and_a_screen_task_refuse_another_build(tmp_path):
+    """The task functions themselves, as a node runs them, told the caller's hashes differ from the node's."""
+    from train import screen, sweep
+    exe = os.path.relpath(os.path.abspath(GAITCTL), ROOT)
+    rc, out, files, refusal = sweep._run([exe, "--help"], [], [], "0" * 64)
+    assert rc is None and files == [] and re.fullmatch(
+        r"on \S+: \S+/gaitctl has sha256 [0-9a-f]{12}, the caller's sha256 0{12}: every node must run the "
+        r"caller's build \(docs/TRAINING.md, On a cluster\)", refusal), refusal
+    rc, out, files, refusal = sweep._run([exe, "--help"], [], [("%s/in.txt" % tmp_path, b"x")],
+                                         sweep._sha(os.path.abspath(GAITCTL)))
+    assert rc == 0 and refusal is None and b"sim" in out and (tmp_path / "in.txt").read_bytes() == b"x"
+    want = dict(screen.expected_build(LIB), **{"libgait.so": "1" * 64})
+    row, refusal, error = screen.ray_task("weights/policy_n2.h", b"", 2, LIB, want, None, [3], None, [])
+    assert row is None and error is None and "/libgait.so has sha256" in refusal and "caller's sha256 111111111111" \
+        in refusal
