@@ -27,8 +27,9 @@ policy must have been trained on), so `lib` builds nothing. Without a [screen] t
 run's last policy (OUT/ppo/last.pt) and copies only the policy header (and its test vectors).
 
 Where PPO samples: a [ray] table (address = "local" or the head's host:port, workers = K, and optionally
-worker_cpus = C, ship = true) runs every phase's rollouts on Ray (python -m train ppo --ray ...); --ray
-ADDRESS and --workers K on this command give or replace it. The batch is the same wherever it is
+worker_cpus = C, ship = true) runs every phase's rollouts on Ray (python -m train ppo --ray ...) and the
+screen's simulations as Ray tasks (python -m train.screen --ray ADDRESS); --ray ADDRESS and --workers K
+on this command give or replace it. The batch is the same wherever it is
 sampled, so [ray] is no part of the stages' hashes: a run started on one machine may go on on a cluster.
 
 Stopping and resuming: OUT/recipe_state.json records each finished stage with a hash of its options
@@ -333,8 +334,9 @@ class Runner:
             cands.append(self.out / "ppo")
         for c in sc.get("candidates", []):
             cands.append({"refit": self.out / "refit" / "model.pt"}.get(c) or Path(self.sub([c])[0]))
+        ray = self.ray_args()  # the screen's simulations go where PPO sampled (the same rows and pick)
         self.run([self.py, "-m", "train.screen", *cands, "--lib", self.lib, "--csv", self.out / "screen.csv",
-                  *self.sub(sc.get("args", []))])
+                  *self.sub(sc.get("args", [])), *(ray[:2] if ray else [])])
         if self.a.dry_run:
             return None
         from train.screen import pick, read_rows

@@ -137,6 +137,8 @@ def test_recipe_ray_table_and_flags(tmp_path):
     ppo = [ln for ln in r.stdout.splitlines() if " -m train ppo " in ln]
     assert r.returncode == 0 and len(ppo) == 2 and all(ln.endswith("--ray local --workers 2") or
                                                        "--ray local --workers 2 --resume" in ln for ln in ppo), r.stdout
+    screen = [ln for ln in r.stdout.splitlines() if " -m train.screen " in ln]
+    assert len(screen) == 1 and screen[0].endswith("--ray local"), r.stdout  # its simulations on the same cluster
     # beside a [rand] table: every phase gets both
     both = tmp_path / "both.toml"
     both.write_text(TINY + '[rand]\npush_prob = 0.5\npush_force = [0, 40]\n[ray]\naddress = "local"\nworkers = 2\n')
@@ -147,6 +149,7 @@ def test_recipe_ray_table_and_flags(tmp_path):
     # the command's --ray and --workers over the table's; [ray] is no part of a stage's hash
     r = recipe(rfile, "--dry-run", "--out", tmp_path / "dry", "--ray", "head:6379", "--workers", "8")
     assert "--ray head:6379 --workers 8" in r.stdout
+    assert [ln for ln in r.stdout.splitlines() if " -m train.screen " in ln][0].endswith("--ray head:6379")
     from train.recipe import Runner, parse
     plain = tmp_path / "plain.toml"
     plain.write_text(TINY)
