@@ -618,7 +618,7 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
               c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
   bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0 || !gait_policy_in(1, c.policy_layout);
-  bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENVS_MAX;
+  bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENV_THREADS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
     return GAIT_E_INVAL;
@@ -826,8 +826,10 @@ enum { JOB_RESET = 1, JOB_STEP };
 
 struct gait_envs {
   int n, obs_dim;
-  gait_env *env[GAIT_ENVS_MAX];
-  uint64_t next_seed[GAIT_ENVS_MAX];
+  /* per environment, n of each, allocated by gait_envs_make (the batch has no size cap of its own: the
+   * build's QP workspaces, make TSC_NWORK=N, bound the controllers of one process) */
+  gait_env **env;
+  uint64_t *next_seed;
   uint64_t seed_stride;        /* an environment's next episode seed is its last one + this */
   /* the batch in progress: what each environment's job reads and writes (its own rows only) */
   int job;
@@ -835,16 +837,16 @@ struct gait_envs {
   double *obs, *expert, *final_obs, *reward;
   int *done;
   gait_env_info *info;
-  double final_priv[GAIT_ENVS_MAX][GAIT_ENV_PRIV_DIM];  /* of each last step's final_obs */
-  gait_env_draw final_draw[GAIT_ENVS_MAX];              /* of each last step's episode */
+  double (*final_priv)[GAIT_ENV_PRIV_DIM];  /* of each last step's final_obs */
+  gait_env_draw *final_draw;                 /* of each last step's episode */
   mjModel *src;                /* the plants' parse with randomisation (their worlds' source) */
-  int rc[GAIT_ENVS_MAX];
+  int *rc;
   int next;                    /* atomic: the next environment to take */
   int left;                    /* atomic: environments not finished */
   /* the pool: nthreads - 1 helpers beside the caller */
   int nthreads, nhelpers;
   double spin_us;
-  pthread_t helper[GAIT_ENVS_MAX];
+  pthread_t *helper;           /* nthreads - 1 */
   pthread_mutex_t mu;
   pthread_cond_t cv;
   unsigned gen;                /* atomic: batches started (a helper waits for it to change) */
@@ -945,10 +947,21 @@ static int online_cpus(void) {
 }
 
 int gait_envs_make(const gait_env_config *cfg, int n, gait_envs **out, char *err, int errlen) {
-  if (!out || n < 1 || n > GAIT_ENVS_MAX) return GAIT_E_INVAL;
+  if (!out || n < 1) return GAIT_E_INVAL;
   *out = NULL;
   gait_envs *v = calloc(1, sizeof *v);
   if (!v) return GAIT_E_NOMEM;
+  const size_t un = (size_t)n;
+  v->env = calloc(un, sizeof *v->env);
+  v->next_seed = calloc(un, sizeof *v->next_seed);
+  v->final_priv = calloc(un, sizeof *v->final_priv);
+  v->final_draw = calloc(un, sizeof *v->final_draw);
+  v->rc = calloc(un, sizeof *v->rc);
+  v->helper = calloc(un, sizeof *v->helper);
+  if (!v->env || !v->next_seed || !v->final_priv || !v->final_draw || !v->rc || !v->helper) {
+    gait_envs_free(v);
+    return GAIT_E_NOMEM;
+  }
   gait_env_config c;
   if (cfg) c = *cfg; else gait_env_config_default(&c);
   mjModel *mj = NULL, *plant_mj = NULL;
@@ -995,6 +1008,12 @@ void gait_envs_free(gait_envs *v) {
   }
   for (int i = 0; i < v->n; i++) gait_env_free(v->env[i]);
   if (v->src) mj_deleteModel(v->src);
+  free(v->env);
+  free(v->next_seed);
+  free(v->final_priv);
+  free(v->final_draw);
+  free(v->rc);
+  free(v->helper);
   free(v);
 }
 

@@ -11,6 +11,7 @@
 #include <string.h>
 #include <unistd.h>
 #include <mujoco/mujoco.h>
+#include "tsc_pattern.h"  /* TSC_QP_NWORK: the build's QP workspaces */
 #include "gait/env.h"
 #include "gait/gait.h"
 #include "gait/plant.h"
@@ -552,6 +553,26 @@ static void test_batch_threads(void) {
   gait_envs_free(v[1]);
 }
 
+/* A batch has no size cap of its own: the build's QP workspaces (make TSC_NWORK=N) bound it. A batch of
+ * far more environments than them (past any fixed array a batch might have) is refused as the
+ * workspaces' limit (GAIT_E_NOMEM, the workspaces named), not as a bad count, and leaves nothing
+ * claimed: a batch of all of them is made right after. */
+static void test_batch_size_is_the_builds(void) {
+  gait_env_config c;
+  gait_env_config_default(&c);
+  char err[600] = "";
+  gait_envs *v = NULL;
+  const int many = TSC_QP_NWORK + 1000;
+  int rc = gait_envs_make(&c, many, &v, err, sizeof err);
+  CHECK(rc == GAIT_E_NOMEM && !v && strstr(err, "QP workspaces"),
+        "%d environments on a build of %d workspaces: %s (%d)", many, TSC_QP_NWORK, err, rc);
+  gait_envs_free(v);
+  v = NULL;
+  rc = gait_envs_make(&c, TSC_QP_NWORK, &v, err, sizeof err);
+  CHECK(rc == GAIT_OK && gait_envs_count(v) == TSC_QP_NWORK, "a batch of all %d workspaces: %s", TSC_QP_NWORK, err);
+  gait_envs_free(v);
+}
+
 /* The plant's world and MJCF from the configuration: a bad world is refused with its field named; a
  * perturbed world (masses, delay, sensor and torque noise, a slope) still gives identical trajectories
  * for the same seed and no allocation, and not the default world's; the closed-loop plant runs under
@@ -1004,6 +1025,7 @@ int main(void) {
   test_clamp_penalty();
   test_height_commands();
   test_batch_threads();
+  test_batch_size_is_the_builds();
   test_staged_tick();
   test_world_config();
   test_recorded_default();

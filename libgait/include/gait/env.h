@@ -51,7 +51,7 @@ extern "C" {
 #endif
 
 #define GAIT_ENV_OBS_MAX GAIT_POLICY_IN_MAX(GAIT_LATENT_MAX)
-#define GAIT_ENVS_MAX 64  /* environments in one batch */
+#define GAIT_ENV_THREADS_MAX 1024  /* config.threads at most */
 #define GAIT_ENV_VX_BINS 8 /* equal bins of [vx_min, vx_max] that vx_weights weighs */
 /* The privileged state a critic may see beside the observation (never the policy: deployment has
  * only s): the encoder's input x (61, gait/features.h), the time into the current step over the step
@@ -209,7 +209,9 @@ GAIT_API int gait_env_drawn(const gait_env *e, gait_env_draw *out);
 /* The environment's plant (read-only use: its world, ground, applied torques). */
 GAIT_API const gait_plant *gait_env_plant(const gait_env *e);
 
-/* A batch of environments stepped in parallel (config.threads threads). A finished episode restarts at
+/* A batch of n environments stepped in parallel (config.threads threads); n has no cap of its own, but each
+ * environment's controller claims one of the build's QP workspaces (make TSC_NWORK=N, 8 by default), so
+ * a process holds at most that many (GAIT_E_NOMEM past it). A finished episode restarts at
  * once with the next seed of its environment (seed_i, seed_i + n, seed_i + 2n, ...); its step
  * returns the new episode's first observation in obs, and the finished episode's last observation
  * in final_obs (the bootstrap state when truncated). */
