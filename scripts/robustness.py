@@ -60,7 +60,8 @@ ADIS_GYRO_STD = math.radians(0.008 * math.sqrt(500))   # 0.00312 rad/s
 ADIS_GYRO_BIAS = math.radians(8 / 3600)                 # 3.9e-5 rad/s
 
 # name, option (B: the value), unit, nominal, values going down from nominal, values going up: out to where
-# each controller fails, or to the physical end of the axis (no damping, no armature)
+# each controller fails, or to the end of the axis (no damping or armature; gaitctl's bounds on the random
+# mass and CoM offsets, 0.9 and 0.2 m)
 AXES = [
     ("mass scale", "--mass-scale B", "x", 1.0, [0.85, 0.7, 0.55], [1.15, 1.3, 1.5]),
     ("mass random", "--mass-rand B", "", 0.0, [], [0.1, 0.3, 0.6, 0.9]),
@@ -73,18 +74,18 @@ AXES = [
     ("torque noise", "--torque-noise B", "N m", 0.0, [], [10, 30, 100, 300]),
     ("encoder noise", "--enc-noise B", "rad", 0.0, [], [0.003, 0.01, 0.03, 0.1]),
     ("encoder bias", "--enc-bias B", "rad", 0.0, [-0.03, -0.1, -0.2], [0.03, 0.1, 0.2]),
-    ("encoder offsets", "--enc-offset B", "rad", 0.0, [], [0.01, 0.02, 0.05, 0.1, 0.2]),
+    ("encoder offsets", "--enc-offset B", "rad", 0.0, [], [0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5]),
     ("joint rate noise", "--enc-vel-noise B", "rad/s", 0.0, [], [0.3, 1, 3, 10]),
     ("orientation noise", "--ori-noise B", "rad", 0.0, [], [0.005, 0.01, 0.02, 0.05, 0.1, 0.2]),
     ("orientation bias (pitch)", "--ori-bias 0,B,0", "rad", 0.0, [-0.03, -0.1, -0.2, -0.3], [0.03, 0.1, 0.2, 0.3]),
     ("gyro noise", "--gyro-noise B", "rad/s", 0.0, [], [round(ADIS_GYRO_STD, 5), 0.01, 0.03, 0.1, 0.3, 1, 3]),
     ("gyro bias", "--gyro-bias B", "rad/s", 0.0, [], [0.01, 0.03, 0.1, 0.3, 1, 3]),
     ("base velocity noise", "--vel-noise B", "m/s", 0.0, [], [0.03, 0.1, 0.3, 1, 2]),
-    ("base velocity bias (x)", "--vel-bias B,0,0", "m/s", 0.0, [-0.1, -0.2, -0.4, -0.8], [0.1, 0.2, 0.4, 0.8, 1.2]),
-    ("slope pitch", "--slope-pitch B", "deg", 0.0, [-3, -6, -9, -12, -15, -20], [3, 6, 9, 12]),
+    ("base velocity bias (x)", "--vel-bias B,0,0", "m/s", 0.0, [-0.1, -0.2, -0.4, -0.8, -1.2, -1.6], [0.1, 0.2, 0.4, 0.8, 1.2, 1.6]),
+    ("slope pitch", "--slope-pitch B", "deg", 0.0, [-3, -6, -9, -12, -15, -20, -25], [3, 6, 9, 12]),
     ("slope roll", "--slope-roll B", "deg", 0.0, [], [3, 6, 9, 12]),
     ("stairs (0.4 m tread)", "--step-height B --step-distance 0.4", "m", 0.0, [-0.03, -0.06, -0.1, -0.15, -0.2], [0.03, 0.06, 0.1]),
-    ("rough ground (0.5 m)", "--rough-amp B --rough-wavelength 0.5", "m", 0.0, [], [0.01, 0.02, 0.04, 0.08, 0.12, 0.16]),
+    ("rough ground (0.5 m)", "--rough-amp B --rough-wavelength 0.5", "m", 0.0, [], [0.01, 0.02, 0.04, 0.08, 0.12, 0.16, 0.2, 0.25]),
 ]
 QUICK_AXES = [("slope pitch", "--slope-pitch B", "deg", 0.0, [-4], [4, 25]),
               ("sole friction", "--friction B", "", 1.0, [0.3], [])]
