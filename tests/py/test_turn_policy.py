@@ -11,7 +11,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from conftest import needs_plain_libgait_so  # noqa: E402
+from conftest import GaitNet, needs_plain_libgait_so  # noqa: E402
 from train import env as genv  # noqa: E402
 from train import export, nets  # noqa: E402
 from train.runfiles import load_policy  # noqa: E402
@@ -65,18 +65,7 @@ def test_checkpoint_and_header_carry_the_layout(tmp_path):
     assert not any(k.endswith("_LAYOUT") for k in export.read_header(os.path.join(REPO, "weights", "policy_n2.h"))[0])
 
 
-class Envelope(C.Structure):  # gait_cmd_envelope (gait/mlp.h)
-    _fields_ = [("known", C.c_int), ("lo", C.c_double * 3), ("hi", C.c_double * 3), ("source", C.c_char_p)]
-
-
-class Net(C.Structure):  # gait_net (gait/mlp.h)
-    _fields_ = [("name", C.c_char_p), ("kind", C.c_int), ("latent_n", C.c_int), ("n_layers", C.c_int),
-                ("dims", C.c_int * 5), ("hidden_act", C.c_int), ("out_act", C.c_int), ("w", C.c_void_p * 4),
-                ("b", C.c_void_p * 4), ("in_mean", C.c_void_p), ("in_std", C.c_void_p),
-                ("out_scale", C.c_void_p), ("out_bias", C.c_void_p), ("in_clip", C.c_float),
-                ("sha256", C.c_char_p), ("trained", C.c_int), ("producer", C.c_char_p), ("data", C.c_char_p),
-                ("training", C.c_char_p), ("final_loss", C.c_char_p), ("source", C.c_char_p),
-                ("encoder_sha256", C.c_char_p), ("envelope", Envelope), ("layout", C.c_int)]
+Net = GaitNet
 
 
 @needs_plain_libgait_so
