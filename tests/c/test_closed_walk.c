@@ -20,6 +20,16 @@ static int vadr(const mjModel *m, const char *joint) {
   return j < 0 ? -1 : m->jnt_dofadr[j];
 }
 
+/* Joint PD on the stand pose q0 with the left knee's target swinging 0.1 rad at 2 Hz; tick t of 1 ms. */
+static void knee_swing_pd(const double *q0, const gait_state *s, int t, double tau[GAIT_NU]) {
+  for (int i = 0; i < GAIT_NU; i++) {
+    const int j = gait_motor_joint(i);
+    double target = q0[GAIT_QPOS_J(j)];
+    if (j == GAIT_J_L_KNEE) target += 0.1 * sin(4 * 3.14159265358979 * t * 0.001);
+    tau[i] = 300 * (target - s->qpos[GAIT_QPOS_J(j)]) - 10 * s->qvel[GAIT_QVEL_J(j)];
+  }
+}
+
 /* The adapter's passive rates: the shin's (a spring) is 0; the tarsus's is the loop's with the springs
  * held. With the springs locked (the model's inactive locks switched on) the plant's own tarsus rate is
  * that same rate, so the two agree up to the locks' constraint softness. */
@@ -41,12 +51,7 @@ static void test_passive_rates(void) {
   for (int t = 0; t < 500; t++) {
     gait_plant_state(p, &s);
     double tau[GAIT_NU];
-    for (int i = 0; i < GAIT_NU; i++) {  /* a knee that swings, the rest held */
-      const int j = gait_motor_joint(i);
-      double target = q0[GAIT_QPOS_J(j)];
-      if (j == GAIT_J_L_KNEE) target += 0.1 * sin(4 * 3.14159265358979 * t * 0.001);
-      tau[i] = 300 * (target - s.qpos[GAIT_QPOS_J(j)]) - 10 * s.qvel[GAIT_QVEL_J(j)];
-    }
+    knee_swing_pd(q0, &s, t, tau);
     gait_plant_set_torque(p, tau);
     CHECK(gait_plant_step(p, 0.001) == GAIT_OK, "step");
     gait_plant_state(p, &s);
@@ -193,12 +198,7 @@ static void test_feet_where_they_are(void) {
   for (int t = 0; t < 1000; t++) {
     gait_plant_state(p, &s);
     double tau[GAIT_NU];
-    for (int i = 0; i < GAIT_NU; i++) {  /* joint PD on the stand, the left knee swinging */
-      const int j = gait_motor_joint(i);
-      double target = q0[GAIT_QPOS_J(j)];
-      if (j == GAIT_J_L_KNEE) target += 0.1 * sin(4 * 3.14159265358979 * t * 0.001);
-      tau[i] = 300 * (target - s.qpos[GAIT_QPOS_J(j)]) - 10 * s.qvel[GAIT_QVEL_J(j)];
-    }
+    knee_swing_pd(q0, &s, t, tau);
     gait_plant_set_torque(p, tau);
     CHECK(gait_plant_step(p, 0.001) == GAIT_OK, "step");
     if (t % 50) continue;
