@@ -13,8 +13,11 @@ and the same per profile segment.
 
 --train-dist STEPS scores the checkpoint on PPO's own objective instead of a profile: 4 environments
 (train/env.py Envs) with PPO's command distribution, changes within episodes, initial-state noise and
-resets, STEPS planner steps each, driven by the policy's mean action (no exploration noise). Prints
-the falls, the mean reward per step and the velocity error while walking.
+resets, STEPS planner steps each, driven by the policy's mean action (no exploration noise), and then
+ALIP on the same seed (unless --no-alip): the reference any policy there can be held to. Prints, per
+planner, the falls, the mean reward per step, the velocity error while walking, and the falls by the
+v_x^d in force when the episode ended. --alip-start and --height-range give the environment options of
+the run being scored (a policy trained with them meets its own distribution).
 
 How the deployed policies were picked among fits and PPO snapshots (docs/TRAINING.md): all of --seed 3,4,5 on
 --profile docs/profiles/tracking.txt walked (seeds other than make evaluate's), then the most of
@@ -127,25 +130,39 @@ def policy_actor(torch, pol):
     return act
 
 
-def train_dist(pol, torch, n, lib, steps, seed, name):
+VX_BINS = (-0.75, -0.25, 0.25, 0.75, 1.1, 1.4)  # bins of the v_x^d in force at an episode's end
+
+
+def train_dist(act, n, lib, steps, seed, name, cfg):
+    """One planner, act(obs, envs) -> actions, on PPO's command distribution (cfg: the environment's
+    options beyond the defaults): falls, reward per step, velocity error while walking, and the falls
+    by the v_x^d (and |v_y^d|) in force when the episode ended."""
     from train.env import Envs
-    envs = Envs(n=4, latent=n, lib=lib)
+    envs = Envs(n=4, latent=n, lib=lib, **cfg)
     obs = envs.reset(seed)
     reward, falls, ends, verr = 0.0, 0, 0, []
+    end_vx, end_vy, end_fell = [], [], []
     for _ in range(steps):
-        with torch.no_grad():
-            a = pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
-        obs, rew, done, _, info = envs.step(a)
+        obs, rew, done, _, info = envs.step(act(obs, envs))
         reward += float(rew.sum())
         falls += int((done & (info["fell"] != 0)).sum())
         ends += int(done.sum())
         ok = info["fell"] == 0
         verr.append(np.hypot(*(info["vbar"] - info["cmd"]).T)[ok])
+        for i in np.nonzero(done)[0]:
+            end_vx.append(info["cmd"][i, 0]); end_vy.append(abs(info["cmd"][i, 1])); end_fell.append(info["fell"][i] != 0)
     envs.close()
     ve = np.concatenate(verr)
-    print(f"eval: {name} (N = {n}), training distribution, 4 x {steps} steps, seed {seed}")
-    print(f"policy  falls {falls} of {ends} episode ends; reward per step {reward / (4 * steps):.4f}; "
+    print(f"{name:7s} falls {falls} of {ends} episode ends; reward per step {reward / (4 * steps):.4f}; "
           f"|vbar - v^d| mean {ve.mean():.4f}, RMS {np.sqrt(np.mean(ve ** 2)):.4f} m/s")
+    vx, vy, fe = np.array(end_vx), np.array(end_vy), np.array(end_fell, bool)
+    cells = []
+    for lo, hi in zip(VX_BINS[:-1], VX_BINS[1:]):
+        m = (vx >= lo) & (vx < hi) if hi < VX_BINS[-1] else (vx >= lo)
+        cells.append(f"[{lo:+.2f},{hi:+.2f}) {fe[m].sum()}/{m.sum()}")
+    m = vy >= 0.1
+    cells.append(f"|v_y^d| >= 0.1: {fe[m].sum()}/{m.sum()}")
+    print(f"{'':7s} falls / ends by v_x^d at the end: " + ", ".join(cells))
 
 
 def main(argv=None):
@@ -158,6 +175,11 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=None, help="s (with --speed; default 10)")
     p.add_argument("--train-dist", type=int, default=0, metavar="STEPS",
                    help="score on PPO's training distribution for STEPS steps per environment (4 environments)")
+    p.add_argument("--alip-start", type=int, default=0, metavar="K",
+                   help="with --train-dist: episodes start after ALIP has walked up to K planner steps "
+                        "(ppo --alip-start; default 0)")
+    p.add_argument("--height-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="with --train-dist: commanded base heights drawn over [LO, HI] m (ppo --height-range)")
     p.add_argument("--profile", default=None, metavar="FILE",
                    help="a gaitctl profile file (e.g. docs/profiles/tracking.txt) instead of the built-in one; "
                         "the RMS then leaves out no settling time")
@@ -170,6 +192,10 @@ def main(argv=None):
         p.error("--speed, --profile and --train-dist exclude each other")
     if a.train_dist < 0:
         p.error("--train-dist takes a positive number of steps")
+    if not a.train_dist and (a.alip_start or a.height_range):
+        p.error("--alip-start and --height-range are options of --train-dist")
+    if a.alip_start < 0:
+        p.error("--alip-start takes a number of planner steps >= 0")
     prof = Profile.builtin()
     if a.speed is not None:
         prof = Profile.constant(a.speed, a.duration or 10.0)
@@ -189,8 +215,17 @@ def main(argv=None):
         return 2
     pol.eval()
     if a.train_dist:
+        cfg = {"init_alip_steps": a.alip_start}
+        if a.height_range:
+            cfg.update(height_min=a.height_range[0], height_max=a.height_range[1])
+        def pol_act(obs, envs):
+            with torch.no_grad():
+                return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
         for seed in seeds:
-            train_dist(pol, torch, n, a.lib, a.train_dist, seed, a.ckpt)
+            print(f"eval: {a.ckpt} (N = {n}), training distribution, 4 x {a.train_dist} steps, seed {seed}")
+            train_dist(pol_act, n, a.lib, a.train_dist, seed, "policy", cfg)
+            if not a.no_alip:
+                train_dist(lambda obs, envs: envs.expert, n, a.lib, a.train_dist, seed, "ALIP", cfg)
         return 0
     env = Env(latent=n, lib=a.lib, cmd_change_prob=0.0, max_steps=100000)
     act = policy_actor(torch, pol)

@@ -151,6 +151,12 @@ def test_imitation_then_ppo_from_it(tmp_path):
     assert r.returncode == 0, r.stderr
     scores = [ln for ln in r.stdout.splitlines() if ln.startswith("policy ")]
     assert len(scores) == 2 and scores[0] == scores[1] and "reward per step" in scores[0]
+    # ALIP on the same seed beside it, and each planner's falls by the command in force at the end
+    alip = [ln for ln in r.stdout.splitlines() if ln.startswith("ALIP ")]
+    assert len(alip) == 2 and alip[0] == alip[1]
+    assert sum("falls / ends by v_x^d" in ln for ln in r.stdout.splitlines()) == 4
+    r = subprocess.run(ev + ["--alip-start", "10"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "options of --train-dist" in r.stderr
     r = subprocess.run(ev + ["--train-dist", "8"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "exclude each other" in r.stderr
 
