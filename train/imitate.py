@@ -28,6 +28,7 @@ aggregate, so --rounds can be extended with --resume).
 """
 import csv
 import math
+import json
 import os
 import sys
 import time
@@ -69,6 +70,10 @@ def add_args(p):
                    help="expert takeover (HG-DAgger): when the policy's landing point is more than D "
                         "(action-bound units) from ALIP's, ALIP acts for --takeover-steps steps (0: off)")
     p.add_argument("--takeover-steps", type=int, default=25)
+    p.add_argument("--rand", default=None, metavar="JSON",
+                   help="per-episode pushes and worlds in every round, at full scale (no ramp): a JSON object "
+                        "of train/env.py set_rand's fields and \"world\", as ppo --rand; ALIP labels the pushed "
+                        "states, which an imitation of unpushed walking never visits")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
@@ -206,6 +211,19 @@ def main(args):
     if not 0 <= args.beta < 1:
         print("imitate: --beta must be in [0, 1)", file=sys.stderr)
         return 2
+    rand, world = {}, {}
+    if args.rand:
+        try:
+            rand = json.loads(args.rand)
+            if not isinstance(rand, dict):
+                raise ValueError("not a JSON object")
+            world = rand.pop("world", {})
+            if "ramp_samples" in rand or "scale" in rand:
+                raise ValueError("imitation draws at full scale: no ramp_samples or scale")
+            genv.set_rand(genv.EnvConfig(), rand)
+        except (ValueError, TypeError, KeyError) as e:
+            print(f"imitate: --rand: {e}", file=sys.stderr)
+            return 2
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(args.seed)
@@ -234,7 +252,7 @@ def main(args):
     elif log_path.exists():
         log_path.unlink()
     logf, logw = open_log(log_path, LOG_FIELDS)
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib)
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world)
     t0 = time.time()
     status = 0
     try:
@@ -305,7 +323,9 @@ def main(args):
                             f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}"
                             f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
                             f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
-                            f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}; "
+                            f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}"
+                            f"{f', per-episode randomisation {json.dumps(rand, sort_keys=True)}' if rand else ''}"
+                            f"{f', world {json.dumps(world, sort_keys=True)}' if world else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
                             git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)

@@ -162,6 +162,28 @@ def test_imitation_then_ppo_from_it(tmp_path):
 
 
 @needs_plain_libgait_so
+def test_imitation_with_pushes(tmp_path):
+    import json
+    import numpy as np
+    smoke_imitation(tmp_path / "plain", steps=25, rounds=0)
+    base = ["--latent", "2", "--envs", "2", "--steps", "25", "--rounds", "0", "--epochs", "1", "--seed", "1"]
+    push = {"push_prob": 1, "push_force": [40, 60], "push_onset": [0, 0.05], "push_dur": [0.3, 0.4]}
+    for name, rand in (("none", {**push, "push_prob": 0}), ("push", push)):
+        r = imitate(*base, "--out", str(tmp_path / name), "--rand", json.dumps(rand))
+        assert r.returncode == 0, r.stderr
+    X = {k: np.load(tmp_path / k / "data.npz")["X"] for k in ("plain", "none", "push")}
+    # no push drawn: the states of the plain run, bit for bit; pushed: other states
+    assert np.array_equal(X["plain"], X["none"])
+    assert X["push"].shape == X["plain"].shape and not np.array_equal(X["push"], X["plain"])
+    h = export(tmp_path / "push" / "model.pt", tmp_path / "w_push")
+    assert "per-episode randomisation" in h and "push_force" in h
+    for bad, why in (('{"push_prob": 1, "ramp_samples": 100}', "full scale"), ('{"bogus": 1}', "unknown field"),
+                     ("[1]", "not a JSON object")):
+        r = imitate(*base, "--out", str(tmp_path / "bad"), "--rand", bad)
+        assert r.returncode == 2 and why in r.stderr, r.stderr
+
+
+@needs_plain_libgait_so
 def test_refit_on_an_aggregate(tmp_path):
     im = smoke_imitation(tmp_path / "im", steps=20, rounds=0)
     import numpy as np
