@@ -15,7 +15,7 @@ and the same per profile segment.
 (train/env.py Envs) with PPO's command distribution, changes within episodes, initial-state noise and
 resets, STEPS planner steps each, driven by the policy's mean action (no exploration noise), and then
 ALIP on the same seed (unless --no-alip): the reference any policy there can be held to. Prints, per
-planner, the falls, the mean reward per step, the velocity error while walking, and the falls by the
+planner, the falls, the mean reward per step and its terms, the velocity error while walking, and the falls by the
 v_x^d in force when the episode ended. --alip-start and --height-range give the environment options of
 the run being scored (a policy trained with them meets its own distribution).
 
@@ -142,9 +142,11 @@ def train_dist(act, n, lib, steps, seed, name, cfg):
     obs = envs.reset(seed)
     reward, falls, ends, verr = 0.0, 0, 0, []
     end_vx, end_vy, end_fell = [], [], []
+    terms = np.zeros(3)
     for _ in range(steps):
         obs, rew, done, _, info = envs.step(act(obs, envs))
         reward += float(rew.sum())
+        terms += [info["r_v"].sum(), info["r_L"].sum(), info["r_a"].sum()]
         falls += int((done & (info["fell"] != 0)).sum())
         ends += int(done.sum())
         ok = info["fell"] == 0
@@ -155,6 +157,9 @@ def train_dist(act, n, lib, steps, seed, name, cfg):
     ve = np.concatenate(verr)
     print(f"{name:7s} falls {falls} of {ends} episode ends; reward per step {reward / (4 * steps):.4f}; "
           f"|vbar - v^d| mean {ve.mean():.4f}, RMS {np.sqrt(np.mean(ve ** 2)):.4f} m/s")
+    tv, tl, ta = terms / (4 * steps)
+    print(f"{'':7s} the reward's unweighted terms per step: velocity {tv:.4f}, angular momentum {tl:.4f}, "
+          f"action change {ta:.4f}")
     vx, vy, fe = np.array(end_vx), np.array(end_vy), np.array(end_fell, bool)
     cells = []
     for lo, hi in zip(VX_BINS[:-1], VX_BINS[1:]):

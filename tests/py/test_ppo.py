@@ -96,6 +96,27 @@ def test_two_iterations_resume_and_export(tmp_path):
     assert r.returncode == 0 and "policy " in r.stdout, r.stderr
 
 
+@needs_plain_libgait_so
+def test_reward_weights(tmp_path):
+    common = ["--latent", "2", "--envs", "2", "--steps", "12", "--max-steps", "10", "--minibatch", "8",
+              "--epochs", "1", "--seed", "3", "--iters", "1"]
+    logs = {}
+    for name, w in (("paper", []), ("v_only", ["--reward-weights", "1", "0", "0"])):
+        r = ppo(*common, "--out", str(tmp_path / name), *w)
+        assert r.returncode == 0, r.stderr
+        logs[name] = rows(tmp_path / name / "log.csv")[0]
+    a, b = logs["paper"], logs["v_only"]
+    # the same rollout (same seed, same first policy): only the reward's weighting differs
+    assert a["ep_len"] == b["ep_len"] and a["r_v"] == b["r_v"] and a["r_L"] == b["r_L"]
+    t = [float(a[k]) for k in ("r_v", "r_L", "r_a")]
+    assert abs(float(a["step_reward"]) - (0.6 * t[0] + 0.3 * t[1] + 0.1 * t[2])) < 1e-3
+    assert abs(float(b["step_reward"]) - t[0]) < 1e-3
+    h = export(tmp_path / "v_only" / "last.pt", tmp_path / "w")
+    assert "reward weights (velocity, angular momentum, action change) 1 0 0 from iteration 1" in h
+    r = ppo(*common, "--out", str(tmp_path / "bad"), "--reward-weights", "0", "0", "0")
+    assert r.returncode == 2 and "--reward-weights" in r.stderr
+
+
 def imitate(*args):
     return subprocess.run([sys.executable, "-m", "train", "imitate", "--lib", LIB, *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=900)

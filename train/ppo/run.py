@@ -126,6 +126,10 @@ def add_args(p):
     p.add_argument("--v-sigma", type=float, default=None, metavar="S",
                    help="width of the reward's velocity term, m/s: exp(-|vbar - v^d|^2 / S^2) (the paper's: 1; "
                         "default 1, or the resumed run's). A change on --resume is recorded in the metadata")
+    p.add_argument("--reward-weights", type=float, nargs=3, default=None, metavar=("WV", "WL", "WA"),
+                   help="the reward's weights of its velocity, angular-momentum and action-change terms "
+                        "(gait_env_config.w_v, w_L, w_a; the paper's and the default: 0.6 0.3 0.1). Kept on --resume "
+                        "unless given; a change is recorded in the metadata")
     p.add_argument("--clamp-penalty", type=float, default=None, metavar="W",
                    help="take W off a step's reward for each landing target the controller moved during it to keep "
                         "the feet from crossing (gait_env_config.w_clamp; 0: the paper's reward, and the default). "
@@ -363,6 +367,21 @@ def main(args):
         w_clamps.append({"iter": it0, "w_clamp": float(args.clamp_penalty)})
         best = -math.inf  # returns under another reward do not compare
     w_clamp = w_clamps[-1]["w_clamp"] if w_clamps else 0.0
+    # the reward's term weights over the run: [{"iter": from_iteration - 1, "w": [WV, WL, WA]}, ...] (empty: the paper's)
+    dflt = genv.config(args.lib)
+    paper_w = [dflt.w_v, dflt.w_L, dflt.w_a]  # gait_env_config_default's: the paper's weights
+    w_terms = list(st.get("w_terms", [])) if args.resume else []
+    if args.reward_weights is not None:
+        wr = [float(x) for x in args.reward_weights]
+        if not all(math.isfinite(x) and x >= 0 for x in wr) or not sum(wr) > 0:
+            print("ppo: --reward-weights takes three finite weights >= 0, not all 0", file=sys.stderr)
+            return 2
+        if wr != (w_terms[-1]["w"] if w_terms else paper_w):
+            if it0:
+                print(f"ppo: reward weights {w_terms[-1]['w'] if w_terms else paper_w} -> {wr} from iteration {it0 + 1}")
+            w_terms.append({"iter": it0, "w": wr})
+            best = -math.inf  # returns under another reward do not compare
+    w_v, w_L, w_a = w_terms[-1]["w"] if w_terms else paper_w
     # commanded base heights over the run: [{"iter": from_iteration - 1, "range": [LO, HI]}, ...]
     heights = list(st.get("heights", [])) if args.resume else []
     if args.height_range is not None and list(args.height_range) != (heights[-1]["range"] if heights else [0, 0]):
@@ -425,7 +444,8 @@ def main(args):
     ramp = float(rand.pop("ramp_samples", 0) or 0)  # ramped here, on this run's samples (resumes exactly)
     world = rand.pop("world", {})  # fixed world fields beside the draws (the heightfield's extent and cell)
     env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
-                   v_sigma=v_sigma, init_alip_steps=alip_start, w_clamp=w_clamp, height_min=height_range[0],
+                   v_sigma=v_sigma, w_v=w_v, w_L=w_L, w_a=w_a, init_alip_steps=alip_start, w_clamp=w_clamp,
+                   height_min=height_range[0],
                    height_max=height_range[1], rand=rand, world=world)
     if layout != "paper":
         env_cfg["layout"] = layout
@@ -582,6 +602,9 @@ def main(args):
                             + ("" if v_sigmas == [{"iter": 0, "v_sigma": 1.0}] else "".join(
                                 f"; velocity reward width {c['v_sigma']:g} m/s from iteration {c['iter'] + 1}"
                                 for c in v_sigmas))
+                            + "".join(f"; reward weights (velocity, angular momentum, action change) "
+                                      f"{c['w'][0]:g} {c['w'][1]:g} {c['w'][2]:g} from iteration {c['iter'] + 1}"
+                                      for c in w_terms)
                             + "".join(f"; clamp penalty {c['w_clamp']:g} per moved landing target from iteration "
                                       f"{c['iter'] + 1}" for c in w_clamps)
                             + "".join(f"; commanded base heights U[{c['range'][0]:g}, {c['range'][1]:g}] m from "
@@ -620,7 +643,7 @@ def main(args):
                   "opt_pi": opt_pi.state_dict(), "opt_v": opt_v.state_dict(), "norm": norm.state(),
                   "iter": it + 1, "samples": samples, "wall_s": wall, "best": best, "init": init_info,
                   "args": vars(args), "scale_changes": scale_changes, "obs_clip": obs_clip,
-                  "v_sigmas": v_sigmas, "w_clamps": w_clamps, "heights": heights, "cmd_curriculum": cur,
+                  "v_sigmas": v_sigmas, "w_clamps": w_clamps, "w_terms": w_terms, "heights": heights, "cmd_curriculum": cur,
                   "rands": rands, "wzs": wzs, "layout": layout,
                   "alip_starts": alip_starts, "priv_critic": priv_critic, "priv_from": priv_from,
                   "priv_norm": priv_norm.state() if priv_critic else None}
