@@ -134,7 +134,7 @@ VX_BINS = (-0.75, -0.25, 0.25, 0.75, 1.1, 1.4)  # bins of the v_x^d in force at 
 
 
 def train_dist(act, n, lib, steps, seed, name, cfg):
-    """One planner, act(obs, envs) -> actions, on PPO's command distribution (cfg: the environment's
+    """One planner, act(obs, envs) -> actions (policy_actor's, or ALIP's envs.expert), on PPO's command distribution (cfg: the environment's
     options beyond the defaults): falls, reward per step, velocity error while walking, and the falls
     by the v_x^d (and |v_y^d|) in force when the episode ended."""
     from train.env import Envs
@@ -223,12 +223,9 @@ def main(argv=None):
         cfg = {"init_alip_steps": a.alip_start}
         if a.height_range:
             cfg.update(height_min=a.height_range[0], height_max=a.height_range[1])
-        def pol_act(obs, envs):
-            with torch.no_grad():
-                return pol(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
         for seed in seeds:
             print(f"eval: {a.ckpt} (N = {n}), training distribution, 4 x {a.train_dist} steps, seed {seed}")
-            train_dist(pol_act, n, a.lib, a.train_dist, seed, "policy", cfg)
+            train_dist(policy_actor(torch, pol), n, a.lib, a.train_dist, seed, "policy", cfg)
             if not a.no_alip:
                 train_dist(lambda obs, envs: envs.expert, n, a.lib, a.train_dist, seed, "ALIP", cfg)
         return 0

@@ -27,8 +27,8 @@ format `python -m train export` and `ppo --init` read; the latest round) and mod
 aggregate, so --rounds can be extended with --resume).
 """
 import csv
-import math
 import json
+import math
 import os
 import sys
 import time

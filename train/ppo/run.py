@@ -445,8 +445,7 @@ def main(args):
     world = rand.pop("world", {})  # fixed world fields beside the draws (the heightfield's extent and cell)
     env_cfg = dict(max_steps=args.max_steps, threads=args.threads, action_bound=tuple(float(x) for x in pol.scale),
                    v_sigma=v_sigma, w_v=w_v, w_L=w_L, w_a=w_a, init_alip_steps=alip_start, w_clamp=w_clamp,
-                   height_min=height_range[0],
-                   height_max=height_range[1], rand=rand, world=world)
+                   height_min=height_range[0], height_max=height_range[1], rand=rand, world=world)
     if layout != "paper":
         env_cfg["layout"] = layout
     if wz_range != [0.0, 0.0]:
