@@ -16,6 +16,8 @@
 #   make policy N=2 SEED=0  the policy from nothing by its recipe train/recipes/nN.toml (train/recipe.py:
 #                           dataset, autoencoder, imitation, PPO, the pick, the headers into weights/), in
 #                           train/runs/recipe_nN_sSEED/; a rerun resumes where it stopped
+#   make policy N=2 RECIPE=train/recipes/n2_scratch.toml RECIPE_OUT=train/runs/scratch_n2_s0   PPO from scratch,
+#                           the paper's method (about 10 h on 2 cores)
 # Training runs use a private copy of the training libraries (a rebuild while they run must not swap
 # them): $(TRAIN_SOS), whose libgait_env.so finds the other two beside itself.
 N ?= 2
@@ -55,10 +57,10 @@ imitate-refit:
 	OPENBLAS_NUM_THREADS=1 $(PY) -m train imitate --latent $(N) --refit train/runs/imitate_n$(N)/data.npz \
 	  $(REFIT_FLAGS) --seed $(SEED) --out train/runs/refit_n$(N)_s$(SEED)
 
-# PPO_FLAGS are a fine-tune's: without a run to resume, PPO_INIT must exist (a run from scratch is make policy)
+# PPO_FLAGS are a fine-tune's: without a run to resume, PPO_INIT must exist (a policy from nothing is make policy)
 ppo-train: $(TRAIN_SOS)
 	@if [ ! -f train/runs/ppo_n$(N)/state.pt ] && [ ! -f "$(PPO_INIT)" ]; then \
-	  echo "ppo-train: PPO_INIT=$(PPO_INIT) not found: run make imitate-refit N=$(N) SEED=$(SEED) first (or give PPO_INIT); a policy from scratch is make policy N=$(N)" >&2; exit 2; fi
+	  echo "ppo-train: PPO_INIT=$(PPO_INIT) not found: run make imitate-refit N=$(N) SEED=$(SEED) first (or give PPO_INIT); a policy from nothing is make policy N=$(N)" >&2; exit 2; fi
 	@mkdir -p train/runs/ppo_n$(N)
 	cp $(TRAIN_SOS) train/runs/ppo_n$(N)/
 	OPENBLAS_NUM_THREADS=1 nohup $(PY) -m train ppo --latent $(N) --lib train/runs/ppo_n$(N)/libgait_env.so $(PPO_FLAGS) \

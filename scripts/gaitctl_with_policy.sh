@@ -3,6 +3,8 @@
 # committed, built beside a build folder without touching it or weights/: to try a training run's
 # snapshot in gaitctl (the tracking profile, pushes) before deciding to deploy it with `make weights`.
 #   scripts/gaitctl_with_policy.sh N CKPT_OR_HEADER OUTDIR   ->  OUTDIR/gaitctl, OUTDIR/log_features
+# A header with encoder_nN.h (and decoder_nN.h) beside it outside weights/ was trained on that encoder
+# (weights/scratch/): they are compiled in with it, since the planner refuses a policy on another encoder.
 # It reuses the build folder's objects (run `make` first) and the Makefile's own compile and link
 # commands (make -n), with weights.o compiled against OUTDIR/weights instead of weights/.
 # The build folder is $GAIT_BUILD (default build/), and make is run with $GAIT_MAKEVARS (default
@@ -28,6 +30,12 @@ cp weights/*.h "$out/weights/"
 if [[ $cand == *.h ]]; then
   grep -q "policy_n$n" "$cand" || { echo "$0: $cand is not a policy_n$n header" >&2; exit 2; }
   cp "$cand" "$out/weights/policy_n$n.h"
+  cdir=$(dirname "$cand")
+  if [ "$cdir" != "$top/weights" ]; then
+    for net in encoder decoder; do
+      [ ! -f "$cdir/${net}_n$n.h" ] || cp "$cdir/${net}_n$n.h" "$out/weights/${net}_n$n.h"
+    done
+  fi
 else
   .venv/bin/python -m train export --out "$out/export" --quiet "$cand"
   [ -f "$out/export/policy_n$n.h" ] || { echo "$0: $cand did not export a policy_n$n" >&2; exit 2; }

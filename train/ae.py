@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from train import dataset as ds
-from train.dataset import NX, git_rev  # noqa: F401 (git_rev: re-exported)
+from train.dataset import NQ, NX, git_rev  # noqa: F401 (git_rev: re-exported)
 
 
 def build_model(latent, torch=None):
@@ -41,6 +41,10 @@ def add_args(p):
     p.add_argument("--holdout", type=float, default=0.2, help="held-out fraction: the end of every gait's run (default 0.2)")
     p.add_argument("--subset", type=int, default=0, metavar="M",
                    help="use M samples evenly spaced over the dataset (smoke runs); 0: all")
+    p.add_argument("--std-floor", type=float, nargs=2, default=list(STD_FLOOR), metavar=("POS", "VEL"),
+                   help="smallest standardisation std of the position-like features (m, rad, quaternion) and of the "
+                        f"velocities (m/s, rad/s) (default {STD_FLOOR[0]:g} {STD_FLOOR[1]:g}; 0 0: the dataset's std, "
+                        "however small, which makes the encoder amplify sensor noise)")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="auto: CUDA when present")
     # batch-128 matmuls of this size are too small to split: 1 thread measured 0.34 s per epoch, 2 threads 0.57 s
     p.add_argument("--threads", type=int, default=1, help="CPU threads (default 1: measured faster than 2 here)")
@@ -56,12 +60,25 @@ def _repo_rel(path):
     return os.path.relpath(p, top) if p.startswith(top + os.sep) else p
 
 
-def standardiser(x):
+# The smallest std the inputs are scaled by (positions m, rad, quaternion; velocities m/s, rad/s): joint
+# motions smaller than these carry no gait information, and without a floor the shin springs' 1e-5 rad
+# of motion in ALIP's data made a 0.003 rad encoder noise move z by several of its stds per planner step
+# (docs/AUTOENCODER.md, "Sensor noise and the standardisation").
+STD_FLOOR = (0.01, 0.1)
+
+
+def standardiser(x, floor=None):
     """Mean and std per feature; a feature that never moves gets std 1 (it is then only centred),
-    so a constant input neither divides by zero nor turns float noise into unit-size signals."""
+    so a constant input neither divides by zero nor turns float noise into unit-size signals.
+    floor (pos, vel): the smallest std of a position-like feature (x[:NQ]: m, rad, quaternion) and of a
+    velocity (x[NQ:]: m/s, rad/s). Without it a feature that hardly moves in the dataset (the shin
+    springs: 1e-5 rad) is scaled up as much, and a few milliradians of sensor noise move z by several
+    of its standard deviations."""
     mean = x.mean(axis=0)
     std = x.std(axis=0)
     std = np.where(std < 1e-6, 1.0, std)
+    if floor is not None:
+        std = np.maximum(std, np.where(np.arange(x.shape[1]) < NQ, floor[0], floor[1]))
     return mean.astype(np.float32), std.astype(np.float32)
 
 
@@ -148,7 +165,10 @@ def train(args):
         idx = ds.subset_indices(data, args.subset)
     tr, ho = ds.split_indices(data, idx, args.holdout)
     x = data["x"].astype(np.float32)
-    mean, std = standardiser(x[tr])
+    if min(args.std_floor) < 0:
+        print("train ae: --std-floor must be >= 0", file=sys.stderr)
+        return 2
+    mean, std = standardiser(x[tr], args.std_floor)
 
     dev = args.device
     if dev == "auto":
@@ -175,6 +195,7 @@ def train(args):
         "samples_train": int(len(tr)), "samples_heldout": int(len(ho)),
         "holdout": f"last {args.holdout:g} of each gait's time series", "holdout_frac": args.holdout,
         "subset": int(args.subset),
+        "std_floor": args.std_floor,
         "epochs": args.epochs, "batch": args.batch, "lr": args.lr, "optimizer": "Adam", "seed": args.seed,
         "device": dev, "threads": torch.get_num_threads(), "torch": torch.__version__,
         "git": git_rev(),

@@ -24,6 +24,12 @@ from train import latent_metrics as lm
 TOP = os.path.dirname(ds.TRAIN_DIR)
 
 
+def repo_rel_cmd(cmd):
+    """A recorded command with this checkout's absolute paths made relative to it (a document names no
+    machine's paths)."""
+    return cmd.replace(TOP + os.sep, "") if cmd else cmd
+
+
 def channel(names, *cands):
     for c in cands:
         if c in names:
@@ -224,8 +230,17 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              f"{len(tr)} training and {len(ho)} held-out samples. Consecutive 50 Hz samples are nearly identical, "
              "so a random split would score the model on neighbours of its training samples.\n")
     L.append("## Training\n")
+    floors = {tuple(models[n][3]["meta"].get("std_floor") or (0, 0)) for n in Ns}
+    floor = ""
+    if len(floors) > 1:
+        floor = ", with a different std floor per N (see the commands)"
+    elif max(next(iter(floors))) > 0:
+        fp, fv = next(iter(floors))
+        floor = (f", each std floored at {fp:g} for the positions and {fv:g} for the velocities (train/ae.py "
+                 "--std-floor; section \"Sensor noise and the standardisation\")")
     L.append("Encoder 61 → 128 → 64 → 32 → N, mirrored decoder, ReLU, MSE on inputs standardised with the training "
-             "split's mean and std (stored in the checkpoint and the exported header), Adam lr 1e-3, batch 128.\n")
+             f"split's mean and std{floor} (stored in the checkpoint and the exported header), Adam lr 1e-3, "
+             "batch 128.\n")
     L.append("| N | epochs | device, threads | wall time | CPU time | load avg (start, end) | initial MSE | "
              "final training MSE | held-out MSE |")
     L.append("|---|---|---|---|---|---|---|---|---|")
@@ -247,7 +262,7 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append("Commands:\n")
     L.append("```")
     for n in Ns:
-        L.append(models[n][3]["meta"]["command"])
+        L.append(repo_rel_cmd(models[n][3]["meta"]["command"]))
     L.append("```\n")
     L.append("![loss curves](ae_loss.png)\n")
     L.append("## Reconstruction\n")
@@ -299,10 +314,10 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              "training loss (start of each run) sits above the held-out loss (its end).\n")
     L.append("## Commands\n")
     L.append("```")
-    L.append(dm.get("command") or (f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}" + (
+    L.append(repo_rel_cmd(dm.get("command")) or (f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}" + (
         f"  # with --gaitctl/--model of a build of {dm['git']}" if dm.get("git") != dm.get("git_train") else "")))
     for n in Ns:
-        L.append(models[n][3]["meta"]["command"])
+        L.append(repo_rel_cmd(models[n][3]["meta"]["command"]))
     cmd = f"python -m train.latent_report --data {rel} --latent {args.latent}"
     if os.path.abspath(args.runs) != os.path.abspath(ds.RUNS_DIR):
         cmd += f" --runs {args.runs}"

@@ -133,6 +133,53 @@ def test_refuses_to_overwrite_and_bad_input(smoke, tmp_path):
     assert r.returncode == 2 and "not a locomotion dataset" in r.stderr
 
 
+def test_standardiser_floor(smoke, tmp_path):
+    """A feature that hardly moves is scaled by the floor of its kind (positions x[:NQ], velocities
+    x[NQ:]), not by its own tiny std; features above the floor keep theirs; 0 0 is the dataset's std.
+    The run records the floor, and a negative one is refused."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(500, ds.NX))
+    x[:, 11] *= 1e-5  # a shin spring in ALIP's data
+    x[:, 41] *= 1e-4  # its rate
+    x[:, 5] = 0.3  # never moves: centred only
+    _, std = ae.standardiser(x, ae.STD_FLOOR)
+    assert std[11] == pytest.approx(ae.STD_FLOOR[0]) and std[41] == pytest.approx(ae.STD_FLOOR[1])
+    assert std[5] == 1.0 and std[0] == pytest.approx(x[:, 0].std(), rel=1e-6)
+    assert std[40] == pytest.approx(x[:, 40].std(), rel=1e-6)
+    _, raw = ae.standardiser(x, (0.0, 0.0))
+    assert raw[11] == pytest.approx(x[:, 11].std(), rel=1e-5) and raw[41] == pytest.approx(x[:, 41].std(), rel=1e-5)
+    _, _, out, _ = smoke
+    assert json.loads((out / "meta.json").read_text())["std_floor"] == list(ae.STD_FLOOR)
+    _, data, _, _ = smoke
+    r = run_train("--latent", "2", "--data", str(data), "--out", str(tmp_path / "o"), "--std-floor", "-1", "0.1")
+    assert r.returncode == 2 and "--std-floor" in r.stderr
+
+
+def test_deployed_encoders_do_not_amplify_sensor_noise():
+    """weights/encoder_nN.h on the walking states of its test vectors: noise of 0.3 of the standardisation
+    floor (3 mrad on the joint angles, or 0.03 rad/s on the joint rates) moves z by under half its spread on
+    the policy's training data (the policy header's input std of z): within the noise on z that the
+    imitation fit is trained to ignore (train/recipes: --z-noise 1, one spread). Encoders standardised by
+    the dataset's own std moved z by 2.7 to 4.9 spreads for the joint-angle noise, and the policies fell at
+    once in that noise (docs/AUTOENCODER.md)."""
+    from train import export
+    rng = np.random.default_rng(0)
+    for n in (2, 4, 8):
+        enc = export.module_from_header(os.path.join(TOP, "weights", f"encoder_n{n}.h"))
+        pol = export.module_from_header(os.path.join(TOP, "weights", f"policy_n{n}.h"))
+        arrays, _ = c_arrays(os.path.join(TOP, "weights", "vectors", f"encoder_n{n}.h"))
+        x = arrays[f"gait_tv_encoder_n{n}_in"].reshape(-1, ds.NX).astype(np.float64)
+        z_spread = pol.in_std.numpy()[:n].astype(np.float64)
+        for cols, sigma in ((slice(7, 31), 0.3 * ae.STD_FLOOR[0]), (slice(37, 61), 0.3 * ae.STD_FLOOR[1])):
+            xn = np.repeat(x, 32, 0)
+            xn[:, cols] += sigma * rng.standard_normal(xn[:, cols].shape)
+            with torch.no_grad():
+                z0 = enc(torch.from_numpy(np.repeat(x, 32, 0).astype(np.float32))).numpy()
+                z1 = enc(torch.from_numpy(xn.astype(np.float32))).numpy()
+            moved = float(np.mean(np.abs(z1 - z0) / z_spread))
+            assert moved < 0.5, (n, cols, sigma, moved)
+
+
 def test_holdout_is_the_end_of_every_gait(tmp_path):
     d = make_dataset(tmp_path / "d.npz", gaits=3, n=100)
     tr, ho = ds.split_indices(d, np.arange(len(d["x"])), 0.2)

@@ -608,7 +608,7 @@ def test_height_range(tmp_path):
 
 def test_gaitctl_with_policy(tmp_path):
     """scripts/gaitctl_with_policy.sh builds a gaitctl with a candidate policy header compiled in (here
-    weights/scratch/policy_n2.h) from the build under test (GAIT_BUILD, GAIT_MAKEVARS: the script reads
+    weights/scratch/policy_n2.h, with the encoder beside it that it was trained on) from the build under test (GAIT_BUILD, GAIT_MAKEVARS: the script reads
     them too), leaving that build and weights/ as they were; bad arguments are refused."""
     script = ROOT / "scripts" / "gaitctl_with_policy.sh"
     build = Path(os.environ.get("GAIT_BUILD", ROOT / "build"))
@@ -624,6 +624,12 @@ def test_gaitctl_with_policy(tmp_path):
     assert re.search(rf"policy_n2 .* sha256 {sha}", info), info
     deployed = re.search(r'GAIT_W_POLICY_N2_SHA256 "([0-9a-f]{16})', before[1].decode()).group(1)
     assert deployed != sha and deployed not in re.search(r"policy_n2 .*", info).group(0)
+    # the encoder beside the candidate (the one it was trained on) comes with it, and the planner accepts the pair
+    enc = re.search(r'GAIT_W_ENCODER_N2_SHA256 "([0-9a-f]{16})', (cand.parent / "encoder_n2.h").read_text()).group(1)
+    assert re.search(rf"encoder_n2 .* sha256 {enc}", info), info
+    r = subprocess.run([str(tmp_path / "c" / "gaitctl"), "sim", "--planner", "latent", "--duration", "0.5"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "walked 0.50 s" in r.stdout, r.stdout + r.stderr
     assert before == ((build / "gaitctl").stat().st_mtime, (ROOT / "weights" / "policy_n2.h").read_bytes())
     r = subprocess.run(["bash", str(script), "3", str(cand), str(tmp_path / "d")], capture_output=True, text=True)
     assert r.returncode == 2 and "N must be 2, 4 or 8" in r.stderr

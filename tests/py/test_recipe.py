@@ -115,16 +115,19 @@ def test_recipe_refusals(tmp_path):
     assert r.returncode == 2 and "not a stage" in r.stderr
 
 
-@pytest.mark.parametrize("n", [2, 4, 8])
-def test_repository_recipes_plan(n, tmp_path):
-    r = recipe(ROOT / "train" / "recipes" / f"n{n}.toml", "--dry-run", "--out", tmp_path / "dry")
+@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch"])
+def test_repository_recipes_plan(name, tmp_path):
+    n = int(name[1])
+    r = recipe(ROOT / "train" / "recipes" / f"{name}.toml", "--dry-run", "--out", tmp_path / "dry")
     assert r.returncode == 0, r.stderr
     ppo = [ln for ln in r.stdout.splitlines() if " -m train ppo " in ln]
     assert all(f"--latent {n} " in ln and "--seed 0 " in ln for ln in ppo) and ppo
-    if n == 2:  # the deployed N = 2's six phases, from scratch, to its 19 333 120 samples
+    ae = [ln for ln in r.stdout.splitlines() if " -m train ae " in ln]
+    assert len(ae) == 1 and "--std-floor" not in ae[0]  # the standardisation floor is train/ae.py's default
+    if name == "n2_scratch":  # the paper's method: six phases from scratch, to 19 333 120 samples
         assert len(ppo) == 6 and "--init" not in ppo[0] and all("--resume" in ln for ln in ppo[1:])
         assert "--max-samples 19333120" in ppo[-1]
-    else:       # the fine-tune of the refit of a DAgger imitation
+    else:       # the deployed policies: a fine-tune of the refit of a DAgger imitation
         assert "--init" in ppo[0] and "refit/model.pt" in ppo[0]
         assert any(" -m train imitate " in ln and "--refit" in ln for ln in r.stdout.splitlines())
     assert not (tmp_path / "dry").exists() or not any((tmp_path / "dry").iterdir())

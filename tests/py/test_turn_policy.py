@@ -160,7 +160,7 @@ def test_turn_recipe_plan(tmp_path):
     lines = r.stdout.splitlines()
     ppo = [ln for ln in lines if " -m train ppo " in ln]
     assert len(ppo) == 1 and ppo[0].endswith("--init " + os.path.join(REPO, "weights", "policy_n2.h"))
-    for opt in ("--layout turn", "--wz-range -0.5 0.5", "--obs-clip 0", "--latent 2 ", "--lib " + BUILD):
+    for opt in ("--layout turn", "--wz-range -0.5 0.5", "--latent 2 ", "--lib " + BUILD):
         assert opt in ppo[0], opt
     assert not any(" -m train collect " in ln or " -m train ae " in ln for ln in lines)
     assert any(" -m train export " in ln and "ppo/last.pt" in ln for ln in lines)
