@@ -70,7 +70,8 @@ def test_info_shows_each_envelope():
     assert len(env) == 3, r.stdout
     assert env[0] == ("-0.75", "1.4", "-0.2", "0.2", "0.9", "1.05")  # policy_n2: trained with heights
     assert env[1] == env[2] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")
-    assert len(re.findall(r"^      determined: inferred from the metadata", r.stdout, re.M)) == 3
+    # the recipes' PPO runs record the ranges they drew (older headers had them inferred from the metadata)
+    assert len(re.findall(r"^      determined: recorded by the training run", r.stdout, re.M)) == 3
     assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 9
 
 
