@@ -163,7 +163,8 @@ def config_world(**kw):
 
 # The default configuration's rollouts recorded before the per-episode randomisation existed: with no
 # randomisation configured the environment still gives them bit for bit (sha256 of the arrays). Fresh
-# process, fresh QP workspaces, as above.
+# process, fresh QP workspaces, as above. The observations' z (their first N = 2 columns) is left out: it is
+# the compiled encoder's, which retraining changes, while ALIP's actions drive the robot without it.
 RECORDED = r"""
 import hashlib, sys, numpy as np
 from train.env import Env, Envs
@@ -179,17 +180,17 @@ O, R, B = [obs], [], []
 for k in range(40):
     obs, info = e.step(info["expert"] + 0.01 * np.sin(1.7 * k + np.arange(4)))
     O.append(obs); R.append(float(info["reward"])); B.append(np.array(info["base"]))
-print(digest(np.array(O), np.array(R), np.array(B)))
+print(digest(np.array(O)[..., 2:], np.array(R), np.array(B)))
 v = Envs(n=2, latent=2, lib=lib, max_steps=15, threads=1)
 obs = v.reset(3)
 O, F, R, D = [obs], [], [], []
 for k in range(40):
     obs, rew, done, fin, info = v.step(v.expert + 0.01 * np.sin(1.7 * k + np.arange(4)))
     O.append(obs); F.append(fin); R.append(rew); D.append(done)
-print(digest(np.array(O), np.array(F), np.array(R), np.array(D, dtype=np.int8)))
+print(digest(np.array(O)[..., 2:], np.array(F)[..., 2:], np.array(R), np.array(D, dtype=np.int8)))
 """
-RECORDED_SHA = ["f071775f0f4d5a3675317bead842c4c683f298aba5e7afb3a2872d5345b4f2cd",   # Env, seed 7
-                "dfd6bcab7717c860f229966b36722be2a78de9bd7eb874374e4da383adeab6c5"]   # Envs, seed 3, resets
+RECORDED_SHA = ["75b7a73b2dccf1e07484f54aa66d968f117fe43a8782136ac2d88132fbfbcf26",   # Env, seed 7
+                "2ab24d706ea5275c988670491934998750bf34420cc52b381c60c6b2fa742e76"]   # Envs, seed 3, resets
 
 
 def test_default_config_repeats_the_recorded_trajectories():
