@@ -150,6 +150,9 @@ def train(args):
     if args.epochs < 1 or args.batch < 1 or not (0 < args.holdout < 1):
         print("train ae: --epochs and --batch must be positive and --holdout in (0, 1)", file=sys.stderr)
         return 2
+    if min(args.std_floor) < 0:
+        print("train ae: --std-floor must be >= 0", file=sys.stderr)
+        return 2
     out = args.out or os.path.join(ds.RUNS_DIR, f"ae_n{args.latent}")
     final = os.path.join(out, "model.pt")
     if os.path.exists(final) and not args.force:
@@ -165,9 +168,6 @@ def train(args):
         idx = ds.subset_indices(data, args.subset)
     tr, ho = ds.split_indices(data, idx, args.holdout)
     x = data["x"].astype(np.float32)
-    if min(args.std_floor) < 0:
-        print("train ae: --std-floor must be >= 0", file=sys.stderr)
-        return 2
     mean, std = standardiser(x[tr], args.std_floor)
 
     dev = args.device

@@ -134,9 +134,9 @@ VX_BINS = (-0.75, -0.25, 0.25, 0.75, 1.1, 1.4)  # bins of the v_x^d in force at 
 
 
 def train_dist(act, n, lib, steps, seed, name, cfg):
-    """One planner, act(obs, envs) -> actions (policy_actor's, or ALIP's envs.expert), on PPO's command distribution (cfg: the environment's
-    options beyond the defaults): falls, reward per step, velocity error while walking, and the falls
-    by the v_x^d (and |v_y^d|) in force when the episode ended."""
+    """One planner, act(obs, envs) -> actions (policy_actor's, or ALIP's envs.expert), on PPO's command
+    distribution (cfg: the environment's options beyond the defaults): falls, reward per step, velocity
+    error while walking, and the falls by the v_x^d (and |v_y^d|) in force when the episode ended."""
     from train.env import Envs
     envs = Envs(n=4, latent=n, lib=lib, **cfg)
     obs = envs.reset(seed)

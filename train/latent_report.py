@@ -20,14 +20,9 @@ import numpy as np
 from train import ae
 from train import dataset as ds
 from train import latent_metrics as lm
+from train.export import shown_paths
 
 TOP = os.path.dirname(ds.TRAIN_DIR)
-
-
-def repo_rel_cmd(cmd):
-    """A recorded command with this checkout's absolute paths made relative to it (a document names no
-    machine's paths)."""
-    return cmd.replace(TOP + os.sep, "") if cmd else cmd
 
 
 def channel(names, *cands):
@@ -262,7 +257,7 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
     L.append("Commands:\n")
     L.append("```")
     for n in Ns:
-        L.append(repo_rel_cmd(models[n][3]["meta"]["command"]))
+        L.append(shown_paths(models[n][3]["meta"]["command"]))
     L.append("```\n")
     L.append("![loss curves](ae_loss.png)\n")
     L.append("## Reconstruction\n")
@@ -314,10 +309,10 @@ def write_markdown(args, d, models, Ns, mse, chans, ch_rmse, rows, g, tr, ho):
              "training loss (start of each run) sits above the held-out loss (its end).\n")
     L.append("## Commands\n")
     L.append("```")
-    L.append(repo_rel_cmd(dm.get("command")) or (f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}" + (
+    L.append(shown_paths(dm["command"]) if dm.get("command") else (f"python -m train collect --seed {dm.get('seed', 0)} --out {rel}" + (
         f"  # with --gaitctl/--model of a build of {dm['git']}" if dm.get("git") != dm.get("git_train") else "")))
     for n in Ns:
-        L.append(repo_rel_cmd(models[n][3]["meta"]["command"]))
+        L.append(shown_paths(models[n][3]["meta"]["command"]))
     cmd = f"python -m train.latent_report --data {rel} --latent {args.latent}"
     if os.path.abspath(args.runs) != os.path.abspath(ds.RUNS_DIR):
         cmd += f" --runs {args.runs}"

@@ -148,9 +148,8 @@ def test_standardiser_floor(smoke, tmp_path):
     assert std[40] == pytest.approx(x[:, 40].std(), rel=1e-6)
     _, raw = ae.standardiser(x, (0.0, 0.0))
     assert raw[11] == pytest.approx(x[:, 11].std(), rel=1e-5) and raw[41] == pytest.approx(x[:, 41].std(), rel=1e-5)
-    _, _, out, _ = smoke
+    _, data, out, _ = smoke
     assert json.loads((out / "meta.json").read_text())["std_floor"] == list(ae.STD_FLOOR)
-    _, data, _, _ = smoke
     r = run_train("--latent", "2", "--data", str(data), "--out", str(tmp_path / "o"), "--std-floor", "-1", "0.1")
     assert r.returncode == 2 and "--std-floor" in r.stderr
 
@@ -170,11 +169,14 @@ def test_deployed_encoders_do_not_amplify_sensor_noise():
         arrays, _ = c_arrays(os.path.join(TOP, "weights", "vectors", f"encoder_n{n}.h"))
         x = arrays[f"gait_tv_encoder_n{n}_in"].reshape(-1, ds.NX).astype(np.float64)
         z_spread = pol.in_std.numpy()[:n].astype(np.float64)
-        for cols, sigma in ((slice(7, 31), 0.3 * ae.STD_FLOOR[0]), (slice(37, 61), 0.3 * ae.STD_FLOOR[1])):
-            xn = np.repeat(x, 32, 0)
+        x0 = np.repeat(x, 32, 0)
+        with torch.no_grad():
+            z0 = enc(torch.from_numpy(x0.astype(np.float32))).numpy()
+        # the 24 joint angles x[7:NQ] and the 24 joint rates x[NQ + 6:] (gait/features.h)
+        for cols, sigma in ((slice(7, ds.NQ), 0.3 * ae.STD_FLOOR[0]), (slice(ds.NQ + 6, ds.NX), 0.3 * ae.STD_FLOOR[1])):
+            xn = x0.copy()
             xn[:, cols] += sigma * rng.standard_normal(xn[:, cols].shape)
             with torch.no_grad():
-                z0 = enc(torch.from_numpy(np.repeat(x, 32, 0).astype(np.float32))).numpy()
                 z1 = enc(torch.from_numpy(xn.astype(np.float32))).numpy()
             moved = float(np.mean(np.abs(z1 - z0) / z_spread))
             assert moved < 0.5, (n, cols, sigma, moved)

@@ -608,8 +608,9 @@ def test_height_range(tmp_path):
 
 def test_gaitctl_with_policy(tmp_path):
     """scripts/gaitctl_with_policy.sh builds a gaitctl with a candidate policy header compiled in (here
-    weights/scratch/policy_n2.h, with the encoder beside it that it was trained on) from the build under test (GAIT_BUILD, GAIT_MAKEVARS: the script reads
-    them too), leaving that build and weights/ as they were; bad arguments are refused."""
+    weights/scratch/policy_n2.h, with the encoder beside it that it was trained on) from the build under
+    test (GAIT_BUILD, GAIT_MAKEVARS: the script reads them too), leaving that build and weights/ as they
+    were; bad arguments are refused."""
     script = ROOT / "scripts" / "gaitctl_with_policy.sh"
     build = Path(os.environ.get("GAIT_BUILD", ROOT / "build"))
     assert (build / "libgait.a").exists(), f"{build} is not built (make)"
