@@ -8,6 +8,7 @@
 #include <unistd.h>
 #include "cli.h"
 #include "gait/controller.h"
+#include "gait/mlp.h"
 
 int cli_usage_error(const char *cmd, const char *fmt, ...) {
   va_list ap;
@@ -86,4 +87,14 @@ int cli_parse(const char *cmd, const char *usage, const cli_opt *opts, int nopts
 }
 
 const char *cli_model_path(const char *given) { return given ? given : gait_default_model_path(); }
+
+int cli_policy_option(const char *cmd, const char *policy, int latent_planner, int *latent_n) {
+  if (!policy) return CLI_OK;
+  const gait_net *pol;
+  if (gait_net_find_name(policy, &pol) || pol->kind != GAIT_NET_POLICY)
+    return cli_usage_error(cmd, "--policy: no policy named '%s' (gaitctl info lists them)", policy);
+  if (!latent_planner) return cli_usage_error(cmd, "--policy is the latent planner's");
+  *latent_n = pol->latent_n;
+  return CLI_OK;
+}
 

@@ -25,6 +25,11 @@ void cli_print_help(FILE *f, const char *cmd, const char *usage, const cli_opt *
 int cli_usage_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 /* --model, else gait_default_model_path(): $GAIT_MODEL, else the installed one, else the source tree's. */
 const char *cli_model_path(const char *given);
+/* --policy NAME (a policy of the registry: gaitctl info lists them) for the latent planner: sets
+ * *latent_n to its latent size. CLI_OK when policy is NULL; else CLI_USAGE (reported) for a name that is
+ * no policy, or when the planner is not the latent one. */
+int cli_policy_option(const char *cmd, const char *policy, int latent_planner, int *latent_n);
+#define CLI_POLICY_HELP "the latent planner's policy by name (gaitctl info lists them), e.g. policy_n2_turn, which also reads the yaw rate; it sets the latent size (default policy_nN, the paper's inputs)"
 
 int cmd_sim(int argc, char **argv);
 int cmd_lcm(int argc, char **argv);

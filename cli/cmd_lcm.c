@@ -54,7 +54,7 @@ static void on_command(const lcm_recv_buf_t *rb, const char *ch, void *user) {
 }
 
 typedef struct {
-  const char *url, *planner, *model, *start, *state_ch, *command_ch;
+  const char *url, *planner, *model, *start, *state_ch, *command_ch, *policy; /* policy: --policy, NULL: policy_nN */
   int latent, allow_untrained, quiet, no_skip;
   double duration;
   lcm_loop_opts lo;
@@ -80,6 +80,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
     {"--url", OPT_STRING, &a->url, "URL", "LCM URL (default " LCM_LOOP_DEFAULT_URL ")", NULL},
     {"--planner", OPT_STRING, &planner, "NAME", "latent (default) or alip", NULL},
     {"--latent", OPT_INT, &a->latent, "N", "latent size of the latent planner: 2, 4 or 8 (default 2)", NULL},
+    {"--policy", OPT_STRING, &a->policy, "NAME", CLI_POLICY_HELP, NULL},
     {"--allow-untrained", OPT_FLAG, &a->allow_untrained, "", "run on weights marked untrained", NULL},
     {"--model", OPT_STRING, &a->model, "FILE", "MJCF model (default: models/digit.xml)", NULL},
     {"--state-channel", OPT_STRING, &a->state_ch, "CH", "robot state in (default GAIT_STATE)", NULL},
@@ -114,6 +115,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   else return cli_usage_error("lcm", "--planner: '%s' is not latent or alip", planner);
   a->planner = planner;
   if (a->latent != 2 && a->latent != 4 && a->latent != 8) return cli_usage_error("lcm", "--latent must be 2, 4 or 8");
+  if ((rc = cli_policy_option("lcm", a->policy, cfg->planner == GAIT_PLANNER_LATENT, &a->latent))) return rc;
   if (!(hold_ms > 0 && hold_ms <= 10000)) return cli_usage_error("lcm", "--hold-ms must be in (0, 10000]");
   if (!(status_hz > 0 && status_hz <= 1000)) return cli_usage_error("lcm", "--status-hz must be in (0, 1000]");
   if (max_rejects < 1) return cli_usage_error("lcm", "--max-rejects must be at least 1");
@@ -148,6 +150,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   lo->max_rate = max_rate;
   lo->max_joint_vel = max_joint_vel;
   cfg->latent_n = a->latent;
+  cfg->policy = a->policy;
   cfg->qp_max_iter = qp_max_iter;
   cfg->allow_untrained = a->allow_untrained;
   cfg->model_path = cli_model_path(a->model);

@@ -306,6 +306,7 @@ typedef struct {
   gait_planner_kind kind;      /* --planner */
   int seen_planner;
   int stand, latent_n, allow_untrained;
+  const char *policy;          /* --policy NAME, NULL: policy_nN */
   double height;               /* 0: the controller's default */
   double min_step_y, retarget_accel;
   int seen_min_step_y, seen_retarget_accel;
@@ -357,6 +358,7 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
     {"--noise", OPT_DOUBLE, &o->noise, "SIGMA", "with --seed: std of the noise, rad on the 20 driven joints and m/s on the base (default 0.01)", NULL},
     {"--stand", OPT_FLAG, &o->stand, "", "hold the standing pose (no planner, no walking)", NULL},
     {"--latent", OPT_INT, &o->latent_n, "N", "latent size of the latent planner: 2, 4 or 8 (default 2)", NULL},
+    {"--policy", OPT_STRING, &o->policy, "NAME", CLI_POLICY_HELP, NULL},
     {"--allow-untrained", OPT_FLAG, &o->allow_untrained, "", "let the latent planner walk on weights marked untrained", NULL},
     {"--model", OPT_STRING, &o->model, "FILE", "the controller's MJCF model (default: models/digit.xml), and the simulated robot's without --plant", NULL},
     {"--video", OPT_STRING, &o->vo.video_path, "FILE", "render offscreen to a video file (.mp4)", NULL},
@@ -376,6 +378,7 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
   else if (!strcmp(planner, "latent")) o->kind = GAIT_PLANNER_LATENT;
   else return cli_usage_error("sim", "--planner: '%s' is not alip or latent", planner);
   if (o->latent_n != 2 && o->latent_n != 4 && o->latent_n != 8) return cli_usage_error("sim", "--latent must be 2, 4 or 8");
+  if ((rc = cli_policy_option("sim", o->policy, o->kind == GAIT_PLANNER_LATENT && !o->stand, &o->latent_n))) return rc;
   if (o->seen_duration && !(o->duration > 0 && o->duration <= 3600)) return cli_usage_error("sim", "--duration must be in (0, 3600] s");
   if (o->height != 0 && !(o->height > 0.3 && o->height <= 1.5)) return cli_usage_error("sim", "--height must be in (0.3, 1.5] m");
   if (!(o->noise >= 0 && o->noise <= 0.2)) return cli_usage_error("sim", "--noise must be in [0, 0.2]");
@@ -449,6 +452,7 @@ static int sim_load_controller(const sim_opts *o, const char *path, sim_run *r) 
   cfg.model_path = path;
   cfg.planner = o->stand ? GAIT_PLANNER_ALIP : o->kind; /* standing runs no planner: no weights needed */
   cfg.latent_n = o->latent_n;
+  cfg.policy = o->policy;
   cfg.allow_untrained = o->allow_untrained;
   if (o->height > 0) cfg.height = o->height;
   if (o->seen_min_step_y) cfg.min_step_y = o->min_step_y;
@@ -794,7 +798,8 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
          "retargets limited: %ld\n",
          ticks ? r->feet_min : 0.0, ticks ? r->feet_sum / ticks : 0.0, out->target_clamps, out->retarget_limits);
   const gait_net *pol;
-  if (!o->stand && r->kind == GAIT_PLANNER_LATENT && !gait_net_find(GAIT_NET_POLICY, o->latent_n, &pol))
+  if (!o->stand && r->kind == GAIT_PLANNER_LATENT &&
+      !(o->policy ? gait_net_find_name(o->policy, &pol) : gait_net_find(GAIT_NET_POLICY, o->latent_n, &pol)))
     print_envelope(pol, out->cmd_clamps);
   if (ticks > 0) {
     float *tick_us = r->tick_us;

@@ -665,7 +665,8 @@ def latent_claim(rows):
 
 # ---- figures ------------------------------------------------------------------------------------
 
-COLORS = {"ALIP": "tab:red", "latent N=2": "tab:blue", "latent N=4": "tab:green", "latent N=8": "tab:purple"}
+COLORS = {"ALIP": "tab:red", "latent N=2": "tab:blue", "latent N=4": "tab:green", "latent N=8": "tab:purple",
+          "latent N=2 turn": "tab:orange"}
 
 
 def figures(R, out):
@@ -1193,6 +1194,7 @@ def claims(R, okc, status):
 # ---- turning (beyond the paper: the yaw-rate command) ------------------------------------------
 
 TURN_CTRLS = ("ALIP", "latent N=2")
+TURN_VARIANTS = {"latent N=2 turn": "policy_n2_turn"}  # policies of the turning layout, when compiled in
 TURN_RAMP = 1.5                # s: speed and yaw rate ramp up together from standing (the radius stays)
 TURN_CIRCLE = (0.5, 0.25, 30.0)  # v m/s, w_z rad/s, s: a 2 m-radius circle
 TURN_INPLACE = (0.5, 10.0)     # w_z rad/s, s: turning in place (after a 0.5 s ramp)
@@ -1278,14 +1280,27 @@ def heading_summary(text):
     return tuple(float(g) for g in m.groups()) if m else None
 
 
+def turn_variants(gaitctl, tmp):
+    """The turning-layout policies gaitctl has compiled in (gaitctl sim --policy NAME), as controllers; a
+    policy gaitctl refuses (not compiled in, untrained) is left out."""
+    out = []
+    for name, pol in TURN_VARIANTS.items():
+        args = ["--planner", "latent", "--policy", pol]
+        r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
+                           text=True, timeout=120, cwd=tmp)
+        if r.returncode == 0:
+            out.append({"name": name, "args": args, "status": "ok", "n": 2, "policy_name": pol})
+    return out
+
+
 def turning_plan(cfg, ctrls, pdir, tmp, seed):
-    """The turning runs of ALIP and the latent N = 2 policy, and their profile files."""
+    """The turning runs of ALIP, the latent N = 2 policy and the turning variants, and their profile files."""
     jobs = []
     for case, (pts, comment) in turning_profiles().items():
         path = os.path.join(pdir, "turn_" + case.replace(" ", "_") + ".txt")
         write_turn_profile(path, pts, comment)
         for c in ctrls:
-            if c["status"] != "ok" or c["name"] not in TURN_CTRLS:
+            if c["status"] != "ok" or c["name"] not in TURN_CTRLS + tuple(TURN_VARIANTS):
                 continue
             name = f"turn {c['name']} {case}"
             args = [*c["args"], "--profile", path, "--seed", str(seed)]
@@ -1424,11 +1439,19 @@ def turning_report(R, quick):
              "axes). *End position error*: against where the command would have put it, so it also counts the "
              "lag along the path. *Fitted radius*: a least-squares circle through the base positions from "
              f"t = {TURN_RAMP + 2:g} s.\n")
-    L.append("The latent policies are the paper's, trained without turning. Their inputs (velocity error, "
-             "desired velocity, the previous action) and their action are heading-frame quantities, so the "
-             "turning command frame steers them with no change of input layout; how far they follow is what "
-             "the rows above measure. A policy retrained with ω_z drawn in its commands (the environment's "
-             "`wz_min`/`wz_max`, default 0) is not part of this report.\n")
+    L.append("*latent N=2* is the paper's policy, trained without turning. Its inputs (velocity error, "
+             "desired velocity, the previous action) and its action are heading-frame quantities, so the "
+             "turning command frame steers it with no change of input layout; how far it follows is what "
+             "its rows measure.\n")
+    variants = [c for c in TURN_VARIANTS if c in R]
+    if variants:
+        L.append(", ".join(f"*{c}* (`--policy {TURN_VARIANTS[c]}`)" for c in variants) +
+                 ": the turning input layout, which also reads the commanded yaw rate, fine-tuned from the "
+                 "paper's N = 2 with yaw rates drawn in its commands (train/recipes/n2_turn.toml, "
+                 "docs/TRAINING.md).\n")
+    else:
+        L.append("No policy of the turning layout (the paper's inputs and the yaw rate: `--policy "
+                 "policy_n2_turn`) is compiled into this gaitctl.\n")
     L.append("Commands:\n")
     L.append("```")
     for c, cases in R.items():
@@ -1517,7 +1540,7 @@ def _main(args, gaitctl, tool):
     try:
         ctrls = controllers(gaitctl, args.latent, tmp)
         jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
-        jobs += turning_plan(cfg, ctrls, pdir, tmp, args.seed)
+        jobs += turning_plan(cfg, ctrls + turn_variants(gaitctl, tmp), pdir, tmp, args.seed)
         okc = [c for c in ctrls if c["status"] == "ok"]
         push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
         npush = len(push_ctrl) * (len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"]) +

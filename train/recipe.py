@@ -34,7 +34,8 @@ sampled, so [ray] is no part of the stages' hashes: a run started on one machine
 
 Stopping and resuming: OUT/recipe_state.json records each finished stage with a hash of its options
 and of everything before it. A rerun skips the finished stages (and refuses when a finished stage's
-options have changed: that is another recipe, give another --out), restarts a stage that was stopped
+options have changed: that is another recipe, give another --out; [[ppo]] phases appended after the
+ones a finished run holds are the exception: the run goes on with them, then screens and exports again), restarts a stage that was stopped
 before it finished (collect, ae, imitate, refit, screen: each is a function of its seed, so the restart
 gives what an uninterrupted run would), and goes on with a stopped PPO phase from the run's state.pt
 (the last finished iteration; a phase's --critic-warmup counts the iterations it already ran).
@@ -384,11 +385,33 @@ class Runner:
             shutil.copy(final / "vectors" / h.name, dst / "vectors" / h.name)
             print(f"recipe: {h.name} -> {dst} (policy: {pick})")
 
+    def grow_ppo(self, state, hashes):
+        """A finished run whose recipe has gained [[ppo]] phases after the ones it ran (each of those with
+        the same options and everything before it the same) goes on: the ppo stage and the stages after
+        it are no longer done, and the new phases resume the run where its last phase ended."""
+        rec = state["stages"].get("ppo", {})
+        done = state.get("ppo_phases_done", {})
+        if not rec.get("done") or rec["hash"] == hashes.get("ppo") or not done:
+            return
+        if any(state["stages"].get(st, {}).get("hash") not in (None, hashes[st]) for st in STAGES[:STAGES.index("ppo")]
+               if st in hashes):
+            return  # an earlier stage differs: go() refuses
+        phases = self.r.get("ppo", [])
+        if len(phases) <= len(done) or any(done.get(str(k)) != self.phase_hash(k) for k in range(len(done))):
+            return  # not the same phases with more after them: go() refuses
+        print(f"recipe: the recipe has {len(phases) - len(done)} PPO phase(s) after the {len(done)} this run "
+              f"finished: the run goes on from them", flush=True)
+        for st in STAGES[STAGES.index("ppo"):]:
+            state["stages"].pop(st, None)
+        if not self.a.dry_run:
+            self.write_state(state)
+
     # --- the whole run ---------------------------------------------------------------------------
     def go(self):
         self.out.mkdir(parents=True, exist_ok=True)
         hashes = self.hashes()
         state = self.read_state()
+        self.grow_ppo(state, hashes)
         for st, rec in state["stages"].items():
             if rec.get("done") and st in hashes and rec["hash"] != hashes[st]:
                 raise RecipeError(f"recipe: {self.out}: stage {st} was run with other options or an earlier stage's "

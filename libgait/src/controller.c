@@ -179,7 +179,8 @@ static int setup_model(gait_model *m, char *err, int errlen) {
   gait_robot_free(probe);
   if (rc) return rc;
   if (c->planner == GAIT_PLANNER_LATENT &&
-      (rc = gait_latent_init(&m->latent, c->latent_n, c->allow_untrained, err, errlen)))
+      (rc = c->policy ? gait_latent_init_policy(&m->latent, c->policy, c->allow_untrained, err, errlen)
+                      : gait_latent_init(&m->latent, c->latent_n, c->allow_untrained, err, errlen)))
     return rc;
   gait_alip_params_default(&m->alip);
   m->alip.step_width = c->step_width;

@@ -92,6 +92,25 @@ def test_tiny_recipe_stops_resumes_and_records_itself(tmp_path):
     # a finished run reruns nothing
     r = recipe(rfile, "--out", out, "--weights-out", w)
     assert r.returncode == 0 and " -m train " not in r.stdout, r.stdout
+    # a phase appended to the finished recipe: the run goes on from its state (the first two phases are not
+    # rerun), then screens and exports again, with the grown recipe in the headers
+    grown = TINY.replace("[screen]", '[[ppo]]\nuntil = 60\nargs = ["--lr", "1e-4"]\n[screen]')
+    rfile.write_text(grown)
+    r = recipe(rfile, "--out", out, "--weights-out", w)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "1 PPO phase(s) after the 2 this run finished" in r.stdout
+    ppo_cmds = [ln for ln in r.stdout.splitlines() if " -m train ppo " in ln]
+    assert len(ppo_cmds) == 1 and "--resume" in ppo_cmds[0] and "--max-samples 60" in ppo_cmds[0]
+    assert torch.load(out / "ppo" / "state.pt", weights_only=False)["samples"] == 60
+    assert " -m train.screen " in r.stdout
+    assert define((w / "policy_n2.h").read_text(), "GAIT_W_POLICY_N2_RECIPE_SHA256") == \
+        hashlib.sha256(grown.encode()).hexdigest()
+    # a phase appended while an earlier one changed: refused
+    rfile.write_text(grown.replace('until = 24\nargs = []', 'until = 24\nargs = ["--lr", "1e-3"]')
+                     .replace("until = 60", "until = 72"))
+    r = recipe(rfile, "--out", out, "--weights-out", w)
+    assert r.returncode == 2 and "was run with other options" in r.stderr, r.stdout + r.stderr
+    rfile.write_text(TINY)
     # a finished stage's options changed: another recipe, refused
     rfile.write_text(TINY.replace('"--epochs", "2"', '"--epochs", "3"'))
     r = recipe(rfile, "--out", out, "--weights-out", w)

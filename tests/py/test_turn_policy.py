@@ -168,3 +168,26 @@ def test_turn_recipe_plan(tmp_path):
     bad.write_text('latent = 2\ninit = "weights/policy_n2.h"\n[ae]\nargs = []\n[[ppo]]\nuntil = 10\nargs = []\n')
     r = run(bad, "--dry-run", "--out", tmp_path / "dry2")
     assert r.returncode == 2 and "[ae] with init" in r.stderr
+
+
+def test_gaitctl_policy_option(tmp_path):
+    """gaitctl sim/lcm --policy NAME: a registry policy by name for the latent planner. policy_n2 by name is
+    the default run exactly (byte-identical logs); a name that is no policy, or --policy with ALIP, is a
+    one-line error and exit 2."""
+    import subprocess
+    gaitctl = os.environ.get("GAITCTL", os.path.join(BUILD, "gaitctl"))
+    run = lambda *a: subprocess.run([gaitctl, *map(str, a)], capture_output=True, text=True, timeout=300)
+    logs = []
+    for extra in ([], ["--policy", "policy_n2"]):
+        log = tmp_path / f"log{len(logs)}.csv"
+        r = run("sim", "--speed", "0.4", "--yaw-rate", "0.3", "--duration", "1.5", "--seed", "1", "--log", log, *extra)
+        assert r.returncode == 0, r.stderr
+        logs.append(log.read_bytes())
+    assert logs[0] == logs[1]
+    for cmd, args, msg in (("sim", ["--policy", "encoder_n2"], "no policy named 'encoder_n2'"),
+                           ("sim", ["--policy", "policy_n3"], "no policy named 'policy_n3'"),
+                           ("sim", ["--planner", "alip", "--policy", "policy_n2"], "--policy is the latent planner's"),
+                           ("lcm", ["--policy", "nope"], "no policy named 'nope'"),
+                           ("lcm", ["--planner", "alip", "--policy", "policy_n2"], "--policy is the latent planner's")):
+        r = run(cmd, *args, "--duration", "0.1")
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, (cmd, args, r.stderr)
