@@ -14,12 +14,15 @@ static void print_weights(void) {
     int len = 0;
     for (int l = 0; l <= n->n_layers && len < (int)sizeof dims; l++)
       len += snprintf(dims + len, sizeof dims - (size_t)len, l ? "-%d" : "%d", n->dims[l]);
-    printf("  %-11s %-18s %-9s sha256 %.16s  %s\n", n->name, dims, n->trained ? "trained" : "UNTRAINED", n->sha256,
+    printf("  %-14s %-18s %-9s sha256 %.16s  %s\n", n->name, dims, n->trained ? "trained" : "UNTRAINED", n->sha256,
            n->source);
     printf("    producer: %s\n    data: %s\n    training: %s; final loss: %s\n", n->producer, n->data, n->training,
            n->final_loss);
     if (n->in_clip > 0) printf("    input clip: normalised inputs clipped to +-%g\n", n->in_clip);
     else printf("    input clip: none\n");
+    if (n->kind == GAIT_NET_POLICY && n->layout != GAIT_POLICY_LAYOUT_PAPER)
+      printf("    input layout: %s: the paper's inputs, then the commanded yaw rate (gaitctl sim --policy %s)\n",
+             gait_policy_layout_name(n->layout), n->name);
     if (n->kind == GAIT_NET_POLICY) {
       const gait_cmd_envelope *e = &n->envelope;
       if (!e->known) printf("    command envelope: not recorded (the latent planner clamps nothing)\n");

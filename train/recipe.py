@@ -23,8 +23,9 @@ refused). In args, {seed}, {out} and {recipe_dir} are replaced.
 A fine-tune (train/recipes/n2_turn.toml): a top-level `init = "weights/policy_n2.h"` (a policy header or
 checkpoint, relative to the repository) starts the first [[ppo]] phase from that policy. There is then no
 collect, ae, imitate or refit: the environment is the build's own (its encoder is weights/'s, which the
-policy must have been trained on), so `lib` builds nothing. Without a [screen] the export takes the PPO
-run's last policy (OUT/ppo/last.pt) and copies only the policy header (and its test vectors).
+policy must have been trained on), so `lib` builds nothing. The export takes the [screen]'s pick (the
+PPO run's last policy, OUT/ppo/last.pt, without one) and copies only the policy header (and its test
+vectors).
 
 Where PPO samples: a [ray] table (address = "local" or the head's host:port, workers = K, and optionally
 worker_cpus = C, ship = true) runs every phase's rollouts on Ray (python -m train ppo --ray ...) and the
@@ -348,7 +349,7 @@ class Runner:
 
     def export(self, state):
         if self.init:
-            return self.export_policy()
+            return self.export_policy(state)
         pick = "PICK" if self.a.dry_run else state["stages"]["screen"]["pick"]
         final = self.out / "final"
         shutil.rmtree(final, ignore_errors=True)
@@ -369,12 +370,15 @@ class Runner:
             shutil.copy(src.parent / "vectors" / name, dst / "vectors" / name)
         print(f"recipe: {', '.join(name for _, name in files)} -> {dst} (policy: {pick})")
 
-    def export_policy(self):
-        """A fine-tune's export: its policy (the screen's pick, else the run's last) with the recipe; the
-        policy header alone goes to --weights-out."""
+    def export_policy(self, state):
+        """A fine-tune's export: its policy (the screen's pick when the recipe has a [screen], else the run's
+        last) with the recipe; the policy header alone goes to --weights-out."""
         final = self.out / "final"
         shutil.rmtree(final, ignore_errors=True)
-        pick = self.out / "ppo" / "last.pt"
+        if not self.r.get("screen"):
+            pick = self.out / "ppo" / "last.pt"
+        else:
+            pick = "PICK" if self.a.dry_run else state["stages"]["screen"]["pick"]
         self.run([self.py, "-m", "train", "export", pick, "--out", final, "--recipe", self.out / "recipe.toml"])
         if self.a.dry_run:
             return

@@ -68,10 +68,11 @@ def pick(rows):
     return min(ok, key=lambda r: (-r["rank_walked"], r["gate_rms"]))
 
 
-def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds):
+def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds, pol=None):
     from train import eval_policy as ep
     from train.runfiles import load_policy
-    pol, _ = load_policy(torch, str(path), n, "screen")
+    if pol is None:
+        pol, _ = load_policy(torch, str(path), n, "screen")
     pol.eval()
     act = ep.policy_actor(torch, pol)
     row = {"gate_walked": 0, "gate_runs": 0, "gate_fall_s": "", "gate_rms": math.nan, "rank_walked": 0,
@@ -98,11 +99,15 @@ def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds
 
 
 def screen_file(envs, torch, path, n, lib, gate_prof, gate_seeds, rank_prof, rank_seeds):
-    """screen_one on an environment of envs ({latent: Env}, made on first use), for a run here or a task."""
+    """screen_one on an environment of envs ({(latent, input layout): Env}, made on first use), for a run here
+    or a task. The screen's profiles command no yaw rate, so a turning-layout policy reads 0 for it."""
     from train.env import Env
-    if n not in envs:
-        envs[n] = Env(latent=n, lib=lib, cmd_change_prob=0.0, max_steps=100000)
-    return screen_one(envs[n], torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds)
+    from train.runfiles import load_policy
+    pol, _ = load_policy(torch, str(path), n, "screen")
+    key = (n, pol.layout)
+    if key not in envs:
+        envs[key] = Env(latent=n, lib=lib, layout=pol.layout, cmd_change_prob=0.0, max_steps=100000)
+    return screen_one(envs[key], torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds, pol=pol)
 
 
 def expected_build(lib):

@@ -342,13 +342,21 @@ def test_screen_runs_snapshots(tmp_path):
         nets.linears(pol.net)[-1].bias.fill_(8.0)
     nets.save_policy_checkpoint(run / "model_i10.pt", pol, dict(meta))
     (run / "model_i15.pt").write_bytes((run / "model_i10.pt").read_bytes())  # left out by --every 10
+    # a snapshot of the turning layout, screened in an environment of its own layout: the deployed network
+    # widened by a zero column computes what it does (to float32 rounding: 11 inputs sum in another order),
+    # so it scores the same
+    good, _ = load_policy(torch, tmp_path / "deployed.h", 2, "test")
+    nets.save_policy_checkpoint(run / "model_i20.pt", nets.widen(good, "turn"), dict(meta))
     out = tmp_path / "s.csv"
     r = subprocess.run([sys.executable, "-m", "train.screen", str(run), str(tmp_path / "deployed.h"), "--every", "10",
                         "--profile", str(prof), "--gate-seeds", "1,2", "--rank-seeds", "", "--lib", LIB,
                         "--csv", str(out), "--plot", str(tmp_path / "s.png")], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     rows = {Path(x["name"]).name: x for x in csv.DictReader(out.open())}
-    assert set(rows) == {"model_i10.pt", "deployed.h"}
+    assert set(rows) == {"model_i10.pt", "model_i20.pt", "deployed.h"}
+    for k in ("gate_walked", "gate_runs"):
+        assert rows["model_i20.pt"][k] == rows["deployed.h"][k], k
+    assert float(rows["model_i20.pt"]["gate_rms"]) == pytest.approx(float(rows["deployed.h"]["gate_rms"]), rel=1e-5)
     assert rows["model_i10.pt"]["gate_runs"] == "1" and rows["model_i10.pt"]["gate_walked"] == "0"
     assert float(rows["model_i10.pt"]["gate_fall_s"]) < 2.0
     assert rows["deployed.h"]["gate_walked"] == "2" and rows["deployed.h"]["gate_runs"] == "2"
@@ -368,12 +376,13 @@ def test_screen_runs_snapshots(tmp_path):
     assert 0 < float(rows["deployed.h"]["gate_rms"]) < 0.3  # walks: standing still would be 0.3 m/s off
     # the pick is the rule's (screen.pick) over the CSV's rows
     from train.screen import pick, read_rows
-    assert pick(read_rows(out))["name"] == str(tmp_path / "deployed.h")
-    assert "pick: " + str(tmp_path / "deployed.h") in r.stdout and (tmp_path / "s.png").stat().st_size > 0
+    best = pick(read_rows(out))["name"]
+    assert best in (str(tmp_path / "deployed.h"), str(run / "model_i20.pt"))  # the two walk, equally well
+    assert "pick: " + best in r.stdout and (tmp_path / "s.png").stat().st_size > 0
     # an earlier screen's CSV is read back, not screened: the same pick, a plot with a marked iteration
     r = subprocess.run([sys.executable, "-m", "train.screen", str(out), "--plot", str(tmp_path / "t.png"), "--mark", "10"],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and "2 snapshots; pick: " + str(tmp_path / "deployed.h") in r.stdout, r.stderr
+    assert r.returncode == 0 and "3 snapshots; pick: " in r.stdout, r.stderr
     r = subprocess.run([sys.executable, "-m", "train.screen", str(tmp_path / "none")], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr

@@ -149,7 +149,7 @@ def test_environment_observation_layout():
 
 def test_turn_recipe_plan(tmp_path):
     """train/recipes/n2_turn.toml: a fine-tune of weights/policy_n2.h in the turning layout with yaw-rate draws,
-    on the build's own environment (no collect, ae or private library), exporting the run's last policy; a
+    on the build's own environment (no collect, ae or private library), exporting the screen's pick; a
     fine-tune recipe with a stage that builds a new encoder is refused."""
     import subprocess
     import sys
@@ -163,7 +163,9 @@ def test_turn_recipe_plan(tmp_path):
     for opt in ("--layout turn", "--wz-range -0.5 0.5", "--latent 2 ", "--lib " + BUILD):
         assert opt in ppo[0], opt
     assert not any(" -m train collect " in ln or " -m train ae " in ln for ln in lines)
-    assert any(" -m train export " in ln and "ppo/last.pt" in ln for ln in lines)
+    # the screen picks among the run's snapshots, and the export takes its pick
+    assert any(" -m train.screen " in ln and "ppo" in ln and "--every 10" in ln for ln in lines)
+    assert any(" -m train export PICK " in ln for ln in lines)
     bad = tmp_path / "bad.toml"
     bad.write_text('latent = 2\ninit = "weights/policy_n2.h"\n[ae]\nargs = []\n[[ppo]]\nuntil = 10\nargs = []\n')
     r = run(bad, "--dry-run", "--out", tmp_path / "dry2")
