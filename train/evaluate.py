@@ -406,6 +406,7 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
         R["tracking"][c] = {
             "command": cmd_of(j), "fell": bool(s.get("fell")), "fall_t": s.get("fall_t"),
             "t_end": float(L["t"][-1]), "rms": rms(v - L["cmd_vx"]), "rms_win": rms(v - cw),
+            "drift_y": float(L["q_base_y"][-1] - L["q_base_y"][0]),
             "max_cmd_reached": float(np.max(L["cmd_vx"])), "min_cmd_reached": float(np.min(L["cmd_vx"])),
             "fallbacks": s.get("fallbacks"), "clamps": s.get("clamps"), "limits": s.get("limits"),
             "feet_min": s.get("feet_min"),
@@ -441,6 +442,8 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
                 sel = L["t"] >= L["t"][-1] - tail
                 ts, xs = L["t"][sel], L["q_base_x"][sel]
                 e["v_mean"] = float((xs[-1] - xs[0]) / (ts[-1] - ts[0]))
+                ys = L["q_base_y"][sel]  # asked 0: the sideways drift
+                e["vy_mean"] = float((ys[-1] - ys[0]) / (ts[-1] - ts[0]))
                 e["psw_x_mean"] = float(L["a_psw_x"][sel].mean())
                 e["psw_x_std"] = float(L["a_psw_x"][sel].std())
                 e["_t"], e["_psw"] = ts - ts[0], L["a_psw_x"][sel]
@@ -899,18 +902,21 @@ def report(R, args, cfg, files, prof, info):
     A("Profile `tracking.txt`: 0 → 0.5 (ramp) → 1.0 (step) → 1.4 (ramp) → 0.8 (step) → 0.2 (step) → −0.5 (ramp) "
       "→ −0.75 (step) → 0 (step) m/s over 36 s.\n")
     A("| controller | RMS error vs v^d, m/s | RMS vs v^d averaged over the same 0.8 s window, m/s | result | "
-      "QP fallback ticks | feet: smallest lateral distance, m | landing targets clamped | retargets limited |")
-    A("|---|---|---|---|---|---|---|---|")
+      "sideways drift (asked 0), m | QP fallback ticks | feet: smallest lateral distance, m | "
+      "landing targets clamped | retargets limited |")
+    A("|---|---|---|---|---|---|---|---|---|")
     for c in ctrls:
         if c not in okc:
-            A(f"| {c} | {status[c]} | | | | | | |")
+            A(f"| {c} | {status[c]} | | | | | | | |")
             continue
         e = R["tracking"][c]
         res = (f"fell at t = {e['fall_t']:.2f} s (commanded {np.interp(e['fall_t'], e['_t'], e['_cmd']):.2f} m/s)"
                if e["fell"] else f"walked {e['t_end']:.1f} s")
         feet = "" if e.get("feet_min") is None else f"{e['feet_min']:.3f}"
-        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e.get('fallbacks')} | {feet} | {e.get('clamps')} | {e.get('limits')} |")
-    A("\nRMS over the run until its end (or fall), from t = 0.8 s (the first full window). The windowed column "
+        A(f"| {c} | {e['rms']:.3f} | {e['rms_win']:.3f} | {res} | {e['drift_y']:+.2f} | {e.get('fallbacks')} | {feet} | "
+          f"{e.get('clamps')} | {e.get('limits')} |")
+    A("\n*Sideways drift*: the base's y displacement from start to end; the profile asks v_y = 0 throughout.\n")
+    A("RMS over the run until its end (or fall), from t = 0.8 s (the first full window). The windowed column "
       "removes the measurement's own lag (0.4 s) at step changes.\n")
     A("*Feet*: the left sole centre's lateral distance from the right one, heading frame, over every tick "
       "(gaitctl's `feet_dy`; the soles are 0.08 m wide).\n")
@@ -966,15 +972,16 @@ def report(R, args, cfg, files, prof, info):
 
     A("### Constant speeds (the runs behind the actions and PCA figures)\n")
     A(f"Ramp from standing at 0.35 m/s², hold until {cfg['hold_total']:g} s; mean over the last "
-      f"{cfg['hold_tail']:g} s.\n")
-    A("| v^d, m/s | " + " | ".join(f"{c}: measured v, m/s" for c in okc) + " |")
+      f"{cfg['hold_tail']:g} s. Each cell: the measured v_x, then the sideways drift v_y (asked 0), m/s.\n")
+    A("| v^d, m/s | " + " | ".join(f"{c}: measured v_x / v_y, m/s" for c in okc) + " |")
     A("|---|" + "---|" * len(okc))
     for v in cfg["sweep"]:
         k = f"{v:+.2f}"
         cells = []
         for c in okc:
             e = R["hold"][c][k]
-            cells.append(f"fell at {e['fall_t']:.1f} s" if e["fell"] else _f(e.get("v_mean"), "%.3f"))
+            cells.append(f"fell at {e['fall_t']:.1f} s" if e["fell"] else
+                         f"{_f(e.get('v_mean'), '%.3f')} / {_f(e.get('vy_mean'), '%+.3f')}")
         A(f"| {v:+.2f} | " + " | ".join(cells) + " |")
     A("")
 

@@ -124,6 +124,10 @@ def test_quick_runs_end_to_end(tmp_path):
     assert "--seed 3" in md and "--quick" in md
     alip = R["tracking"]["ALIP"]
     assert np.isfinite(alip["rms"]) and 0 < alip["rms"] < 1.0
+    # the sideways drift where v_y = 0 is asked: measured from the log, and ALIP holds its line
+    assert abs(alip["drift_y"]) < 0.1 and "sideways drift (asked 0), m" in md
+    holds = [e for e in R["hold"]["ALIP"].values() if "vy_mean" in e]
+    assert holds and all(abs(e["vy_mean"]) < 0.05 for e in holds) and "measured v_x / v_y" in md
     pushes = R["push"]["ALIP"]
     assert len(pushes) == 3 and sum(p["extra"] for p in pushes) == 1 and all("survived" in p for p in pushes)
     assert "Beyond the paper's range" in md
