@@ -18,6 +18,8 @@
 #                           train/runs/recipe_nN_sSEED/; a rerun resumes where it stopped
 #   make policy N=2 RECIPE=train/recipes/n2_scratch.toml RECIPE_OUT=train/runs/scratch_n2_s0   PPO from scratch,
 #                           the paper's method (about 10 h on 2 cores)
+#   make policy N=2 RECIPE=train/recipes/n2_1m.toml RECIPE_OUT=train/runs/recipe_n2_1m_s0 \
+#                           RECIPE_FLAGS="--weights-out weights/n2_1m"   the N = 2 trained at 1.0 m only
 #   make policy N=2 RECIPE=train/recipes/n2_turn.toml RECIPE_OUT=train/runs/recipe_n2_turn_s0   a fine-tune of
 #                           weights/policy_n2.h into the turning layout: weights/policy_n2_turn.h, which is not
 #                           in the registry until libgait/src/weights.c lists it (docs/TRAINING.md; about 26 min)

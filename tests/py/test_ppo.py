@@ -615,6 +615,31 @@ def test_height_range(tmp_path):
         assert r.returncode == 2 and "--height-range takes" in r.stderr, bad
 
 
+def test_policy_trained_at_1m_walks_the_height_profile(tmp_path):
+    """weights/n2_1m/policy_n2.h (train/recipes/n2_1m.toml: no commanded heights in its training, the
+    deployed encoder) compiled in by scripts/gaitctl_with_policy.sh walks the base-height profile of
+    make evaluate (1.0 -> 0.85 -> 1.1 -> 1.0 m at 0.5 m/s) without a fall: the paper's out-of-distribution
+    height claim."""
+    cand = ROOT / "weights" / "n2_1m" / "policy_n2.h"
+    text = cand.read_text()
+    assert "height-range" not in re.search(r'#define GAIT_W_POLICY_N2_PRODUCER "(.*)"', text).group(1)
+    assert "commanded base heights" not in re.search(r'#define GAIT_W_POLICY_N2_DATA "(.*)"', text).group(1)
+    assert "#define GAIT_W_POLICY_N2_CMD_HEIGHT_MIN 1.0\n" in text and "#define GAIT_W_POLICY_N2_CMD_HEIGHT_MAX 1.0\n" in text
+    deployed_enc = re.search(r'GAIT_W_ENCODER_N2_SHA256 "([0-9a-f]{64})', (ROOT / "weights" / "encoder_n2.h").read_text())
+    assert re.search(r'GAIT_W_POLICY_N2_ENCODER_SHA256 "([0-9a-f]{64})', text).group(1) == deployed_enc.group(1)
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "gaitctl_with_policy.sh"), "2", str(cand), str(tmp_path / "c")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([str(tmp_path / "c" / "gaitctl"), "sim", "--profile", str(ROOT / "docs" / "profiles" / "height.txt"),
+                        "--seed", "0", "--log", str(tmp_path / "h.csv")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "result: walked 22.00 s" in r.stdout, r.stdout + r.stderr
+    import numpy as np
+    names = (tmp_path / "h.csv").read_text().splitlines()[0].split(",")
+    a = np.loadtxt(tmp_path / "h.csv", delimiter=",", skiprows=1)
+    t, z = a[:, names.index("t")], a[:, names.index("q_base_z")]
+    assert abs(np.mean(z[(t > 7) & (t < 10)]) - 0.85) < 0.02 and abs(np.mean(z[(t > 14) & (t < 18)]) - 1.1) < 0.02
+
+
 def test_gaitctl_with_policy(tmp_path):
     """scripts/gaitctl_with_policy.sh builds a gaitctl with a candidate policy header compiled in (here
     weights/scratch/policy_n2.h, with the encoder beside it that it was trained on) from the build under

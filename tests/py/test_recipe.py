@@ -134,7 +134,7 @@ def test_recipe_refusals(tmp_path):
     assert r.returncode == 2 and "not a stage" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch"])
+@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch", "n2_1m"])
 def test_repository_recipes_plan(name, tmp_path):
     n = int(name[1])
     r = recipe(ROOT / "train" / "recipes" / f"{name}.toml", "--dry-run", "--out", tmp_path / "dry")
@@ -149,6 +149,14 @@ def test_repository_recipes_plan(name, tmp_path):
     else:       # the deployed policies: a fine-tune of the refit of a DAgger imitation
         assert "--init" in ppo[0] and "refit/model.pt" in ppo[0]
         assert any(" -m train imitate " in ln and "--refit" in ln for ln in r.stdout.splitlines())
+    # n2_1m is n2 at the 1.0 m base height only: the same stages, no commanded heights
+    if name == "n2_1m":
+        assert all("--height-range" not in ln for ln in ppo)
+        plan = lambda t: [ln.replace("n2_1m", "n2") for ln in t.splitlines() if ln.startswith("recipe: ") and
+                          " -m train ppo " not in ln]
+        r2 = recipe(ROOT / "train" / "recipes" / "n2.toml", "--dry-run", "--out", tmp_path / "dry")
+        assert plan(r.stdout) == plan(r2.stdout)
+        assert [ln.replace(' --height-range 0.9 1.05', '') for ln in r2.stdout.splitlines() if " -m train ppo " in ln] == ppo
     assert not (tmp_path / "dry").exists() or not any((tmp_path / "dry").iterdir())
 
 
