@@ -622,6 +622,9 @@ def test_policy_trained_at_1m_walks_the_height_profile(tmp_path):
     height claim."""
     cand = ROOT / "weights" / "n2_1m" / "policy_n2.h"
     text = cand.read_text()
+    import hashlib
+    recipe = (ROOT / "train" / "recipes" / "n2_1m.toml").read_bytes()
+    assert re.search(r'GAIT_W_POLICY_N2_RECIPE_SHA256 "([0-9a-f]{64})"', text).group(1) == hashlib.sha256(recipe).hexdigest()
     assert "height-range" not in re.search(r'#define GAIT_W_POLICY_N2_PRODUCER "(.*)"', text).group(1)
     assert "commanded base heights" not in re.search(r'#define GAIT_W_POLICY_N2_DATA "(.*)"', text).group(1)
     assert "#define GAIT_W_POLICY_N2_CMD_HEIGHT_MIN 1.0\n" in text and "#define GAIT_W_POLICY_N2_CMD_HEIGHT_MAX 1.0\n" in text
