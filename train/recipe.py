@@ -35,11 +35,12 @@ sampled, so [ray] is no part of the stages' hashes: a run started on one machine
 
 Stopping and resuming: OUT/recipe_state.json records each finished stage with a hash of its options
 and of everything before it. A rerun skips the finished stages (and refuses when a finished stage's
-options have changed: that is another recipe, give another --out; [[ppo]] phases appended after the
-ones a finished run holds are the exception: the run goes on with them, then screens and exports again), restarts a stage that was stopped
+options have changed: that is another recipe, give another --out), restarts a stage that was stopped
 before it finished (collect, ae, imitate, refit, screen: each is a function of its seed, so the restart
 gives what an uninterrupted run would), and goes on with a stopped PPO phase from the run's state.pt
-(the last finished iteration; a phase's --critic-warmup counts the iterations it already ran).
+(the last finished iteration; a phase's --critic-warmup counts the iterations it already ran). A recipe
+may grow: [[ppo]] phases appended after the ones a finished run holds make the run go on with them from
+its state.pt, then screen and export again.
 """
 import argparse
 import hashlib

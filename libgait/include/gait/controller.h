@@ -57,8 +57,9 @@ typedef struct {
   const char *model_path;    /* MJCF; NULL: gait_default_model_path() */
   gait_planner_kind planner;
   int latent_n;              /* 2, 4 or 8 (latent planner) */
-  const char *policy;        /* latent planner: the policy by registry name (e.g. "policy_n2_turn", its own
-                                latent size and input layout); NULL: policy_nN, the paper's layout */
+  const char *policy;        /* latent planner: the policy by registry name (gait_net_find_name: any policy
+                                compiled in, with its own latent size and input layout); NULL: policy_nN,
+                                the paper's layout */
   int allow_untrained;       /* walk on weights marked untrained */
   double tick_dt;            /* controller period, s (0.001) */
   double planner_dt;         /* planner period, s (0.02) */
