@@ -446,6 +446,11 @@ def analyse(cfg, ctrls, jobs, pushes, features_tool, model, tmp, gaitctl):
                 e["vy_mean"] = float((ys[-1] - ys[0]) / (ts[-1] - ts[0]))
                 e["psw_x_mean"] = float(L["a_psw_x"][sel].mean())
                 e["psw_x_std"] = float(L["a_psw_x"][sel].std())
+                # the landing point's lateral offset by stance (0: left, 1: right; the right foot swings
+                # in left stance): a gait that is its own mirror image lands at +-the same width
+                for st, key in ((0, "psw_y_left_stance"), (1, "psw_y_right_stance")):
+                    m = sel & (L["stance"] == st)
+                    e[key] = float(L["a_psw_y"][m].mean()) if m.any() else None
                 e["_t"], e["_psw"] = ts - ts[0], L["a_psw_x"][sel]
                 e["_log"] = j["log"]
                 e["_sel"] = sel
@@ -1000,7 +1005,22 @@ def report(R, args, cfg, files, prof, info):
                          (f"{e['psw_x_mean']:.3f} ± {e['psw_x_std']:.3f}" if "psw_x_mean" in e else "—"))
         A(f"| {c} | " + " | ".join(cells) + " |")
     A(f"\nThe logged action a_psw_x (every 50 Hz planner step) over the last {cfg['hold_tail']:g} s of the "
-      "constant-speed runs above. Commands:\n")
+      "constant-speed runs above.\n")
+    A("Its lateral part p_sw^y (heading frame, mean over the same steps) by stance: the right foot lands at the "
+      "first number (left stance), the left foot at the second. A gait that is its own mirror image lands the "
+      "two at the same width; a difference walks sideways where v_y = 0 is asked (section 1's drift).\n")
+    A("| controller | " + " | ".join(f"p_sw^y at {k} m/s: left / right stance, m" for k in ("+0.25", "+0.70"))
+      + " |")
+    A("|---|---|---|")
+    for c in okc:
+        cells = []
+        for k in ("+0.25", "+0.70"):
+            e = R["hold"][c].get(k, {})
+            lo, hi = e.get("psw_y_left_stance"), e.get("psw_y_right_stance")
+            cells.append("fell" if e.get("fell") else (f"{lo:+.3f} / {hi:+.3f}" if lo is not None and hi is not None
+                                                       else "—"))
+        A(f"| {c} | " + " | ".join(cells) + " |")
+    A("\nCommands:\n")
     A("```")
     for c in okc:
         for k in ("+0.70", "+1.00"):

@@ -128,6 +128,10 @@ def test_quick_runs_end_to_end(tmp_path):
     assert abs(alip["drift_y"]) < 0.1 and "sideways drift (asked 0), m" in md
     holds = [e for e in R["hold"]["ALIP"].values() if "vy_mean" in e]
     assert holds and all(abs(e["vy_mean"]) < 0.05 for e in holds) and "measured v_x / v_y" in md
+    # ALIP's gait is its own mirror image: the two feet land at the same width, on either side
+    lo, hi = R["hold"]["ALIP"]["+0.70"]["psw_y_left_stance"], R["hold"]["ALIP"]["+0.70"]["psw_y_right_stance"]
+    assert lo < -0.1 and hi > 0.1 and abs(lo + hi) < 0.03, (lo, hi)
+    assert "p_sw^y at +0.70 m/s: left / right stance, m" in md
     pushes = R["push"]["ALIP"]
     assert len(pushes) == 3 and sum(p["extra"] for p in pushes) == 1 and all("survived" in p for p in pushes)
     assert "Beyond the paper's range" in md
