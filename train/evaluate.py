@@ -1316,7 +1316,7 @@ def turn_variants(gaitctl, tmp):
         r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
                            text=True, timeout=120, cwd=tmp)
         if r.returncode == 0:
-            out.append({"name": name, "args": args, "status": "ok", "n": 2, "policy_name": pol})
+            out.append({"name": name, "args": args, "status": "ok", "n": 2})
     return out
 
 

@@ -398,10 +398,8 @@ class Runner:
         done = state.get("ppo_phases_done", {})
         if not rec.get("done") or rec["hash"] == hashes.get("ppo") or not done:
             return
-        if any(state["stages"].get(st, {}).get("hash") not in (None, hashes[st]) for st in STAGES[:STAGES.index("ppo")]
-               if st in hashes):
-            return  # an earlier stage differs: go() refuses
         phases = self.r.get("ppo", [])
+        # a phase's hash chains everything before it; a changed imitate or refit go() refuses on its own hash
         if len(phases) <= len(done) or any(done.get(str(k)) != self.phase_hash(k) for k in range(len(done))):
             return  # not the same phases with more after them: go() refuses
         print(f"recipe: the recipe has {len(phases) - len(done)} PPO phase(s) after the {len(done)} this run "

@@ -68,11 +68,8 @@ def pick(rows):
     return min(ok, key=lambda r: (-r["rank_walked"], r["gate_rms"]))
 
 
-def screen_one(env, torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds, pol=None):
+def screen_one(env, torch, pol, gate_prof, gate_seeds, rank_prof, rank_seeds):
     from train import eval_policy as ep
-    from train.runfiles import load_policy
-    if pol is None:
-        pol, _ = load_policy(torch, str(path), n, "screen")
     pol.eval()
     act = ep.policy_actor(torch, pol)
     row = {"gate_walked": 0, "gate_runs": 0, "gate_fall_s": "", "gate_rms": math.nan, "rank_walked": 0,
@@ -107,7 +104,7 @@ def screen_file(envs, torch, path, n, lib, gate_prof, gate_seeds, rank_prof, ran
     key = (n, pol.layout)
     if key not in envs:
         envs[key] = Env(latent=n, lib=lib, layout=pol.layout, cmd_change_prob=0.0, max_steps=100000)
-    return screen_one(envs[key], torch, path, n, gate_prof, gate_seeds, rank_prof, rank_seeds, pol=pol)
+    return screen_one(envs[key], torch, pol, gate_prof, gate_seeds, rank_prof, rank_seeds)
 
 
 def expected_build(lib):
