@@ -85,8 +85,10 @@ INFO_FIELDS = [f for f, _ in EnvInfo._fields_]
 YAW_RATE_MAX = 1.0  # GAIT_YAW_RATE_MAX (gait/controller.h): the bound of a yaw-rate command, rad/s
 # The policy's input layouts (gait_policy_layout, libgait/include/gait/mlp.h): name -> (the C enum, inputs
 # beyond z). The paper's s = (z, e_vbar, v_d, a_prev); "turn" appends the yaw-rate command in the policy's
-# frame, side * cmd_wz (gait_latent_state_layout builds both, for the planner and for this environment).
-LAYOUTS = {"paper": (0, 8), "turn": (1, 9)}
+# frame, side * cmd_wz; "mirror" has the encoder read the state mirrored in right stance
+# (gait_features_mirror), so z is one code for a state and its mirror image; "turn_mirror" is both
+# (gait_latent_state_layout builds them all, for the planner and for this environment).
+LAYOUTS = {"paper": (0, 8), "turn": (1, 9), "mirror": (2, 8), "turn_mirror": (3, 9)}
 
 
 def obs_dim(latent, layout="paper"):

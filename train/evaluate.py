@@ -221,9 +221,24 @@ def trained_heights(pol):
     return [float(m[-1][0]), float(m[-1][1])] if m else None
 
 
+# policies beside the paper's layout (gaitctl sim --policy NAME), run as controllers of their own when gaitctl
+# has them compiled in: what each is
+VARIANTS = {"latent N=2 mirror": "policy_n2_mirror", "latent N=2 turn": "policy_n2_turn"}
+VARIANT_TEXT = {
+    "policy_n2_mirror": "policy_n2's weights in the mirror input layout: its encoder reads the state mirrored in "
+                        "right stance, so z is one code for a state and its mirror image, and it steps in either "
+                        "stance as policy_n2 does in left stance (`python -m train export weights/policy_n2.h "
+                        "--layout mirror`, docs/TRAINING.md)",
+    "policy_n2_turn": "the turning input layout, which also reads the commanded yaw rate, fine-tuned from the "
+                      "paper's N = 2 with yaw rates drawn in its commands (train/recipes/n2_turn.toml, "
+                      "docs/TRAINING.md)",
+}
+
+
 def controllers(gaitctl, latents, tmp):
     """[(name, sim args, status)] -- status "ok" or why it is not run. A latent policy is run only if
-    gaitctl itself accepts it (a 0.02 s probe run); its refusal message is kept."""
+    gaitctl itself accepts it (a 0.02 s probe run); its refusal message is kept. The VARIANTS gaitctl
+    has compiled in follow, each as a controller of its own."""
     out = [{"name": "ALIP", "args": ["--planner", "alip"], "status": "ok", "n": None}]
     # the headers gaitctl was built from: a candidate's (scripts/gaitctl_with_policy.sh puts them in
     # weights/ beside it), else the repository's
@@ -245,6 +260,15 @@ def controllers(gaitctl, latents, tmp):
             status = "not available: " + msg
         out.append({"name": f"latent N={n}", "args": args, "status": status, "n": n, "message": msg,
                     "policy": pol, "encoder": enc})
+    for name, pol in VARIANTS.items():  # only those compiled in (and trained): gaitctl refuses the others
+        n = int(re.match(r"policy_n(\d+)_", pol).group(1))
+        args = ["--planner", "latent", "--policy", pol]
+        r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
+                           text=True, timeout=120, cwd=tmp)
+        if n in latents and r.returncode == 0:
+            out.append({"name": name, "args": args, "status": "ok", "n": n, "message": "", "variant": pol,
+                        "policy": header_meta(os.path.join(wdir, pol + ".h")),
+                        "encoder": header_meta(os.path.join(wdir, f"encoder_n{n}.h"))})
     return out
 
 
@@ -525,7 +549,7 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
     import torch
     out = {}
     for c in ctrls:
-        if c["status"] != "ok":
+        if c["status"] != "ok" or c.get("variant"):  # a variant's z is the paper's encoder's (its layout aside)
             continue
         xs, vs, ss = [], [], []
         for key, e in hold[c["name"]].items():
@@ -888,7 +912,7 @@ def report(R, args, cfg, files, prof, info):
             A("| ALIP (Gong & Grizzle 2022 style foot placement, libgait/src/planner_alip.c) | run | — |")
         else:
             pol, enc = c.get("policy", {}), c.get("encoder", {})
-            A(f"| {c['name']} | **{c['status']}** | policy_n{c['n']}.h: {pol.get('training', '?')} "
+            A(f"| {c['name']} | **{c['status']}** | {c.get('variant') or 'policy_n%d' % c['n']}.h: {pol.get('training', '?')} "
               f"(sha256 {pol.get('sha256', '?')[:12]}); encoder_n{c['n']}.h: {enc.get('training', '?')} |")
     nt = [c["name"] for c in R["controllers"] if c["status"] != "ok"]
     if nt:
@@ -1220,8 +1244,7 @@ def claims(R, okc, status):
 
 # ---- turning (beyond the paper: the yaw-rate command) ------------------------------------------
 
-TURN_CTRLS = ("ALIP", "latent N=2")
-TURN_VARIANTS = {"latent N=2 turn": "policy_n2_turn"}  # policies of the turning layout, when compiled in
+TURN_CTRLS = ("ALIP", "latent N=2")  # and every variant (VARIANTS)
 TURN_RAMP = 1.5                # s: speed and yaw rate ramp up together from standing (the radius stays)
 TURN_CIRCLE = (0.5, 0.25, 30.0)  # v m/s, w_z rad/s, s: a 2 m-radius circle
 TURN_INPLACE = (0.5, 10.0)     # w_z rad/s, s: turning in place (after a 0.5 s ramp)
@@ -1307,27 +1330,14 @@ def heading_summary(text):
     return tuple(float(g) for g in m.groups()) if m else None
 
 
-def turn_variants(gaitctl, tmp):
-    """The turning-layout policies gaitctl has compiled in (gaitctl sim --policy NAME), as controllers; a
-    policy gaitctl refuses (not compiled in, untrained) is left out."""
-    out = []
-    for name, pol in TURN_VARIANTS.items():
-        args = ["--planner", "latent", "--policy", pol]
-        r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
-                           text=True, timeout=120, cwd=tmp)
-        if r.returncode == 0:
-            out.append({"name": name, "args": args, "status": "ok", "n": 2})
-    return out
-
-
 def turning_plan(cfg, ctrls, pdir, tmp, seed):
-    """The turning runs of ALIP, the latent N = 2 policy and the turning variants, and their profile files."""
+    """The turning runs of ALIP, the latent N = 2 policy and the variants, and their profile files."""
     jobs = []
     for case, (pts, comment) in turning_profiles().items():
         path = os.path.join(pdir, "turn_" + case.replace(" ", "_") + ".txt")
         write_turn_profile(path, pts, comment)
         for c in ctrls:
-            if c["status"] != "ok" or c["name"] not in TURN_CTRLS + tuple(TURN_VARIANTS):
+            if c["status"] != "ok" or (c["name"] not in TURN_CTRLS and not c.get("variant")):
                 continue
             name = f"turn {c['name']} {case}"
             args = [*c["args"], "--profile", path, "--seed", str(seed)]
@@ -1470,13 +1480,10 @@ def turning_report(R, quick):
              "desired velocity, the previous action) and its action are heading-frame quantities, so the "
              "turning command frame steers it with no change of input layout; how far it follows is what "
              "its rows measure.\n")
-    variants = [c for c in TURN_VARIANTS if c in R]
-    if variants:
-        L.append(", ".join(f"*{c}* (`--policy {TURN_VARIANTS[c]}`)" for c in variants) +
-                 ": the turning input layout, which also reads the commanded yaw rate, fine-tuned from the "
-                 "paper's N = 2 with yaw rates drawn in its commands (train/recipes/n2_turn.toml, "
-                 "docs/TRAINING.md).\n")
-    else:
+    variants = [c for c in VARIANTS if c in R]
+    for c in variants:
+        L.append(f"*{c}* (`--policy {VARIANTS[c]}`): {VARIANT_TEXT[VARIANTS[c]]}.\n")
+    if "latent N=2 turn" not in variants:
         L.append("No policy of the turning layout (the paper's inputs and the yaw rate: `--policy "
                  "policy_n2_turn`) is compiled into this gaitctl.\n")
     L.append("Commands:\n")
@@ -1567,7 +1574,7 @@ def _main(args, gaitctl, tool):
     try:
         ctrls = controllers(gaitctl, args.latent, tmp)
         jobs, prof = plan(cfg, ctrls, pdir, tmp, args.seed)
-        jobs += turning_plan(cfg, ctrls + turn_variants(gaitctl, tmp), pdir, tmp, args.seed)
+        jobs += turning_plan(cfg, ctrls, pdir, tmp, args.seed)
         okc = [c for c in ctrls if c["status"] == "ok"]
         push_ctrl = [c for c in okc if c["n"] is None or c["n"] == args.ood_latent]
         npush = len(push_ctrl) * (len(cfg["push_forces"]) * len(cfg["push_durs"]) * len(cfg["push_phases"]) +

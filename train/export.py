@@ -3,8 +3,8 @@
     python -m train export --all [--ae N=CKPT ...] [--policy N=CKPT ...] [--runs train/runs] [--out weights]
     python -m train export CKPT [CKPT ...]          (just the networks in these checkpoints)
 
---all writes every network libgait registers (encoder, decoder, policy for N = 2, 4, 8, and any turning
-variant policy_nN_turn.h in --out, written again from itself). For each of the paper's it
+--all writes every network libgait registers (encoder, decoder, policy for N = 2, 4, 8, and any variant
+of another input layout, policy_nN_<layout>.h, in --out, written again from itself). For each of the paper's it
 takes the checkpoint given, else the one found in --runs (ae_nN/model.pt for the autoencoder,
 ppo_nN/model.pt for the policy), else a seeded random initialisation marked untrained -- except that
 a header already marked trained is kept (checkpoints are not committed, so a fresh clone must not
@@ -14,9 +14,9 @@ this, so "retrain, then `make weights`" regenerates the headers.
     python -m train export HEADER [...]            (a header again, from its own contents: the same
                                                      numbers, with the metadata fields this export writes)
 
-A policy of the turning input layout (train/env.py LAYOUTS; its checkpoint's "layout") is
-weights/policy_n<N>_turn.h, whose <P>_LAYOUT names GAIT_POLICY_LAYOUT_TURN; the paper's headers name no
-layout (libgait reads them as the paper's).
+A policy of another input layout than the paper's (train/env.py LAYOUTS; its checkpoint's "layout") is
+weights/policy_n<N>_<layout>.h (policy_n2_turn.h, policy_n2_mirror.h), whose <P>_LAYOUT names
+GAIT_POLICY_LAYOUT_<LAYOUT>; the paper's headers name no layout (libgait reads them as the paper's).
 
 Each network gives weights/<kind>_n<N>.h (dimensions, activations, normalisation, the clip of the
 normalised inputs, output scale, the tensors, a sha256 of the tensors, metadata strings and, for a policy,
@@ -61,6 +61,14 @@ CMD_AXES = (("vx", "m/s"), ("vy", "m/s"), ("height", "m"))
 LEGACY_DRAW = {"vx": (-0.75, 1.4), "vy": (-0.2, 0.2)}
 # gait_config.height: the base height of a training command that sets none
 DEFAULT_HEIGHT = 1.0
+# what a policy header says of its input layout (train/env.py LAYOUTS)
+LAYOUT_TEXT = {
+    "paper": "the paper's N + 8",
+    "turn": "the paper's N + 8, then the yaw-rate command in the policy's frame",
+    "mirror": "the paper's N + 8, the encoder reading the state mirrored in right stance (gait_features_mirror)",
+    "turn_mirror": "the paper's N + 8, then the yaw-rate command in the policy's frame, the encoder reading the "
+                   "state mirrored in right stance (gait_features_mirror)",
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -274,7 +282,7 @@ def from_header(path):
         raise ValueError(f"{path}: not a weight header of train/export.py")
     P = kinds[0]
     name = _c_string_value(defs[f"{P}_NAME"])
-    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(turn))?", name)
+    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(%s))?" % "|".join(l for l in LAYOUT_TEXT if l != "paper"), name)
     if not m:
         raise ValueError(f"{path}: {name!r} is not a network name of train/export.py")
     kind, n, layout = m.group(1), m.group(2), m.group(3) or "paper"
@@ -388,8 +396,7 @@ def header_text(sp):
          f" * goes with:  encoder sha256 {sp.encoder_sha256 or '(not recorded)'}",
          f" * input clip: " + (f"normalised inputs clipped to +-{sp.in_clip:g}, as in training" if sp.in_clip
                                else "none (training did not clip the normalised inputs)"),
-         *([f" * inputs:     the turning layout: the paper's N + 8, then the yaw-rate command in the policy's frame"]
-           if sp.layout != "paper" else []),
+         *([f" * inputs:     the {sp.layout} layout: {LAYOUT_TEXT[sp.layout]}"] if sp.layout != "paper" else []),
          *([f" * commands:   {envelope_text(sp) or 'not recorded'}"
             + (f" ({comment_safe(sp.envelope[1])})" if sp.envelope else "")] if sp.kind == "policy" else []),
          *([f" * recipe:     sha256 {hashlib.sha256(sp.recipe.encode()).hexdigest()} (the text: {P}_RECIPE)"]
@@ -528,7 +535,27 @@ def add_args(p):
                    help="with --all: replace trained headers that have no checkpoint by the random init")
     p.add_argument("--recipe", metavar="TOML", help="record this recipe (train/recipe.py) and its sha256 in the "
                                                      "headers written (RECIPE, RECIPE_SHA256)")
+    p.add_argument("--layout", choices=[l for l in LAYOUT_TEXT if l != "paper"],
+                   help="write the policies given in this input layout, with their tensors unchanged: one of the "
+                        "same inputs (paper -> mirror, turn -> turn_mirror); the header's training field says "
+                        "which layout the weights were trained in")
     p.add_argument("--quiet", action="store_true")
+
+
+def relayout(sp, layout):
+    """The policy spec sp to run in `layout` (same inputs, so the same tensors and sha256): renamed for it, its
+    metadata saying the weights were trained in another layout."""
+    from train.env import obs_dim
+    if sp.kind != "policy":
+        raise ValueError(f"--layout {layout}: {sp.name} is not a policy")
+    if obs_dim(sp.n, layout) != obs_dim(sp.n, sp.layout):
+        raise ValueError(f"--layout {layout}: {sp.name} ({sp.layout}) has {obs_dim(sp.n, sp.layout)} inputs, "
+                         f"the {layout} layout {obs_dim(sp.n, layout)}")
+    if sp.layout != layout:
+        sp.meta = dict(sp.meta, training=f"{sp.meta['training']}; trained in the {sp.layout} input layout, written "
+                                         f"in the {layout} one by train/export.py --layout (the same tensors)")
+        sp.layout = layout
+    return sp
 
 
 def main(args):
@@ -561,14 +588,19 @@ def main(args):
                                 print(f"export: kept {k}_n{m}.h (trained; no checkpoint here to regenerate it from)")
                         else:
                             specs.append(random_spec(k, m, args.seed))
-            # the turning variants (no checkpoint of theirs is looked for): written again from themselves
+            # the variants of other layouts (no checkpoint of theirs is looked for): written again from themselves
             named = {s.name for s in specs}
+            variant = re.compile(r"policy_n\d+_(%s)\.h" % "|".join(l for l in LAYOUT_TEXT if l != "paper"))
             for f in sorted(os.listdir(args.out)) if os.path.isdir(args.out) else []:
-                if re.fullmatch(r"policy_n\d+_turn\.h", f) and f[:-2] not in named:
+                if variant.fullmatch(f) and f[:-2] not in named:
                     specs.append(from_header(os.path.join(args.out, f)))
         elif not args.checkpoints:
             print("export: give checkpoints or --all (python -m train export --help)", file=sys.stderr)
             return 2
+        if getattr(args, "layout", None):
+            if args.all:
+                raise ValueError("--layout is for the policies given, not --all")
+            specs = [relayout(sp, args.layout) for sp in specs]
     except (ValueError, KeyError, RuntimeError, OSError) as e:
         print(f"export: {e}", file=sys.stderr)
         return 1

@@ -43,6 +43,10 @@ LOG_FIELDS = ["round", "samples", "dropped", "wall_s", "beta", "policy_frac", "f
 
 def add_args(p):
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
+    p.add_argument("--layout", choices=("paper", "mirror"), default="paper",
+                   help="the policy's input layout (train/env.py LAYOUTS): the paper's, or mirror, whose encoder "
+                        "reads the state mirrored in right stance; the aggregate records it, and a --refit of it "
+                        "must give the same")
     p.add_argument("--envs", type=int, default=2, help="parallel environments (<= 8), stepped on one C thread per CPU")
     p.add_argument("--steps", type=int, default=2000, help="batch steps per round (samples = steps * envs)")
     p.add_argument("--rounds", type=int, default=12, help="DAgger rounds after the ALIP round 0")
@@ -165,6 +169,11 @@ def refit(args, torch, nets, pol, opt, scale, rng, model_path, enc_sha, enc_trai
         return 2
     d = np.load(args.refit)
     X, Y = d["X"].astype(np.float32), d["Y"].astype(np.float32)
+    layout = str(d["layout"]) if "layout" in d else "paper"  # an aggregate that records none is the paper's
+    if layout != pol.layout:
+        print(f"imitate: --refit: {args.refit} was collected in the {layout} layout, not --layout {pol.layout}",
+              file=sys.stderr)
+        return 2
     if X.shape[1] != pol.in_mean.numel() or Y.shape[1] != 4:
         print(f"imitate: --refit: {args.refit} has observations of {X.shape[1]} columns, not N + 8 = "
               f"{pol.in_mean.numel()}", file=sys.stderr)
@@ -227,7 +236,7 @@ def main(args):
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(args.seed)
-    pol = nets.Policy(N)
+    pol = nets.Policy(N, layout=args.layout)
     opt = (torch.optim.AdamW(pol.net.parameters(), lr=args.lr, weight_decay=args.weight_decay) if args.weight_decay > 0
            else torch.optim.Adam(pol.net.parameters(), lr=args.lr))
     scale = pol.scale.clone()
@@ -245,6 +254,10 @@ def main(args):
             print(e, file=sys.stderr)
             return 2
         pol.load_state_dict(ck["state_dict"])
+        if ck.get("layout", "paper") != args.layout:
+            print(f"imitate: --resume: the run's policy is of the {ck.get('layout', 'paper')} layout, not "
+                  f"--layout {args.layout}", file=sys.stderr)
+            return 2
         d = np.load(data_path)
         X, Y = d["X"], d["Y"]
         r0, wall_done = int(ck["meta"]["rounds_done"]), float(ck["meta"]["wall_s"])
@@ -252,7 +265,8 @@ def main(args):
     elif log_path.exists():
         log_path.unlink()
     logf, logw = open_log(log_path, LOG_FIELDS)
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world)
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world,
+                     **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0
     try:
@@ -330,7 +344,7 @@ def main(args):
                             git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)
             nets.save_policy_checkpoint(out / f"model_r{r}.pt", pol, meta)  # DAgger's best round is not always the last
-            np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y)
+            np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y, **({"layout": args.layout} if args.layout != "paper" else {}))
             os.replace(str(data_path) + ".tmp.npz", data_path)
             if not args.quiet:
                 print(f"imitate round {r:3d}  beta {beta:.3f}  samples {len(X):7d}  wall {wall:6.0f} s  "

@@ -5,8 +5,9 @@
     Autoencoder  decoder(encoder(x)), on standardised x (train/ae.py standardises; the checkpoint
                  carries mean/std and the exported C encoder/decoder take/return raw units)
     Policy       N+8 -> 128 -> 128 -> 4            ReLU hidden, tanh output times a per-output scale,
-                 with its input normalisation (in_mean, in_std) as buffers; N+9 inputs in the turning
-                 layout (train/env.py LAYOUTS: the paper's inputs, then the yaw-rate command)
+                 with its input normalisation (in_mean, in_std) as buffers; N+9 inputs in a layout
+                 with the yaw-rate command (train/env.py LAYOUTS, which also has the encoder reading
+                 the mirrored state)
 
 Encoder/Decoder are nn.Sequential (state_dict keys "0.weight", "2.weight", ...), the layout
 train/ae.py's checkpoints use. The C side (libgait/include/gait/mlp.h) computes, per network,
@@ -16,7 +17,7 @@ and `Normalised` below is that same function in torch (export's reference for th
 Checkpoints that `python -m train export` reads:
   autoencoder: {"kind": "autoencoder", "latent": N, "encoder": sd, "decoder": sd (or "state_dict" of
                 Autoencoder), "mean": (61,), "std": (61,), "meta": {...}}   (train/ae.py writes it)
-  policy:      {"kind": "policy", "latent": N, "layout": "paper" or "turn", "state_dict":
+  policy:      {"kind": "policy", "latent": N, "layout": a train/env.py LAYOUTS name, "state_dict":
                Policy.state_dict(), "meta": {...}} (save_policy_checkpoint writes it; no "layout": the paper's)
 meta keys export reads when present: what, command, git, data, data_sha256, epochs_done, epochs,
 iterations_done, wall_s, device, loss_train, loss_heldout, final_loss, trained (bool), and for a policy
@@ -116,11 +117,13 @@ TURN_WZ_STD = 0.3
 
 
 def widen(policy, layout):
-    """A Policy of `layout` that computes exactly what `policy` (the paper's layout) does: its first
-    layer's weights, with a zero column for each appended input, whose normalisation is mean 0 and std
-    TURN_WZ_STD. A fine-tune then starts at the paper's policy for every command."""
-    if policy.layout != "paper":
-        raise ValueError(f"widen: the policy is of the {policy.layout!r} layout, not the paper's")
+    """A Policy of `layout` with the weights of `policy` (the paper's layout or the mirror one): its first layer's weights,
+    with a zero column for each appended input, whose normalisation is mean 0 and std TURN_WZ_STD. In a
+    layout without the mirror it computes exactly what `policy` does, so a fine-tune starts at the paper's
+    policy for every command; with the mirror its encoder input in right stance is the mirrored state, so
+    it steps in either stance as `policy` does in left stance."""
+    if policy.layout not in ("paper", "mirror"):
+        raise ValueError(f"widen: the policy is of the {policy.layout!r} layout, not one without the yaw rate")
     out = Policy(policy.latent, scale=tuple(float(x) for x in policy.scale), layout=layout)
     k = obs_dim(policy.latent, "paper")
     with torch.no_grad():

@@ -365,7 +365,11 @@ class Runner:
         for kind in ("encoder", "decoder"):
             if _tensor_sha(final / f"{kind}_n{n}.h") != _tensor_sha(self.weights / f"{kind}_n{n}.h"):
                 raise RecipeError(f"recipe: {kind}_n{n}: the re-export differs from the library's")
-        files = [(final / f"{k}_n{n}.h", f"{k}_n{n}.h") for k in ("encoder", "decoder", "policy")]
+        # the policy is policy_nN.h, or policy_nN_<layout>.h in another input layout (train/export.py)
+        pol = [p.name for p in sorted(final.glob(f"policy_n{n}*.h"))]
+        if len(pol) != 1:
+            raise RecipeError(f"recipe: {final}: {len(pol)} policy headers, not one")
+        files = [(final / f"{k}_n{n}.h", f"{k}_n{n}.h") for k in ("encoder", "decoder")] + [(final / pol[0], pol[0])]
         for src, name in files:
             shutil.copy(src, dst / name)
             shutil.copy(src.parent / "vectors" / name, dst / "vectors" / name)

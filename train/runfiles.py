@@ -76,7 +76,10 @@ def load_policy(torch, path, latent, what):
     P = kinds[0]
     p = "gait_w_" + _c_string_value(defs[f"{P}_NAME"])
     dims = [int(defs[f"{P}_DIM{i}"]) for i in range(int(defs[f"{P}_NLAYERS"]) + 1)]
-    layout = {"GAIT_POLICY_LAYOUT_TURN": "turn"}.get(defs.get(f"{P}_LAYOUT", "").strip(), "paper")
+    layout = defs.get(f"{P}_LAYOUT", "GAIT_POLICY_LAYOUT_PAPER").strip().removeprefix("GAIT_POLICY_LAYOUT_").lower()
+    from train.env import LAYOUTS
+    if layout not in LAYOUTS:
+        raise RunError(f"{what}: {path} names an unknown input layout {defs[f'{P}_LAYOUT'].strip()}")
     if (dims != nets.dims("policy", latent, layout) or defs.get(f"{P}_OUT_ACT", "").strip() != "GAIT_ACT_TANH"
             or np.any(arrays[f"{p}_out_bias"] != 0)):
         raise RunError(f"{what}: {path} is not the layout of nets.Policy (N + 8 -> 128 -> 128 -> 4, tanh, no output bias)")

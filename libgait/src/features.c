@@ -38,6 +38,24 @@ int gait_features(const double qpos[GAIT_NQ], const double qvel[GAIT_NV], const 
   return GAIT_OK;
 }
 
+int gait_features_mirror(const double x[GAIT_NX], double xm[GAIT_NX]) {
+  if (!x || !xm) return GAIT_E_INVAL;
+  double t[GAIT_NX];
+  /* base position, quaternion (w, x, y, z), linear and angular velocity */
+  static const double base_q[7] = {1, -1, 1, 1, -1, 1, -1}, base_v[6] = {1, -1, 1, -1, 1, -1};
+  for (int i = 0; i < 7; i++) t[i] = base_q[i] * x[i];
+  for (int i = 0; i < 6; i++) t[31 + i] = base_v[i] * x[31 + i];
+  /* joints: the tree is left leg, left arm (12), then the right ones in the same order */
+  const int half = GAIT_NJ / 2;
+  for (int j = 0; j < GAIT_NJ; j++) {
+    const int twin = j < half ? j + half : j - half;
+    t[7 + j] = -x[7 + twin];
+    t[37 + j] = -x[37 + twin];
+  }
+  for (int i = 0; i < GAIT_NX; i++) xm[i] = t[i];
+  return GAIT_OK;
+}
+
 int gait_yaw_from_xmat(const double R[9], double *yaw) {
   if (!R || !yaw) return GAIT_E_INVAL;
   if (!all_finite(R, 9)) return GAIT_E_NONFINITE;

@@ -173,7 +173,7 @@ static fwd_fn kernel_for(const gait_net *net) {
       if (net->n_layers != 3 || d[0] != gait_policy_in(n, net->layout) || d[1] != GAIT_POLICY_H ||
           d[2] != GAIT_POLICY_H || d[3] != GAIT_ACTION_DIM || net->out_act != GAIT_ACT_TANH)
         return NULL;
-      if (net->layout == GAIT_POLICY_LAYOUT_TURN)
+      if (net->layout & GAIT_POLICY_LAYOUT_TURN)
         return idx == 0 ? fwd_policy_turn_2 : idx == 1 ? fwd_policy_turn_4 : fwd_policy_turn_8;
       return idx == 0 ? fwd_policy_2 : idx == 1 ? fwd_policy_4 : fwd_policy_8;
   }
@@ -211,17 +211,16 @@ int gait_net_forward_d(const gait_net *net, const double *in, double *out) {
 
 int gait_policy_in(int n, int layout) {
   if (n < 1 || n > GAIT_LATENT_MAX) return 0;
-  switch (layout) {
-    case GAIT_POLICY_LAYOUT_PAPER: return GAIT_POLICY_IN(n);
-    case GAIT_POLICY_LAYOUT_TURN: return GAIT_POLICY_IN_TURN(n);
-  }
-  return 0;
+  if (layout < 0 || layout >= GAIT_POLICY_LAYOUTS) return 0;
+  return layout & GAIT_POLICY_LAYOUT_TURN ? GAIT_POLICY_IN_TURN(n) : GAIT_POLICY_IN(n);
 }
 
 const char *gait_policy_layout_name(int layout) {
   switch (layout) {
     case GAIT_POLICY_LAYOUT_PAPER: return "paper";
     case GAIT_POLICY_LAYOUT_TURN: return "turn";
+    case GAIT_POLICY_LAYOUT_MIRROR: return "mirror";
+    case GAIT_POLICY_LAYOUT_TURN_MIRROR: return "turn_mirror";
   }
   return "?";
 }

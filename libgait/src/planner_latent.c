@@ -2,6 +2,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include "gait/features.h"
 #include "gait/latent.h"
 
 static void set_err(char *err, int n, const char *msg) {
@@ -81,12 +82,17 @@ static int frame_map(const gait_planner_input *in, const double v[4], double out
 
 int gait_latent_state_layout(const gait_net *encoder, int layout, const gait_planner_input *in, double *s) {
   if (!encoder || !in || !s) return GAIT_E_INVAL;
-  if (layout != GAIT_POLICY_LAYOUT_PAPER && layout != GAIT_POLICY_LAYOUT_TURN) return GAIT_E_INVAL;
+  if (layout < 0 || layout >= GAIT_POLICY_LAYOUTS) return GAIT_E_INVAL;
   if (encoder->kind != GAIT_NET_ENCODER || encoder->latent_n < 1 || encoder->latent_n > GAIT_LATENT_MAX)
     return GAIT_E_INVAL;
   const int n = encoder->latent_n;
-  double z[GAIT_LATENT_MAX];
-  int rc = gait_net_forward_d(encoder, in->x, z);
+  double z[GAIT_LATENT_MAX], xm[GAIT_NX];
+  const double *x = in->x;
+  if ((layout & GAIT_POLICY_LAYOUT_MIRROR) && in->stance == GAIT_RIGHT) {  /* z: a left stance's code */
+    gait_features_mirror(in->x, xm);
+    x = xm;
+  }
+  int rc = gait_net_forward_d(encoder, x, z);
   if (rc) return rc;
   if (!isfinite(in->yaw) || !isfinite(in->vbar[0]) || !isfinite(in->vbar[1]) || !isfinite(in->cmd_v[0]) ||
       !isfinite(in->cmd_v[1]))
@@ -100,7 +106,7 @@ int gait_latent_state_layout(const gait_net *encoder, int layout, const gait_pla
   const double ex = in->vbar[0] - in->cmd_v[0], ey = in->vbar[1] - in->cmd_v[1];
   const double e[2] = {c * ex + sn * ey, side * (-sn * ex + c * ey)};
   const double vd[2] = {c * in->cmd_v[0] + sn * in->cmd_v[1], side * (-sn * in->cmd_v[0] + c * in->cmd_v[1])};
-  if (layout == GAIT_POLICY_LAYOUT_TURN) {
+  if (layout & GAIT_POLICY_LAYOUT_TURN) {
     if (!isfinite(in->cmd_wz)) return GAIT_E_NONFINITE;
     s[GAIT_POLICY_IN(n)] = side * in->cmd_wz;  /* a yaw rate changes sign in the y mirror */
   }

@@ -15,6 +15,7 @@
 #include "policy_n2.h"
 #include "policy_n4.h"
 #include "policy_n8.h"
+#include "policy_n2_mirror.h"
 
 /* C99 static assert: a negative array size stops the build, naming the failed check. */
 #define GAIT_SA(cond, tag) typedef char gait_sa_##tag[(cond) ? 1 : -1]
@@ -39,7 +40,7 @@
   LAYER_SA(p, 0, d0, d1); LAYER_SA(p, 1, d1, d2); LAYER_SA(p, 2, d2, d3); LAYER_SA(p, 3, d3, d4); \
   NORM_SA(p, d0, d4)
 
-/* a policy of n_in inputs: GAIT_POLICY_IN(n) in the paper's layout, GAIT_POLICY_IN_TURN(n) in the turning one */
+/* a policy of n_in inputs: GAIT_POLICY_IN(n), or GAIT_POLICY_IN_TURN(n) in a layout with the yaw rate */
 #define POLICY_SA_IN(P, p, n, n_in)                                                          \
   GAIT_SA(P##_KIND == GAIT_NET_POLICY && P##_LATENT == (n) && P##_NLAYERS == 3, p##_kind);  \
   GAIT_SA(P##_DIM0 == (n_in) && P##_DIM1 == GAIT_POLICY_H && P##_DIM2 == GAIT_POLICY_H &&   \
@@ -48,11 +49,12 @@
   LAYER_SA(p, 0, (n_in), GAIT_POLICY_H); LAYER_SA(p, 1, GAIT_POLICY_H, GAIT_POLICY_H);      \
   LAYER_SA(p, 2, GAIT_POLICY_H, GAIT_ACTION_DIM); NORM_SA(p, (n_in), GAIT_ACTION_DIM)
 #define POLICY_SA(P, p, n) POLICY_SA_IN(P, p, n, GAIT_POLICY_IN(n))
-/* a header of the turning layout names it (P##_LAYOUT); the paper's headers name none. A turning
- * policy_nN_turn.h joins the registry with POLICY_TURN_SA(...) and NET3_TURN(...) beside the paper's */
-#define POLICY_TURN_SA(P, p, n)                                                              \
-  GAIT_SA(P##_LAYOUT == GAIT_POLICY_LAYOUT_TURN, p##_layout);                                \
-  POLICY_SA_IN(P, p, n, GAIT_POLICY_IN_TURN(n))
+/* a header of another layout than the paper's names it (P##_LAYOUT); the paper's headers name none.
+ * A variant (policy_nN_turn.h, policy_nN_mirror.h) joins the registry with POLICY_VARIANT_SA(...) and
+ * NET3_VARIANT(...) beside the paper's */
+#define POLICY_VARIANT_SA(P, p, n)                                                                      \
+  GAIT_SA(P##_LAYOUT > GAIT_POLICY_LAYOUT_PAPER && P##_LAYOUT < GAIT_POLICY_LAYOUTS, p##_layout);       \
+  POLICY_SA_IN(P, p, n, (P##_LAYOUT & GAIT_POLICY_LAYOUT_TURN) ? GAIT_POLICY_IN_TURN(n) : GAIT_POLICY_IN(n))
 
 #define ENC_SA(P, p, n) NET4_SA(P, p, GAIT_NET_ENCODER, n, GAIT_NX, GAIT_AE_H1, GAIT_AE_H2, GAIT_AE_H3, n)
 #define DEC_SA(P, p, n) NET4_SA(P, p, GAIT_NET_DECODER, n, n, GAIT_AE_H3, GAIT_AE_H2, GAIT_AE_H1, GAIT_NX)
@@ -66,6 +68,7 @@ DEC_SA(GAIT_W_DECODER_N8, gait_w_decoder_n8, 8);
 POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
+POLICY_VARIANT_SA(GAIT_W_POLICY_N2_MIRROR, gait_w_policy_n2_mirror, 2);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
@@ -81,14 +84,14 @@ POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, NULL}, {p##_b0, p##_b1, p##_b2, NULL}, \
    NORM(P, p), META(P), P##_CMD_ENVELOPE, layout}
 #define NET3(P, p) NET3L(P, p, GAIT_POLICY_LAYOUT_PAPER)
-#define NET3_TURN(P, p) NET3L(P, p, P##_LAYOUT)
+#define NET3_VARIANT(P, p) NET3L(P, p, P##_LAYOUT)
 
 static const gait_net registry[] = {
   NET4(GAIT_W_ENCODER_N2, gait_w_encoder_n2), NET4(GAIT_W_ENCODER_N4, gait_w_encoder_n4),
   NET4(GAIT_W_ENCODER_N8, gait_w_encoder_n8), NET4(GAIT_W_DECODER_N2, gait_w_decoder_n2),
   NET4(GAIT_W_DECODER_N4, gait_w_decoder_n4), NET4(GAIT_W_DECODER_N8, gait_w_decoder_n8),
   NET3(GAIT_W_POLICY_N2, gait_w_policy_n2),   NET3(GAIT_W_POLICY_N4, gait_w_policy_n4),
-  NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),
+  NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),   NET3_VARIANT(GAIT_W_POLICY_N2_MIRROR, gait_w_policy_n2_mirror),
 };
 #define N_NETS ((int)(sizeof registry / sizeof registry[0]))
 

@@ -102,6 +102,49 @@ static void test_values(void) {
   CHECK_NEAR(x[6], sin(0.15), 1e-12);
 }
 
+/* the robot's mirror image in the world's xz plane: the base and foot across y = 0, the limbs traded */
+static void mirror_world(const double qpos[GAIT_NQ], const double qvel[GAIT_NV], const double foot[3], double fyaw,
+                         double mq[GAIT_NQ], double mv[GAIT_NV], double mfoot[3], double *mfyaw) {
+  mq[0] = qpos[0]; mq[1] = -qpos[1]; mq[2] = qpos[2];
+  mq[3] = qpos[3]; mq[4] = -qpos[4]; mq[5] = qpos[5]; mq[6] = -qpos[6];
+  mv[0] = qvel[0]; mv[1] = -qvel[1]; mv[2] = qvel[2];
+  mv[3] = -qvel[3]; mv[4] = qvel[4]; mv[5] = -qvel[5];
+  for (int j = 0; j < GAIT_NJ; j++) {
+    const int twin = (j + GAIT_NJ / 2) % GAIT_NJ;
+    mq[7 + j] = -qpos[7 + twin];
+    mv[6 + j] = -qvel[6 + twin];
+  }
+  mfoot[0] = foot[0]; mfoot[1] = -foot[1]; mfoot[2] = foot[2];
+  *mfyaw = -fyaw;
+}
+
+static void test_mirror(void) {
+  double qpos[GAIT_NQ], qvel[GAIT_NV], foot[3], fyaw, x[GAIT_NX], xm[GAIT_NX], xmm[GAIT_NX];
+  sample_state(qpos, qvel, foot, &fyaw);
+  CHECK(gait_features(qpos, qvel, foot, fyaw, x) == GAIT_OK, "features");
+  CHECK(gait_features_mirror(x, xm) == GAIT_OK, "mirror");
+  /* the features of the mirror-image robot are the mirrored features */
+  double mq[GAIT_NQ], mv[GAIT_NV], mfoot[3], mfyaw, xw[GAIT_NX];
+  mirror_world(qpos, qvel, foot, fyaw, mq, mv, mfoot, &mfyaw);
+  CHECK(gait_features(mq, mv, mfoot, mfyaw, xw) == GAIT_OK, "features of the mirror image");
+  for (int i = 0; i < GAIT_NX; i++) CHECK(fabs(xw[i] - xm[i]) < 1e-12, "x[%d]: %g, mirrored %g", i, xw[i], xm[i]);
+  /* values: y and the hip roll trade sides with a sign; pitch and x stay */
+  CHECK(xm[1] == -x[1] && xm[0] == x[0] && xm[5] == x[5] && xm[4] == -x[4], "base pose");
+  CHECK(xm[7 + GAIT_J_R_HIP_ROLL] == -x[7 + GAIT_J_L_HIP_ROLL] && xm[7 + GAIT_J_L_ELBOW] == -x[7 + GAIT_J_R_ELBOW],
+        "joints trade sides");
+  CHECK(xm[37 + GAIT_J_L_KNEE] == -x[37 + GAIT_J_R_KNEE], "joint rates trade sides");
+  /* an involution, and in place */
+  CHECK(gait_features_mirror(xm, xmm) == GAIT_OK, "mirror twice");
+  for (int i = 0; i < GAIT_NX; i++) CHECK(xmm[i] == x[i], "x[%d] not restored", i);
+  CHECK(gait_features_mirror(xm, xm) == GAIT_OK, "in place");
+  for (int i = 0; i < GAIT_NX; i++) CHECK(xm[i] == x[i], "in place: x[%d]", i);
+  CHECK(gait_features_mirror(NULL, xm) == GAIT_E_INVAL && gait_features_mirror(x, NULL) == GAIT_E_INVAL, "NULL");
+  alloc_count_begin();
+  int rc = gait_features_mirror(x, xm);
+  long n = alloc_count_end();
+  CHECK(rc == GAIT_OK && n == 0, "rc %d, %ld allocations", rc, n);
+}
+
 static void test_yaw_helpers(void) {
   const double yaw = -2.5, q[4] = {cos(yaw / 2), 0, 0, sin(yaw / 2)};
   double y1 = 0, y2 = 0;
@@ -146,6 +189,7 @@ static void test_bad_input(void) {
 int main(void) {
   test_invariance();
   test_values();
+  test_mirror();
   test_yaw_helpers();
   test_bad_input();
   return test_report("test_features");

@@ -18,8 +18,10 @@
 #include "vectors/policy_n2.h"
 #include "vectors/policy_n4.h"
 #include "vectors/policy_n8.h"
+#include "vectors/policy_n2_mirror.h"
 
 typedef struct {
+  const char *name;  /* a variant of another input layout, by its registry name; NULL: the paper's of kind and n */
   gait_net_kind kind;
   int n, count;
   const char *sha256;
@@ -29,7 +31,8 @@ typedef struct {
   const float *clip_in, *clip_out;
 } vecset;
 
-#define VS(kind, n, P, p) {kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out, P##_CLIP, P##_CLIP_COUNT, p##_clip_in, \
+#define VS(kind, n, P, p) VSN(NULL, kind, n, P, p)
+#define VSN(name, kind, n, P, p) {name, kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out, P##_CLIP, P##_CLIP_COUNT, p##_clip_in, \
                            p##_clip_out}
 static const vecset sets[] = {
   VS(GAIT_NET_ENCODER, 2, GAIT_TV_ENCODER_N2, gait_tv_encoder_n2),
@@ -41,7 +44,12 @@ static const vecset sets[] = {
   VS(GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2, gait_tv_policy_n2),
   VS(GAIT_NET_POLICY, 4, GAIT_TV_POLICY_N4, gait_tv_policy_n4),
   VS(GAIT_NET_POLICY, 8, GAIT_TV_POLICY_N8, gait_tv_policy_n8),
+  VSN("policy_n2_mirror", GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2_MIRROR, gait_tv_policy_n2_mirror),
 };
+
+static int find_set_net(const vecset *v, const gait_net **net) {
+  return v->name ? gait_net_find_name(v->name, net) : gait_net_find(v->kind, v->n, net);
+}
 #define NSETS ((int)(sizeof sets / sizeof sets[0]))
 
 static void test_vectors(void) {
@@ -49,7 +57,7 @@ static void test_vectors(void) {
   for (int s = 0; s < NSETS; s++) {
     const vecset *v = &sets[s];
     const gait_net *net = NULL;
-    CHECK(gait_net_find(v->kind, v->n, &net) == GAIT_OK, "no %s N=%d", gait_net_kind_name(v->kind), v->n);
+    CHECK(find_set_net(v, &net) == GAIT_OK, "no %s N=%d %s", gait_net_kind_name(v->kind), v->n, v->name ? v->name : "");
     if (!net) continue;
     CHECK(strcmp(net->sha256, v->sha256) == 0, "%s: test vectors are for other weights (re-run make weights)",
           net->name);
@@ -80,7 +88,7 @@ static void test_clip(void) {
   for (int s = 0; s < NSETS; s++) {
     const vecset *v = &sets[s];
     const gait_net *net = NULL;
-    if (gait_net_find(v->kind, v->n, &net) || strcmp(net->sha256, v->sha256)) continue; /* test_vectors says */
+    if (find_set_net(v, &net) || strcmp(net->sha256, v->sha256)) continue; /* test_vectors says */
     CHECK(v->clip > 0 && (net->in_clip == 0 || net->in_clip == v->clip), "%s: clip vectors at %g, header's %g",
           net->name, v->clip, net->in_clip);
     gait_net clipped = *net, bare = *net;
@@ -117,7 +125,7 @@ static void test_clip(void) {
 }
 
 static void test_registry(void) {
-  CHECK(gait_net_count() == 9, "registry has %d networks", gait_net_count());
+  CHECK(gait_net_count() == 10, "registry has %d networks", gait_net_count());
   const gait_net *net = NULL;
   for (int i = 0; i < gait_net_count(); i++) {
     CHECK(gait_net_get(i, &net) == GAIT_OK, "get %d", i);

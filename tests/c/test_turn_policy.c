@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include "gait/features.h"
 #include "gait/latent.h"
 #include "testlib.h"
 
@@ -54,7 +55,40 @@ static void test_state(void) {
   in.cmd_wz = NAN;
   CHECK(gait_latent_state(lp.encoder, &in, sp) == GAIT_OK, "paper state ignores cmd_wz");
   CHECK(gait_latent_state_layout(lp.encoder, GAIT_POLICY_LAYOUT_TURN, &in, st) == GAIT_E_NONFINITE, "NaN wz refused");
-  CHECK(gait_latent_state_layout(lp.encoder, 3, &in, st) == GAIT_E_INVAL, "unknown layout refused");
+  CHECK(gait_latent_state_layout(lp.encoder, GAIT_POLICY_LAYOUTS, &in, st) == GAIT_E_INVAL, "unknown layout refused");
+  CHECK(gait_latent_state_layout(lp.encoder, -1, &in, st) == GAIT_E_INVAL, "negative layout refused");
+}
+
+/* the mirror layouts: in right stance z is the encoder's of the mirrored x, in left stance of x; the
+ * rest of the input is the paper's (and the turning one's yaw rate) */
+static void test_mirror_state(void) {
+  gait_latent lp;
+  char err[256] = "";
+  CHECK(gait_latent_init(&lp, 2, 1, err, sizeof err) == GAIT_OK, "init: %s", err);
+  CHECK(gait_policy_in(2, GAIT_POLICY_LAYOUT_MIRROR) == 10 && gait_policy_in(2, GAIT_POLICY_LAYOUT_TURN_MIRROR) == 11,
+        "mirror layout sizes");
+  CHECK(!strcmp(gait_policy_layout_name(GAIT_POLICY_LAYOUT_MIRROR), "mirror") &&
+        !strcmp(gait_policy_layout_name(GAIT_POLICY_LAYOUT_TURN_MIRROR), "turn_mirror"), "mirror layout names");
+  gait_planner_input in, inm;
+  input(&in);
+  double sp[NT], sm[NT], st[NT], z[2], zm[2], xm[GAIT_NX];
+  CHECK(gait_features_mirror(in.x, xm) == GAIT_OK, "mirror");
+  CHECK(gait_net_forward_d(lp.encoder, in.x, z) == GAIT_OK && gait_net_forward_d(lp.encoder, xm, zm) == GAIT_OK, "z");
+  CHECK(fabs(z[0] - zm[0]) + fabs(z[1] - zm[1]) > 1e-3, "the state's mirror image has another z: %g %g / %g %g",
+        z[0], z[1], zm[0], zm[1]);
+  for (int side = 0; side < 2; side++) {
+    in.stance = side ? GAIT_RIGHT : GAIT_LEFT;
+    inm = in;
+    if (side) memcpy(inm.x, xm, sizeof xm);
+    CHECK(gait_latent_state(lp.encoder, &inm, sp) == GAIT_OK, "paper state");
+    CHECK(gait_latent_state_layout(lp.encoder, GAIT_POLICY_LAYOUT_MIRROR, &in, sm) == GAIT_OK, "mirror state");
+    CHECK(gait_latent_state_layout(lp.encoder, GAIT_POLICY_LAYOUT_TURN_MIRROR, &in, st) == GAIT_OK, "turn_mirror");
+    for (int i = 0; i < NI; i++) {
+      CHECK(sm[i] == sp[i], "stance %d: input %d: %g, expected %g", side, i, sm[i], sp[i]);
+      CHECK(st[i] == sp[i], "stance %d: turn_mirror input %d", side, i);
+    }
+    CHECK(st[NI] == (side ? 0.4 : -0.4), "turn_mirror yaw-rate input %g", st[NI]);
+  }
 }
 
 /* policy_n2's network with one more input row in w0 (rows are inputs: w0 is input-major) */
@@ -164,6 +198,7 @@ static void test_names(void) {
 int main(void) {
   test_sizes();
   test_state();
+  test_mirror_state();
   test_plan();
   test_names();
   return test_report("test_turn_policy");

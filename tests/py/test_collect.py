@@ -2,6 +2,7 @@
 features of a real log (invariant to where and which way the robot walks), the log reader's refusals, and `python -m train collect` on a tiny grid
 with the real gaitctl (ALIP walking): labels, bounds, determinism, overwrite refusal, and a fall that
 must stop the collection naming the gait."""
+import ctypes as C
 import os
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import pytest
 
 TOP = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, TOP)
+from conftest import needs_plain_libgait_so  # noqa: E402
 from train import collect, dataset as ds  # noqa: E402
 
 GAITCTL = os.path.abspath(os.environ.get("GAITCTL", os.path.join(TOP, "build", "gaitctl")))
@@ -165,3 +167,47 @@ def test_log_features_do_not_depend_on_where_or_which_way_the_robot_walks(tmp_pa
     bad.write_text(",".join(names) + "\n" + "1,2,3\n")
     r = subprocess.run([FEAT, MODEL, str(bad), str(tmp_path / "o.csv")], capture_output=True, text=True)
     assert r.returncode == 1 and "row 1" in r.stderr
+
+
+@needs_gaitctl
+@needs_plain_libgait_so
+def test_the_mirror_maps_one_stance_of_walking_onto_the_other(tmp_path):
+    """gait_features_mirror (the mirror input layouts' encoder input) on the real model: ALIP walks
+    straight, symmetrically, so at each step phase the mirrored features of right stance must be those
+    of left stance. This is what fixes its joint convention (each right joint minus its left twin);
+    swapping the limbs without the sign, or not mirroring at all, is far off."""
+    log, xcsv = tmp_path / "walk.csv", tmp_path / "walk.x.csv"
+    r = subprocess.run([GAITCTL, "sim", "--planner", "alip", "--speed", "0.5", "--duration", "12", "--seed", "0",
+                        "--log", str(log)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([FEAT, MODEL, str(log), str(xcsv)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    names = log.read_text().splitlines()[0].split(",")
+    a = np.loadtxt(log, delimiter=",", skiprows=1)
+    x = np.loadtxt(xcsv, delimiter=",", skiprows=1)
+    lib = C.CDLL(os.path.join(os.path.dirname(GAITCTL), "libgait.so"))
+    arr = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    lib.gait_features_mirror.argtypes = [arr, arr]
+    xm = np.empty_like(x)
+    for i in range(len(x)):
+        out = np.empty(ds.NX)
+        assert lib.gait_features_mirror(np.ascontiguousarray(x[i]), out) == 0
+        xm[i] = out
+    keep = a[:, names.index("t")] > 3  # steady walking
+    st, ph = a[keep, names.index("stance")], a[keep, names.index("phase")]
+    x, xm = x[keep], xm[keep]
+    edges = np.linspace(0, 1, 11)
+
+    def by_phase(X, side):  # mean over each tenth of the step, in one stance
+        return np.array([X[(st == side) & (ph >= lo) & (ph < hi)].mean(0) for lo, hi in zip(edges[:-1], edges[1:])])
+
+    left = by_phase(x, 0)
+    # per feature, in units of its spread over the walk; the arms barely move, and a floor keeps their
+    # tiny spread from magnifying noise (measured: at most 0.16 mirrored, 1.4 unmirrored, 22 unsigned)
+    scale = x.std(0) + 0.1
+    err = lambda X: np.abs(left - by_phase(X, 1)).mean(0) / scale
+    no_sign = xm.copy()
+    no_sign[:, 7:31] *= -1
+    no_sign[:, 37:61] *= -1
+    assert err(xm).max() < 0.3, f"feature {err(xm).argmax()} off by {err(xm).max():.3f}"
+    assert err(x).max() > 1.0 and err(no_sign).max() > 10

@@ -147,6 +147,35 @@ def test_environment_observation_layout():
         genv.obs_dim(2, "sideways")
 
 
+@needs_plain_libgait_so
+def test_environment_observation_mirror_layout():
+    """The mirror layout observes the same states as the paper's (same seed and actions): in left stance the
+    observation is the paper's, in right stance only z differs (the encoder reads the mirrored state)."""
+    lib = os.path.join(BUILD, "libgait_env.so")
+    if not os.path.exists(lib):
+        pytest.skip(f"{lib} not built")
+    cfg = dict(threads=1, init_alip_steps=20)
+    em, ep = genv.Envs(n=2, latent=2, lib=lib, layout="mirror", **cfg), genv.Envs(n=2, latent=2, lib=lib, **cfg)
+    assert em.obs_dim == ep.obs_dim == 10
+    om, op = em.reset(5), ep.reset(5)
+    seen = set()
+    for t in range(60):
+        side = ep.priv()[0][:, genv.PRIV_DIM - 1]
+        assert np.array_equal(side, em.priv()[0][:, genv.PRIV_DIM - 1])
+        assert np.array_equal(om[:, 2:], op[:, 2:])
+        for k, sd in enumerate(side):
+            seen.add(sd)
+            if sd < 0:
+                assert np.array_equal(om[k, :2], op[k, :2])
+            else:
+                assert np.abs(om[k, :2] - op[k, :2]).max() > 1e-4
+        a = ep.expert
+        om, _, dm, _, _ = em.step(a)
+        op, _, dp, _, _ = ep.step(a)
+        assert np.array_equal(dm, dp)
+    assert seen == {-1.0, 1.0}
+
+
 def test_turn_recipe_plan(tmp_path):
     """train/recipes/n2_turn.toml: a fine-tune of weights/policy_n2.h in the turning layout with yaw-rate draws,
     on the build's own environment (no collect, ae or private library), exporting the screen's pick; a
@@ -193,3 +222,75 @@ def test_gaitctl_policy_option(tmp_path):
                            ("lcm", ["--planner", "alip", "--policy", "policy_n2"], "--policy is the latent planner's")):
         r = run(cmd, *args, "--duration", "0.1")
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, (cmd, args, r.stderr)
+
+
+@pytest.mark.parametrize("layout,dim", [("mirror", 10), ("turn_mirror", 11)])
+def test_mirror_layouts_round_trip_through_checkpoint_and_header(tmp_path, layout, dim):
+    """The mirror layouts have the paper's inputs (and turn_mirror the yaw rate): --init of the paper's
+    policy keeps its weights; the checkpoint and the header (policy_n2_<layout>.h, <P>_LAYOUT) carry the
+    layout, and the header read back is the same network."""
+    pol = paper_policy()
+    m = nets.widen(pol, layout)
+    assert m.layout == layout and nets.linears(m.net)[0].in_features == dim
+    assert torch.equal(nets.linears(m.net)[0].weight[:, :10], nets.linears(pol.net)[0].weight)
+    ck = tmp_path / f"{layout}.pt"
+    nets.save_policy_checkpoint(ck, m, {"what": "test", "trained": True})
+    assert load_policy(torch, ck, 2, "test")[0].layout == layout
+    p = argparse.ArgumentParser()
+    export.add_args(p)
+    assert export.main(p.parse_args([str(ck), "--out", str(tmp_path / "w"), "--quiet"])) == 0
+    h = tmp_path / "w" / f"policy_n2_{layout}.h"
+    P = f"GAIT_W_POLICY_N2_{layout.upper()}"
+    d = export.read_header(h)[0]
+    assert d[f"{P}_LAYOUT"] == f"GAIT_POLICY_LAYOUT_{layout.upper()}" and d[f"{P}_DIM0"] == str(dim)
+    hp, _ = load_policy(torch, h, 2, "test")
+    assert hp.layout == layout
+    x = torch.randn(8, dim)
+    with torch.no_grad():
+        assert torch.equal(hp(x), m(x))
+    assert export.from_header(h).sha256 == export.from_checkpoint(ck)[0].sha256
+    assert genv.obs_dim(2, layout) == dim
+
+
+def test_export_layout_writes_the_same_tensors_in_another_layout(tmp_path):
+    """python -m train export HEADER --layout mirror: policy_n2_mirror.h with policy_n2.h's tensors (the same
+    sha256), its layout named, and its training field saying where the weights were trained; a layout of
+    other inputs, or a network that is not a policy, is refused."""
+    p = argparse.ArgumentParser()
+    export.add_args(p)
+    src = os.path.join(REPO, "weights", "policy_n2.h")
+    assert export.main(p.parse_args([src, "--layout", "mirror", "--out", str(tmp_path), "--quiet"])) == 0
+    d = export.read_header(tmp_path / "policy_n2_mirror.h")[0]
+    P = "GAIT_W_POLICY_N2_MIRROR"
+    assert d[f"{P}_LAYOUT"] == "GAIT_POLICY_LAYOUT_MIRROR"
+    assert d[f"{P}_SHA256"] == export.read_header(src)[0]["GAIT_W_POLICY_N2_SHA256"]
+    assert "trained in the paper input layout" in d[f"{P}_TRAINING"]
+    assert export.main(p.parse_args([src, "--layout", "turn", "--out", str(tmp_path / "t"), "--quiet"])) == 1
+    enc = os.path.join(REPO, "weights", "encoder_n2.h")
+    assert export.main(p.parse_args([enc, "--layout", "mirror", "--out", str(tmp_path / "e"), "--quiet"])) == 1
+    assert not (tmp_path / "t").exists() and not (tmp_path / "e").exists()
+
+
+def test_mirror_variant_walks_straight_where_policy_n2_drifts(tmp_path):
+    """gaitctl sim --policy policy_n2_mirror (policy_n2's weights, its encoder reading the mirrored state in right
+    stance) at 0.25 m/s: its landings are mirror images and it holds its line, where policy_n2's are not and it
+    drifts sideways (docs/RESULTS.md sections 1-2)."""
+    import subprocess
+    gaitctl = os.environ.get("GAITCTL", os.path.join(BUILD, "gaitctl"))
+    out = {}
+    for pol in ("policy_n2", "policy_n2_mirror"):
+        log = tmp_path / f"{pol}.csv"
+        r = subprocess.run([gaitctl, "sim", "--policy", pol, "--speed", "0.25", "--duration", "10", "--seed", "0",
+                            "--log", str(log)], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        names = log.read_text().splitlines()[0].split(",")
+        a = np.loadtxt(log, delimiter=",", skiprows=1)
+        col = lambda c: a[:, names.index(c)]
+        k = col("t") > 3
+        yaw = col("yaw")[k]
+        vy = -np.sin(yaw) * col("qd_base_vx")[k] + np.cos(yaw) * col("qd_base_vy")[k]  # heading frame
+        st, py = col("stance")[k], col("a_psw_y")[k]
+        out[pol] = (vy.mean(), py[st == 0].mean() + py[st == 1].mean())
+    (vy_p, asym_p), (vy_m, asym_m) = out["policy_n2"], out["policy_n2_mirror"]
+    assert abs(vy_m) < 0.04 and abs(vy_m) < 0.5 * abs(vy_p), out
+    assert abs(asym_m) < 0.03 and abs(asym_m) < 0.5 * abs(asym_p), out

@@ -69,6 +69,7 @@ WHAT = "train/ppo PPO"
 
 
 def add_args(p):
+    from train.env import LAYOUTS
     p.add_argument("--latent", type=int, default=2, choices=(2, 4, 8), help="latent size N (encoder_nN)")
     p.add_argument("--envs", type=int, default=2,
                    help="parallel environments (at most the build's QP workspaces per process, make TSC_NWORK=N, 8 "
@@ -102,10 +103,11 @@ def add_args(p):
                    help="stop an iteration's epochs once their mean KL to the rollout policy exceeds 1.5x this "
                         "(0: always run --epochs); keeps a fine-tuned policy near its start between iterations")
     p.add_argument("--max-steps", type=int, default=600, help="planner steps per episode (paper: 600)")
-    p.add_argument("--layout", choices=("paper", "turn"), default=None,
-                   help="the policy's input layout (train/env.py LAYOUTS): the paper's N + 8 inputs (the default), or "
-                        "turn, which appends the yaw-rate command (N + 9); an --init policy of the paper's layout is "
-                        "widened by a zero-weight column (train/nets.py widen), so the start is that policy exactly. "
+    p.add_argument("--layout", choices=tuple(LAYOUTS), default=None,
+                   help="the policy's input layout (train/env.py LAYOUTS): the paper's N + 8 inputs (the default); "
+                        "turn, which appends the yaw-rate command (N + 9); mirror, whose encoder reads the state "
+                        "mirrored in right stance; turn_mirror, both. An --init policy of the paper's layout starts "
+                        "the run with its weights (train/nets.py widen: a zero-weight column for the yaw rate). "
                         "Kept on --resume")
     p.add_argument("--wz-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="also command yaw rates: each command draw draws wz uniform over [LO, HI] rad/s "
@@ -307,7 +309,8 @@ def main(args):
                 except ValueError as e:
                     print(f"ppo: --init: {e}", file=sys.stderr)
                     return 2
-                print(f"ppo: --init: {args.init} widened to the {layout} layout (its new inputs' weights 0)")
+                print(f"ppo: --init: {args.init} in the {layout} layout"
+                      + (" (its new inputs' weights 0)" if genv.obs_dim(N, layout) > genv.obs_dim(N, "paper") else ""))
             pol.load_state_dict(init_pol.state_dict())
             init_info = {"path": str(args.init), "what": im.get("what", "?"), "samples": int(im.get("samples_train", 0)),
                          "wall_s": float(im.get("wall_s", 0)), "trained": bool(im.get("trained", False)),

@@ -31,6 +31,15 @@ extern "C" {
 GAIT_API int gait_features(const double qpos[GAIT_NQ], const double qvel[GAIT_NV], const double foot_pos[3],
                   double foot_yaw, double x[GAIT_NX]);
 
+/* xm = the features of the robot's mirror image in the xz plane of the foot frame (x and xm may be the
+ * same array): y, the quaternion's x and z parts and the angular rates about x and z change sign, and
+ * the left and right joints trade places, each negated. The last holds because models/digit.xml
+ * defines the right limb as the mirror image of the left, with mirrored joint axes: in symmetric
+ * walking every right joint's angle is minus its left twin's at the same phase of the other stance
+ * (measured on ALIP's gait: tests/c/test_features.c). Mirroring twice gives x back. GAIT_E_INVAL for
+ * NULL. */
+GAIT_API int gait_features_mirror(const double x[GAIT_NX], double xm[GAIT_NX]);
+
 /* Yaw (rad, in (-pi, pi]) of a rotation given as MuJoCo's row-major 3x3 matrix (xmat), i.e. the
  * heading of the body's x axis projected on the ground: atan2(R[3], R[0]). */
 GAIT_API int gait_yaw_from_xmat(const double R[9], double *yaw);

@@ -18,6 +18,12 @@
  * the controller's stance flag. a_prev is mirrored by the current stance, so at a touchdown its
  * lateral landing component changes sign (a cue of the new step).
  *
+ * The mirror layouts (GAIT_POLICY_LAYOUT_MIRROR, TURN_MIRROR) carry the mirror into z as well: in right
+ * stance the encoder reads gait_features_mirror(x), so a state and its mirror image have one z (the
+ * encoder was trained on both stances unmirrored; the mirrored right-stance state is a left-stance state
+ * to it). In the paper's layout z differs between them, and a policy can then step differently in the
+ * two stances: the latent N = 2's landings at 0.25 m/s are -0.249 / +0.202 m, and it drifts sideways.
+ *
  * The turning layout (GAIT_POLICY_LAYOUT_TURN, named by the policy's header) appends one input, the
  * commanded yaw rate in the policy's frame, side * in->cmd_wz (a rate about z changes sign in the y
  * mirror). The paper's inputs already hold the command turned into the base's frame (v^d) and the

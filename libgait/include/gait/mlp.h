@@ -37,9 +37,15 @@ extern "C" {
 #define GAIT_ACTION_DIM 4
 #define GAIT_POLICY_EXTRA 8 /* e_vbar (2), v_d (2), a_prev (4) */
 #define GAIT_POLICY_IN(n) ((n) + GAIT_POLICY_EXTRA)
-/* The policy's input layout. PAPER: s = (z, e_vbar, v_d, a_prev), N + 8 inputs. TURN: the same, then
- * the commanded yaw rate mirrored by the swing side (gait/latent.h), N + 9 inputs. */
-typedef enum { GAIT_POLICY_LAYOUT_PAPER = 0, GAIT_POLICY_LAYOUT_TURN = 1 } gait_policy_layout;
+/* The policy's input layout, two flags. PAPER (none): s = (z, e_vbar, v_d, a_prev), N + 8 inputs.
+ * TURN: the same, then the commanded yaw rate mirrored by the swing side (gait/latent.h), N + 9
+ * inputs. MIRROR: the encoder reads x mirrored in right stance (gait_features_mirror), so z is one
+ * code for a state and its mirror image (gait/latent.h); the inputs are as many. */
+typedef enum {
+  GAIT_POLICY_LAYOUT_PAPER = 0, GAIT_POLICY_LAYOUT_TURN = 1, GAIT_POLICY_LAYOUT_MIRROR = 2,
+  GAIT_POLICY_LAYOUT_TURN_MIRROR = 3
+} gait_policy_layout;
+#define GAIT_POLICY_LAYOUTS 4 /* layouts are 0 .. GAIT_POLICY_LAYOUTS - 1 */
 #define GAIT_POLICY_TURN_EXTRA 1 /* cmd_wz */
 #define GAIT_POLICY_IN_TURN(n) (GAIT_POLICY_IN(n) + GAIT_POLICY_TURN_EXTRA)
 #define GAIT_POLICY_IN_MAX(n) GAIT_POLICY_IN_TURN(n) /* the widest layout's */
@@ -116,10 +122,10 @@ GAIT_API int gait_net_get(int i, const gait_net **net);
 GAIT_API int gait_net_find(gait_net_kind kind, int latent_n, const gait_net **net);
 /* The network of this name ("policy_n2", or a turning variant "policy_n2_turn"); GAIT_E_INVAL if there is none or name is NULL. */
 GAIT_API int gait_net_find_name(const char *name, const gait_net **net);
-/* Inputs of a policy of latent size n in this layout (n + 8 or n + 9); 0 for an unknown layout or n
- * outside 1..GAIT_LATENT_MAX. */
+/* Inputs of a policy of latent size n in this layout (n + 8, or n + 9 with TURN); 0 for an unknown
+ * layout or n outside 1..GAIT_LATENT_MAX. */
 GAIT_API int gait_policy_in(int n, int layout);
-/* "paper", "turn" (a static string; "?" for an unknown layout). */
+/* "paper", "turn", "mirror", "turn_mirror" (a static string; "?" for an unknown layout). */
 GAIT_API const char *gait_policy_layout_name(int layout);
 /* 1 if the network's metadata says it was trained, 0 if not (or net is NULL). */
 GAIT_API int gait_net_trained(const gait_net *net);
