@@ -222,13 +222,13 @@ def trained_heights(pol):
 
 
 # policies beside the paper's layout (gaitctl sim --policy NAME), run as controllers of their own when gaitctl
-# has them compiled in: what each is
+# has them compiled in: what each is, and the header of its weights when that is not NAME.h
 VARIANTS = {"latent N=2 mirror": "policy_n2_mirror", "latent N=2 turn": "policy_n2_turn"}
+VARIANT_HEADER = {"policy_n2_mirror": "policy_n2.h"}
 VARIANT_TEXT = {
     "policy_n2_mirror": "policy_n2's weights in the mirror input layout: its encoder reads the state mirrored in "
                         "right stance, so z is one code for a state and its mirror image, and it steps in either "
-                        "stance as policy_n2 does in left stance (`python -m train export weights/policy_n2.h "
-                        "--layout mirror`, docs/TRAINING.md)",
+                        "stance as policy_n2 does in left stance (docs/TRAINING.md)",
     "policy_n2_turn": "the turning input layout, which also reads the commanded yaw rate, fine-tuned from the "
                       "paper's N = 2 with yaw rates drawn in its commands (train/recipes/n2_turn.toml, "
                       "docs/TRAINING.md)",
@@ -267,7 +267,8 @@ def controllers(gaitctl, latents, tmp):
                            text=True, timeout=120, cwd=tmp)
         if n in latents and r.returncode == 0:
             out.append({"name": name, "args": args, "status": "ok", "n": n, "message": "", "variant": pol,
-                        "policy": header_meta(os.path.join(wdir, pol + ".h")),
+                        "header": VARIANT_HEADER.get(pol, pol + ".h"),
+                        "policy": header_meta(os.path.join(wdir, VARIANT_HEADER.get(pol, pol + ".h"))),
                         "encoder": header_meta(os.path.join(wdir, f"encoder_n{n}.h"))})
     return out
 
@@ -912,7 +913,7 @@ def report(R, args, cfg, files, prof, info):
             A("| ALIP (Gong & Grizzle 2022 style foot placement, libgait/src/planner_alip.c) | run | — |")
         else:
             pol, enc = c.get("policy", {}), c.get("encoder", {})
-            A(f"| {c['name']} | **{c['status']}** | {c.get('variant') or 'policy_n%d' % c['n']}.h: {pol.get('training', '?')} "
+            A(f"| {c['name']} | **{c['status']}** | {c.get('header') or 'policy_n%d.h' % c['n']}: {pol.get('training', '?')} "
               f"(sha256 {pol.get('sha256', '?')[:12]}); encoder_n{c['n']}.h: {enc.get('training', '?')} |")
     nt = [c["name"] for c in R["controllers"] if c["status"] != "ok"]
     if nt:

@@ -15,7 +15,6 @@
 #include "policy_n2.h"
 #include "policy_n4.h"
 #include "policy_n8.h"
-#include "policy_n2_mirror.h"
 
 /* C99 static assert: a negative array size stops the build, naming the failed check. */
 #define GAIT_SA(cond, tag) typedef char gait_sa_##tag[(cond) ? 1 : -1]
@@ -68,7 +67,6 @@ DEC_SA(GAIT_W_DECODER_N8, gait_w_decoder_n8, 8);
 POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
-POLICY_VARIANT_SA(GAIT_W_POLICY_N2_MIRROR, gait_w_policy_n2_mirror, 2);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
@@ -79,8 +77,10 @@ POLICY_VARIANT_SA(GAIT_W_POLICY_N2_MIRROR, gait_w_policy_n2_mirror, 2);
   {P##_NAME, P##_KIND, P##_LATENT, 4, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, P##_DIM4},      \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, p##_w3}, {p##_b0, p##_b1, p##_b2, p##_b3}, \
    NORM(P, p), META(P), NO_ENVELOPE, GAIT_POLICY_LAYOUT_PAPER}
-#define NET3L(P, p, layout)                                                                   \
-  {P##_NAME, P##_KIND, P##_LATENT, 3, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, 0},             \
+#define NET3L(P, p, layout) NET3LN(P, p, P##_NAME, layout)
+/* a header's policy in another layout of the same inputs, under another name (no header of its own) */
+#define NET3LN(P, p, name, layout)                                                            \
+  {name, P##_KIND, P##_LATENT, 3, {P##_DIM0, P##_DIM1, P##_DIM2, P##_DIM3, 0},             \
    P##_HIDDEN_ACT, P##_OUT_ACT, {p##_w0, p##_w1, p##_w2, NULL}, {p##_b0, p##_b1, p##_b2, NULL}, \
    NORM(P, p), META(P), P##_CMD_ENVELOPE, layout}
 #define NET3(P, p) NET3L(P, p, GAIT_POLICY_LAYOUT_PAPER)
@@ -91,7 +91,9 @@ static const gait_net registry[] = {
   NET4(GAIT_W_ENCODER_N8, gait_w_encoder_n8), NET4(GAIT_W_DECODER_N2, gait_w_decoder_n2),
   NET4(GAIT_W_DECODER_N4, gait_w_decoder_n4), NET4(GAIT_W_DECODER_N8, gait_w_decoder_n8),
   NET3(GAIT_W_POLICY_N2, gait_w_policy_n2),   NET3(GAIT_W_POLICY_N4, gait_w_policy_n4),
-  NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),   NET3_VARIANT(GAIT_W_POLICY_N2_MIRROR, gait_w_policy_n2_mirror),
+  NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),
+  /* policy_n2's weights in the mirror layout, whose inputs are the paper's (gait/latent.h) */
+  NET3LN(GAIT_W_POLICY_N2, gait_w_policy_n2, "policy_n2_mirror", GAIT_POLICY_LAYOUT_MIRROR),
 };
 #define N_NETS ((int)(sizeof registry / sizeof registry[0]))
 

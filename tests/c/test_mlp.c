@@ -18,7 +18,6 @@
 #include "vectors/policy_n2.h"
 #include "vectors/policy_n4.h"
 #include "vectors/policy_n8.h"
-#include "vectors/policy_n2_mirror.h"
 
 typedef struct {
   const char *name;  /* a variant of another input layout, by its registry name; NULL: the paper's of kind and n */
@@ -44,7 +43,8 @@ static const vecset sets[] = {
   VS(GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2, gait_tv_policy_n2),
   VS(GAIT_NET_POLICY, 4, GAIT_TV_POLICY_N4, gait_tv_policy_n4),
   VS(GAIT_NET_POLICY, 8, GAIT_TV_POLICY_N8, gait_tv_policy_n8),
-  VSN("policy_n2_mirror", GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2_MIRROR, gait_tv_policy_n2_mirror),
+  /* policy_n2's weights in the mirror layout: the same network */
+  VSN("policy_n2_mirror", GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2, gait_tv_policy_n2),
 };
 
 static int find_set_net(const vecset *v, const gait_net **net) {
