@@ -21,8 +21,8 @@ static void print_weights(void) {
     if (n->in_clip > 0) printf("    input clip: normalised inputs clipped to +-%g\n", n->in_clip);
     else printf("    input clip: none\n");
     if (n->kind == GAIT_NET_POLICY && n->layout != GAIT_POLICY_LAYOUT_PAPER)
-      printf("    input layout: %s: the paper's inputs%s%s (gaitctl sim --policy %s)\n", gait_policy_layout_name(n->layout),
-             n->layout & GAIT_POLICY_LAYOUT_TURN ? ", then the commanded yaw rate" : "",
+      printf("    input layout: %s: the paper's inputs%s%s (gaitctl sim --policy %s)\n",
+             gait_policy_layout_name(n->layout), n->layout & GAIT_POLICY_LAYOUT_TURN ? ", then the commanded yaw rate" : "",
              n->layout & GAIT_POLICY_LAYOUT_MIRROR ? ", the encoder reading the state mirrored in right stance" : "",
              n->name);
     if (n->kind == GAIT_NET_POLICY) {

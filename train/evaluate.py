@@ -913,7 +913,8 @@ def report(R, args, cfg, files, prof, info):
             A("| ALIP (Gong & Grizzle 2022 style foot placement, libgait/src/planner_alip.c) | run | — |")
         else:
             pol, enc = c.get("policy", {}), c.get("encoder", {})
-            A(f"| {c['name']} | **{c['status']}** | {c.get('header') or 'policy_n%d.h' % c['n']}: {pol.get('training', '?')} "
+            A(f"| {c['name']} | **{c['status']}** | {c.get('header') or 'policy_n%d.h' % c['n']}: "
+              f"{pol.get('training', '?')} "
               f"(sha256 {pol.get('sha256', '?')[:12]}); encoder_n{c['n']}.h: {enc.get('training', '?')} |")
     nt = [c["name"] for c in R["controllers"] if c["status"] != "ok"]
     if nt:

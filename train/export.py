@@ -282,7 +282,8 @@ def from_header(path):
         raise ValueError(f"{path}: not a weight header of train/export.py")
     P = kinds[0]
     name = _c_string_value(defs[f"{P}_NAME"])
-    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(%s))?" % "|".join(l for l in LAYOUT_TEXT if l != "paper"), name)
+    variants = "|".join(l for l in LAYOUT_TEXT if l != "paper")
+    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(%s))?" % variants, name)
     if not m:
         raise ValueError(f"{path}: {name!r} is not a network name of train/export.py")
     kind, n, layout = m.group(1), m.group(2), m.group(3) or "paper"

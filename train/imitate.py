@@ -344,7 +344,8 @@ def main(args):
                             git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)
             nets.save_policy_checkpoint(out / f"model_r{r}.pt", pol, meta)  # DAgger's best round is not always the last
-            np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y, **({"layout": args.layout} if args.layout != "paper" else {}))
+            np.savez(str(data_path) + ".tmp.npz", X=X, Y=Y,
+                     **({"layout": args.layout} if args.layout != "paper" else {}))
             os.replace(str(data_path) + ".tmp.npz", data_path)
             if not args.quiet:
                 print(f"imitate round {r:3d}  beta {beta:.3f}  samples {len(X):7d}  wall {wall:6.0f} s  "

@@ -117,11 +117,11 @@ TURN_WZ_STD = 0.3
 
 
 def widen(policy, layout):
-    """A Policy of `layout` with the weights of `policy` (the paper's layout or the mirror one): its first layer's weights,
-    with a zero column for each appended input, whose normalisation is mean 0 and std TURN_WZ_STD. In a
-    layout without the mirror it computes exactly what `policy` does, so a fine-tune starts at the paper's
-    policy for every command; with the mirror its encoder input in right stance is the mirrored state, so
-    it steps in either stance as `policy` does in left stance."""
+    """A Policy of `layout` with the weights of `policy` (the paper's layout or the mirror one): its first
+    layer's weights, with a zero column for each appended input, whose normalisation is mean 0 and std
+    TURN_WZ_STD. In the policy's own mirror setting it computes exactly what `policy` does, so a fine-tune
+    starts at it for every command; from the paper's layout into a mirror one the encoder reads the
+    mirrored state in right stance, so it steps in either stance as `policy` does in left stance."""
     if policy.layout not in ("paper", "mirror"):
         raise ValueError(f"widen: the policy is of the {policy.layout!r} layout, not one without the yaw rate")
     out = Policy(policy.latent, scale=tuple(float(x) for x in policy.scale), layout=layout)

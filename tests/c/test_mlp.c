@@ -31,8 +31,8 @@ typedef struct {
 } vecset;
 
 #define VS(kind, n, P, p) VSN(NULL, kind, n, P, p)
-#define VSN(name, kind, n, P, p) {name, kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out, P##_CLIP, P##_CLIP_COUNT, p##_clip_in, \
-                           p##_clip_out}
+#define VSN(name, kind, n, P, p)                                                                       \
+  {name, kind, n, P##_COUNT, P##_SHA256, p##_in, p##_out, P##_CLIP, P##_CLIP_COUNT, p##_clip_in, p##_clip_out}
 static const vecset sets[] = {
   VS(GAIT_NET_ENCODER, 2, GAIT_TV_ENCODER_N2, gait_tv_encoder_n2),
   VS(GAIT_NET_ENCODER, 4, GAIT_TV_ENCODER_N4, gait_tv_encoder_n4),
