@@ -23,6 +23,9 @@
 #   make policy N=2 RECIPE=train/recipes/n2_turn.toml RECIPE_OUT=train/runs/recipe_n2_turn_s0   a fine-tune of
 #                           weights/policy_n2.h into the turning layout: weights/policy_n2_turn.h, which is not
 #                           in the registry until libgait/src/weights.c lists it (docs/TRAINING.md; about 26 min)
+#   make policy N=2 RECIPE=train/recipes/n2_turn_mirror.toml RECIPE_OUT=train/runs/recipe_n2_turn_mirror_s0   the
+#                           turning variant: a fine-tune of policy_n2's weights into the turn_mirror layout,
+#                           weights/policy_n2_turn_mirror.h (compiled in; about 17 min)
 #   make policy N=2 RECIPE=train/recipes/n2_mirror.toml RECIPE_OUT=train/runs/recipe_n2_mirror_s0 \
 #                           RECIPE_FLAGS="--weights-out DIR"   n2.toml in the mirror input layout from the
 #                           imitation on: DIR/policy_n2_mirror.h (not deployed: docs/TRAINING.md; about 20 min

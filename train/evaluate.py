@@ -223,12 +223,16 @@ def trained_heights(pol):
 
 # policies beside the paper's layout (gaitctl sim --policy NAME), run as controllers of their own when gaitctl
 # has them compiled in: what each is, and the header of its weights when that is not NAME.h
-VARIANTS = {"latent N=2 mirror": "policy_n2_mirror", "latent N=2 turn": "policy_n2_turn"}
+VARIANTS = {"latent N=2 mirror": "policy_n2_mirror", "latent N=2 turn mirror": "policy_n2_turn_mirror",
+            "latent N=2 turn": "policy_n2_turn"}
 VARIANT_HEADER = {"policy_n2_mirror": "policy_n2.h"}
 VARIANT_TEXT = {
     "policy_n2_mirror": "policy_n2's weights in the mirror input layout: its encoder reads the state mirrored in "
                         "right stance, so z is one code for a state and its mirror image, and it steps in either "
                         "stance as policy_n2 does in left stance (docs/TRAINING.md)",
+    "policy_n2_turn_mirror": "the turn_mirror input layout, which also reads the commanded yaw rate, its encoder "
+                             "reading the state mirrored in right stance; fine-tuned from policy_n2's weights with "
+                             "yaw rates drawn in its commands (train/recipes/n2_turn_mirror.toml, docs/TRAINING.md)",
     "policy_n2_turn": "the turning input layout, which also reads the commanded yaw rate, fine-tuned from the "
                       "paper's N = 2 with yaw rates drawn in its commands (train/recipes/n2_turn.toml, "
                       "docs/TRAINING.md)",
@@ -699,7 +703,7 @@ def latent_claim(rows):
 # ---- figures ------------------------------------------------------------------------------------
 
 COLORS = {"ALIP": "tab:red", "latent N=2": "tab:blue", "latent N=4": "tab:green", "latent N=8": "tab:purple",
-          "latent N=2 turn": "tab:orange"}
+          "latent N=2 turn": "tab:orange", "latent N=2 mirror": "tab:cyan", "latent N=2 turn mirror": "tab:brown"}
 
 
 def figures(R, out):
@@ -1485,9 +1489,9 @@ def turning_report(R, quick):
     variants = [c for c in VARIANTS if c in R]
     for c in variants:
         L.append(f"*{c}* (`--policy {VARIANTS[c]}`): {VARIANT_TEXT[VARIANTS[c]]}.\n")
-    if "latent N=2 turn" not in variants:
-        L.append("No policy of the turning layout (the paper's inputs and the yaw rate: `--policy "
-                 "policy_n2_turn`) is compiled into this gaitctl.\n")
+    if not any(VARIANTS[c].startswith("policy_n2_turn") for c in variants):
+        L.append("No policy that reads the yaw rate (`--policy policy_n2_turn_mirror`, `policy_n2_turn`) is "
+                 "compiled into this gaitctl.\n")
     L.append("Commands:\n")
     L.append("```")
     for c, cases in R.items():

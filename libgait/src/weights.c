@@ -15,6 +15,7 @@
 #include "policy_n2.h"
 #include "policy_n4.h"
 #include "policy_n8.h"
+#include "policy_n2_turn_mirror.h"
 
 /* C99 static assert: a negative array size stops the build, naming the failed check. */
 #define GAIT_SA(cond, tag) typedef char gait_sa_##tag[(cond) ? 1 : -1]
@@ -67,6 +68,7 @@ DEC_SA(GAIT_W_DECODER_N8, gait_w_decoder_n8, 8);
 POLICY_SA(GAIT_W_POLICY_N2, gait_w_policy_n2, 2);
 POLICY_SA(GAIT_W_POLICY_N4, gait_w_policy_n4, 4);
 POLICY_SA(GAIT_W_POLICY_N8, gait_w_policy_n8, 8);
+POLICY_VARIANT_SA(GAIT_W_POLICY_N2_TURN_MIRROR, gait_w_policy_n2_turn_mirror, 2);
 
 #define META(P) P##_SHA256, P##_TRAINED, P##_PRODUCER, P##_DATA, P##_TRAINING, P##_FINAL_LOSS, P##_SOURCE, \
                 P##_ENCODER_SHA256
@@ -94,6 +96,7 @@ static const gait_net registry[] = {
   NET3(GAIT_W_POLICY_N8, gait_w_policy_n8),
   /* policy_n2's weights in the mirror layout, whose inputs are the paper's (gait/latent.h) */
   NET3LN(GAIT_W_POLICY_N2, gait_w_policy_n2, "policy_n2_mirror", GAIT_POLICY_LAYOUT_MIRROR),
+  NET3_VARIANT(GAIT_W_POLICY_N2_TURN_MIRROR, gait_w_policy_n2_turn_mirror),
 };
 #define N_NETS ((int)(sizeof registry / sizeof registry[0]))
 

@@ -18,6 +18,7 @@
 #include "vectors/policy_n2.h"
 #include "vectors/policy_n4.h"
 #include "vectors/policy_n8.h"
+#include "vectors/policy_n2_turn_mirror.h"
 
 typedef struct {
   const char *name;  /* a variant of another input layout, by its registry name; NULL: the paper's of kind and n */
@@ -45,6 +46,7 @@ static const vecset sets[] = {
   VS(GAIT_NET_POLICY, 8, GAIT_TV_POLICY_N8, gait_tv_policy_n8),
   /* policy_n2's weights in the mirror layout: the same network */
   VSN("policy_n2_mirror", GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2, gait_tv_policy_n2),
+  VSN("policy_n2_turn_mirror", GAIT_NET_POLICY, 2, GAIT_TV_POLICY_N2_TURN_MIRROR, gait_tv_policy_n2_turn_mirror),
 };
 
 static int find_set_net(const vecset *v, const gait_net **net) {
@@ -125,7 +127,7 @@ static void test_clip(void) {
 }
 
 static void test_registry(void) {
-  CHECK(gait_net_count() == 10, "registry has %d networks", gait_net_count());
+  CHECK(gait_net_count() == 11, "registry has %d networks", gait_net_count());
   const gait_net *net = NULL;
   for (int i = 0; i < gait_net_count(); i++) {
     CHECK(gait_net_get(i, &net) == GAIT_OK, "get %d", i);

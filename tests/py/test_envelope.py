@@ -67,13 +67,14 @@ def test_info_shows_each_envelope():
     assert r.returncode == 0, r.stderr
     env = re.findall(r"^    command envelope: vx ([-0-9.]+)\.\.([-0-9.]+) m/s, vy ([-0-9.]+)\.\.([-0-9.]+) m/s \(clamped\); "
                      r"height ([0-9.]+)\.\.([0-9.]+) m \(not clamped\)$", r.stdout, re.M)
-    assert len(env) == 4, r.stdout
+    assert len(env) == 5, r.stdout
     assert env[0] == ("-0.75", "1.4", "-0.2", "0.2", "0.9", "1.05")  # policy_n2: trained with heights
     assert env[1] == env[2] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")
     assert env[3] == env[0]  # policy_n2_mirror: policy_n2's weights in the mirror layout
+    assert env[4] == env[0]  # policy_n2_turn_mirror: fine-tuned with n2.toml's commands (and yaw rates)
     # the recipes' PPO runs record the ranges they drew (older headers had them inferred from the metadata)
-    assert len(re.findall(r"^      determined: recorded by the training run", r.stdout, re.M)) == 4
-    assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 10
+    assert len(re.findall(r"^      determined: recorded by the training run", r.stdout, re.M)) == 5
+    assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 11
 
 
 def test_status_t_counts_clamps_over_lcm(tmp_path):

@@ -294,3 +294,31 @@ def test_mirror_variant_walks_straight_where_policy_n2_drifts(tmp_path):
     (vy_p, asym_p), (vy_m, asym_m) = out["policy_n2"], out["policy_n2_mirror"]
     assert abs(vy_m) < 0.04 and abs(vy_m) < 0.5 * abs(vy_p), out
     assert abs(asym_m) < 0.03 and abs(asym_m) < 0.5 * abs(asym_p), out
+
+
+def test_turning_variant_circles_without_crabbing(tmp_path):
+    """gaitctl sim --policy policy_n2_turn_mirror (the deployed turning variant: it reads the yaw rate, its encoder
+    the mirrored state) on a 2 m circle at 0.5 m/s for 20 s: the fitted circle's radius is within 0.15 m of 2
+    and its centre within 0.3 m of where it is asked, walking forward along the path; policy_n2 walks it
+    crabwise, its sideways velocity in the heading frame at least twice the variant's (docs/RESULTS.md
+    section 6)."""
+    import subprocess
+    gaitctl = os.environ.get("GAITCTL", os.path.join(BUILD, "gaitctl"))
+    prof = tmp_path / "circle.txt"
+    prof.write_text("# columns: time vx vy wz\n0 0 0 0\n1.5 0.5 0 0.25\n")
+    got = {}
+    for pol in ("policy_n2", "policy_n2_turn_mirror"):
+        log = tmp_path / f"{pol}.csv"
+        r = subprocess.run([gaitctl, "sim", "--policy", pol, "--profile", str(prof), "--duration", "20", "--seed", "0",
+                            "--log", str(log)], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        names = log.read_text().splitlines()[0].split(",")
+        a = np.loadtxt(log, delimiter=",", skiprows=1)
+        col = lambda c: a[a[:, 0] > 3.5, names.index(c)]
+        x, y, yaw = col("q_base_x"), col("q_base_y"), col("yaw")
+        c = np.linalg.lstsq(np.c_[2 * x, 2 * y, np.ones_like(x)], x * x + y * y, rcond=None)[0]  # circle fit
+        vy = -np.sin(yaw) * col("qd_base_vx") + np.cos(yaw) * col("qd_base_vy")
+        got[pol] = (np.sqrt(c[2] + c[0] ** 2 + c[1] ** 2), np.hypot(c[0], c[1] - 2.0), vy.mean())
+    radius, off, vy = got["policy_n2_turn_mirror"]
+    assert abs(radius - 2.0) < 0.15 and off < 0.3 and abs(vy) < 0.1, got
+    assert abs(got["policy_n2"][2]) > 2 * abs(vy), got
