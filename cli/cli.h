@@ -29,7 +29,7 @@ const char *cli_model_path(const char *given);
  * *latent_n to its latent size. CLI_OK when policy is NULL; else CLI_USAGE (reported) for a name that is
  * no policy, or when the planner is not the latent one. */
 int cli_policy_option(const char *cmd, const char *policy, int latent_planner, int *latent_n);
-#define CLI_POLICY_HELP "the latent planner's policy by name, as gaitctl info lists them (one of the turning layout also reads the yaw rate); it sets the latent size (default policy_nN, the paper's inputs)"
+#define CLI_POLICY_HELP "the latent planner's policy by name, as gaitctl info lists them with their input layouts (policy_n2_turn_mirror also reads the yaw rate); it sets the latent size (default policy_nN, the paper's inputs)"
 
 int cmd_sim(int argc, char **argv);
 int cmd_lcm(int argc, char **argv);
