@@ -266,10 +266,12 @@ def controllers(gaitctl, latents, tmp):
                     "policy": pol, "encoder": enc})
     for name, pol in VARIANTS.items():  # only those compiled in (and trained): gaitctl refuses the others
         n = int(re.match(r"policy_n(\d+)_", pol).group(1))
+        if n not in latents:
+            continue
         args = ["--planner", "latent", "--policy", pol]
         r = subprocess.run([gaitctl, "sim", *args, "--speed", "0.1", "--duration", "0.02"], capture_output=True,
                            text=True, timeout=120, cwd=tmp)
-        if n in latents and r.returncode == 0:
+        if r.returncode == 0:
             out.append({"name": name, "args": args, "status": "ok", "n": n, "message": "", "variant": pol,
                         "header": VARIANT_HEADER.get(pol, pol + ".h"),
                         "policy": header_meta(os.path.join(wdir, VARIANT_HEADER.get(pol, pol + ".h"))),

@@ -61,9 +61,8 @@ CMD_AXES = (("vx", "m/s"), ("vy", "m/s"), ("height", "m"))
 LEGACY_DRAW = {"vx": (-0.75, 1.4), "vy": (-0.2, 0.2)}
 # gait_config.height: the base height of a training command that sets none
 DEFAULT_HEIGHT = 1.0
-# what a policy header says of its input layout (train/env.py LAYOUTS)
+# what a policy header says of an input layout other than the paper's (train/env.py LAYOUTS)
 LAYOUT_TEXT = {
-    "paper": "the paper's N + 8",
     "turn": "the paper's N + 8, then the yaw-rate command in the policy's frame",
     "mirror": "the paper's N + 8, the encoder reading the state mirrored in right stance (gait_features_mirror)",
     "turn_mirror": "the paper's N + 8, then the yaw-rate command in the policy's frame, the encoder reading the "
@@ -282,8 +281,7 @@ def from_header(path):
         raise ValueError(f"{path}: not a weight header of train/export.py")
     P = kinds[0]
     name = _c_string_value(defs[f"{P}_NAME"])
-    variants = "|".join(l for l in LAYOUT_TEXT if l != "paper")
-    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(%s))?" % variants, name)
+    m = re.fullmatch(r"(encoder|decoder|policy)_n(\d+)(?:_(%s))?" % "|".join(LAYOUT_TEXT), name)
     if not m:
         raise ValueError(f"{path}: {name!r} is not a network name of train/export.py")
     kind, n, layout = m.group(1), m.group(2), m.group(3) or "paper"
@@ -536,7 +534,7 @@ def add_args(p):
                    help="with --all: replace trained headers that have no checkpoint by the random init")
     p.add_argument("--recipe", metavar="TOML", help="record this recipe (train/recipe.py) and its sha256 in the "
                                                      "headers written (RECIPE, RECIPE_SHA256)")
-    p.add_argument("--layout", choices=[l for l in LAYOUT_TEXT if l != "paper"],
+    p.add_argument("--layout", choices=list(LAYOUT_TEXT),
                    help="write the policies given in this input layout, with their tensors unchanged: one of the "
                         "same inputs (paper -> mirror, turn -> turn_mirror); the header's training field says "
                         "which layout the weights were trained in")
@@ -591,7 +589,7 @@ def main(args):
                             specs.append(random_spec(k, m, args.seed))
             # the variants of other layouts (no checkpoint of theirs is looked for): written again from themselves
             named = {s.name for s in specs}
-            variant = re.compile(r"policy_n\d+_(%s)\.h" % "|".join(l for l in LAYOUT_TEXT if l != "paper"))
+            variant = re.compile(r"policy_n\d+_(%s)\.h" % "|".join(LAYOUT_TEXT))
             for f in sorted(os.listdir(args.out)) if os.path.isdir(args.out) else []:
                 if variant.fullmatch(f) and f[:-2] not in named:
                     specs.append(from_header(os.path.join(args.out, f)))

@@ -256,6 +256,7 @@ def test_export_layout_writes_the_same_tensors_in_another_layout(tmp_path):
     """python -m train export HEADER --layout mirror: policy_n2_mirror.h with policy_n2.h's tensors (the same
     sha256), its layout named, and its training field saying where the weights were trained; a layout of
     other inputs, or a network that is not a policy, is refused."""
+    assert set(export.LAYOUT_TEXT) == set(genv.LAYOUTS) - {"paper"}  # every other layout is described
     p = argparse.ArgumentParser()
     export.add_args(p)
     src = os.path.join(REPO, "weights", "policy_n2.h")
