@@ -7,6 +7,12 @@ training split; both go into the checkpoint so the exported C encoder takes raw 
 Held-out split: the last --holdout fraction of every gait's time series (consecutive 50 Hz samples are
 nearly identical, so a random split would test on neighbours of training samples).
 
+--landing-steps S (not in the paper; docs/TRAINING.md "What the latent carries of foot placement"): ALIP
+also walks the training environment under the paper's pushes for S planner steps (train/landing_labels.py);
+those states join the reconstruction, and a head on (z, e_vbar, v^d, a_prev offsets) learns ALIP's
+landing point with weight --landing-weight. The head stays in the checkpoint; the exported encoder is the
+same network as without it.
+
 Outputs in --out (default train/runs/ae_nN/): model.pt (final checkpoint), last.pt (written every
 --ckpt-every epochs, so an interrupted run keeps its progress), loss.csv, loss.png, meta.json.
 """
@@ -49,6 +55,19 @@ def add_args(p):
     # batch-128 matmuls of this size are too small to split: 1 thread measured 0.34 s per epoch, 2 threads 0.57 s
     p.add_argument("--threads", type=int, default=1, help="CPU threads (default 1: measured faster than 2 here)")
     p.add_argument("--ckpt-every", type=int, default=50, metavar="E", help="write last.pt every E epochs")
+    p.add_argument("--landing-steps", type=int, default=0, metavar="S",
+                   help="not in the paper: also drive the training environment with ALIP for S planner steps "
+                        "(train/landing_labels.py; pushes by --landing-rand), add its states to the reconstruction "
+                        "and train a head on (z, e_vbar, v^d, a_prev offsets) to predict ALIP's landing point: "
+                        "the latent must then carry what foot placement needs (0: off, the paper's autoencoder)")
+    p.add_argument("--landing-envs", type=int, default=4, help="environments for --landing-steps")
+    p.add_argument("--landing-rand", default=None, metavar="JSON",
+                   help="their per-episode pushes and worlds (train/env.py set_rand's fields; default the paper's "
+                        "push range on every episode: train/landing_labels.py PUSH_RAND)")
+    p.add_argument("--landing-weight", type=float, default=10.0, metavar="W",
+                   help="the landing loss's weight against the reconstruction's (both MSE on standardised values)")
+    p.add_argument("--lib", default=None, help="libgait_env.so for --landing-steps (default $GAIT_BUILD or build/; "
+                                               "its encoder is not used)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output folder's model.pt")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -82,9 +101,9 @@ def standardiser(x, floor=None):
     return mean.astype(np.float32), std.astype(np.float32)
 
 
-def save_checkpoint(path, torch, model, latent, mean, std, meta, loss_curve):
+def save_checkpoint(path, torch, model, latent, mean, std, meta, loss_curve, extra=None):
     tmp = path + ".tmp"
-    torch.save({
+    torch.save({**(extra or {}),
         "kind": "autoencoder",
         "latent": latent,
         "nx": NX,
@@ -130,6 +149,56 @@ def plot_loss(path, rows, latent):
     plt.close(fig)
 
 
+def landing_data(args):
+    """--landing-steps: ALIP's landing points on the environment's states (train/landing_labels.py), with
+    the split and the standardisation of the head's inputs and targets; None (after a message) on bad
+    options."""
+    from train import landing_labels as ll
+    rand = ll.PUSH_RAND
+    if args.landing_rand:
+        try:
+            rand = json.loads(args.landing_rand)
+            if not isinstance(rand, dict):
+                raise ValueError("not a JSON object")
+            from train import env as genv
+            genv.set_rand(genv.EnvConfig(), rand)
+        except (ValueError, TypeError) as e:
+            print(f"train ae: --landing-rand: {e}", file=sys.stderr)
+            return None
+    if not 1 <= args.landing_envs <= 8 or args.landing_steps < 0 or args.landing_weight < 0:
+        print("train ae: --landing-envs must be 1..8, --landing-steps and --landing-weight >= 0", file=sys.stderr)
+        return None
+    from tqdm import tqdm
+    with tqdm(total=args.landing_steps, desc="ALIP landing labels", unit="step", disable=args.quiet,
+              mininterval=1.0, dynamic_ncols=True) as bar:
+        d = ll.collect(args.landing_steps, envs=args.landing_envs, seed=args.seed + 7919, rand=rand, lib=args.lib,
+                       progress=bar.update)
+    d["tr"], d["ho"] = ll.split(d, args.holdout)
+    for k in ("rest", "y"):
+        d[k + "_mean"] = d[k][d["tr"]].mean(0).astype(np.float32)
+        d[k + "_std"] = (d[k][d["tr"]].std(0) + 1e-6).astype(np.float32)
+    d["rand"] = rand
+    return d
+
+
+def landing_head(latent, n_rest, torch):
+    """The auxiliary head: (z, standardised rest) -> standardised landing point; trained, then left out of
+    the exported encoder."""
+    nn = torch.nn
+    return nn.Sequential(nn.Linear(latent + n_rest, 128), nn.ReLU(), nn.Linear(128, 128), nn.ReLU(), nn.Linear(128, 2))
+
+
+def landing_loss(model, head, x, rest, y, torch):
+    return torch.nn.functional.mse_loss(head(torch.cat([model.encode(x), rest], 1)), y)
+
+
+def landing_rmse_cm(model, head, x, rest, y, land, torch):
+    """Held-out RMSE of the head's landing point, per component, in cm."""
+    with torch.no_grad():
+        e = (head(torch.cat([model.encode(x), rest], 1)) - y).cpu().numpy() * land["y_std"]
+    return [round(float(v), 2) for v in 100 * np.sqrt((e ** 2).mean(0))]
+
+
 def evaluate(model, x, torch, batch=8192):
     """Mean squared error over x (standardised, a tensor on the model's device)."""
     if len(x) == 0:
@@ -168,7 +237,13 @@ def train(args):
         idx = ds.subset_indices(data, args.subset)
     tr, ho = ds.split_indices(data, idx, args.holdout)
     x = data["x"].astype(np.float32)
-    mean, std = standardiser(x[tr], args.std_floor)
+    land = None
+    if args.landing_steps:
+        land = landing_data(args)
+        if land is None:
+            return 2
+    # the landing states join the reconstruction (their training split only) and the standardisation
+    mean, std = standardiser(x[tr] if land is None else np.r_[x[tr], land["x"][land["tr"]]], args.std_floor)
 
     dev = args.device
     if dev == "auto":
@@ -185,6 +260,15 @@ def train(args):
     xs = (x - mean) / std
     xtr = torch.from_numpy(xs[tr]).to(dev)
     xho = torch.from_numpy(xs[ho]).to(dev)
+    head, n_data = None, len(tr)
+    if land is not None:
+        head = landing_head(args.latent, land["rest"].shape[1], torch).to(dev)
+        opt = torch.optim.Adam(list(model.parameters()) + list(head.parameters()), lr=args.lr, fused=True)
+        lx = torch.from_numpy(((land["x"] - mean) / std).astype(np.float32)).to(dev)
+        lr_ = torch.from_numpy(((land["rest"] - land["rest_mean"]) / land["rest_std"]).astype(np.float32)).to(dev)
+        ly = torch.from_numpy(((land["y"] - land["y_mean"]) / land["y_std"]).astype(np.float32)).to(dev)
+        ltr, lho = (torch.from_numpy(land[k]).to(dev) for k in ("tr", "ho"))
+        xtr = torch.cat([xtr, lx[ltr]])
     os.makedirs(out, exist_ok=True)
 
     meta = {
@@ -201,6 +285,13 @@ def train(args):
         "git": git_rev(),
         "command": "python -m train ae " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["ae"] else sys.argv[1:]),
     }
+    if land is not None:
+        meta["what"] += (f", plus {args.landing_weight:g} x the MSE of ALIP's landing point predicted from z and the "
+                         f"policy's other inputs on {len(land['x'])} states of the training environment")
+        meta["landing"] = {"steps": args.landing_steps, "envs": args.landing_envs, "rand": land["rand"],
+                           "weight": args.landing_weight, "samples": int(len(land["x"])),
+                           "samples_train": int(len(land["tr"])), "falls": land["falls"],
+                           "pushed_frac": round(float(land["pushed"].mean()), 4)}
     rows = []
     n = len(xtr)
     meta["loadavg_1min_start"] = round(os.getloadavg()[0], 2)
@@ -212,22 +303,32 @@ def train(args):
     for ep in range(1, args.epochs + 1):
         model.train()
         perm = torch.randperm(n, generator=gen).to(dev)
+        if head is not None:  # one landing minibatch beside each reconstruction minibatch
+            lperm = ltr[torch.randint(len(ltr), (n,), generator=gen).to(dev)]
         tot = 0.0
         for i in range(0, n, args.batch):
             xb = xtr[perm[i:i + args.batch]]
-            loss = torch.nn.functional.mse_loss(model(xb), xb)
+            rec = torch.nn.functional.mse_loss(model(xb), xb)
+            loss = rec
+            if head is not None:
+                j = lperm[i:i + args.batch]
+                loss = rec + args.landing_weight * landing_loss(model, head, lx[j], lr_[j], ly[j], torch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            tot += float(loss.detach()) * len(xb)
+            tot += float(rec.detach()) * len(xb)  # the logged training MSE is the reconstruction's
         model.eval()
         tr_loss = tot / n
         ho_loss = evaluate(model, xho, torch)
+        if head is not None:
+            with torch.no_grad():
+                land_ho = float(landing_loss(model, head, lx[lho], lr_[lho], ly[lho], torch))
         if not np.isfinite(tr_loss):
             print(f"\ntrain ae: loss became {tr_loss} at epoch {ep}", file=sys.stderr)
             return 1
-        rows.append((ep, tr_loss, ho_loss))
-        bar.set_postfix_str(f"train {tr_loss:.5f}, held-out {ho_loss:.5f}", refresh=False)
+        rows.append((ep, tr_loss, ho_loss) + ((land_ho,) if head is not None else ()))
+        bar.set_postfix_str(f"train {tr_loss:.5f}, held-out {ho_loss:.5f}"
+                            + (f", landing held-out {land_ho:.4f}" if head is not None else ""), refresh=False)
         bar.update(1)
         if args.ckpt_every and ep % args.ckpt_every == 0 and ep < args.epochs:
             save_checkpoint(os.path.join(out, "last.pt"), torch, model.to("cpu"), args.latent, mean, std,
@@ -243,13 +344,18 @@ def train(args):
     meta.update(epochs_done=args.epochs, wall_s=round(wall, 2), loss_initial=loss0,
                 loss_train=rows[-1][1], loss_heldout=rows[-1][2], final_loss=f"held-out MSE {rows[-1][2]:.6f}",
                 trained=bool(walk and not args.subset and args.epochs >= 400))
-    save_checkpoint(final, torch, model, args.latent, mean, std, meta, rows)
+    if head is not None:
+        meta.update(landing_heldout_mse=rows[-1][3], landing_heldout_rmse_cm=landing_rmse_cm(model, head, lx[lho], lr_[lho], ly[lho], land, torch),
+                    final_loss=f"held-out MSE {rows[-1][2]:.6f}; landing held-out MSE {rows[-1][3]:.4f}")
+    save_checkpoint(final, torch, model, args.latent, mean, std, meta, rows,
+                    extra=None if head is None else {"landing_head": head.state_dict(), **{
+                        k: torch.from_numpy(land[k]) for k in ("rest_mean", "rest_std", "y_mean", "y_std")}})
     last = os.path.join(out, "last.pt")
     if os.path.exists(last):
         os.remove(last)
     with open(os.path.join(out, "loss.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["epoch", "train_mse", "heldout_mse"])
+        w.writerow(["epoch", "train_mse", "heldout_mse"] + (["landing_heldout_mse"] if head is not None else []))
         w.writerows(rows)
     with open(os.path.join(out, "meta.json"), "w") as f:
         json.dump(meta, f, indent=1, sort_keys=True)

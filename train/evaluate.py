@@ -1105,6 +1105,9 @@ def report(R, args, cfg, files, prof, info):
             A(f"| {c} | {status[c]} | |")
             continue
         rows = [r for r in R["push"].get(c, []) if not r["extra"]]
+        if not rows:  # the push grid runs ALIP and the --ood-latent policy with its variants only
+            A(f"| {c} | not run (only ALIP and the latent N = {cfg['ood_latent']} policies are pushed: `--ood-latent`) | |")
+            continue
         falls = [r for r in rows if not r["survived"]]
         A(f"| {c} | {len(rows) - len(falls)}/{len(rows)} | "
           + (", ".join(f"({r['force']:g}, {r['dur']:g}, {r['phase']:g}" + (", controller error" if r.get("fault") else "")
