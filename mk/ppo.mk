@@ -14,12 +14,10 @@
 #                           tb/, state.pt, model_iK.pt snapshots to validate; resumes a run in progress
 #   make ppo-export N=2     train/runs/ppo_nN/model.pt -> weights/policy_nN.h (python -m train export)
 #   make policy N=2 SEED=0  the policy from nothing by its recipe train/recipes/nN.toml (train/recipe.py:
-#                           dataset, autoencoder, imitation, PPO, the pick, the headers into weights/), in
+#                           dataset, autoencoder, imitation, PPO (n4, n8), the pick, the headers into weights/), in
 #                           train/runs/recipe_nN_sSEED/; a rerun resumes where it stopped
 #   make policy N=2 RECIPE=train/recipes/n2_scratch.toml RECIPE_OUT=train/runs/scratch_n2_s0   PPO from scratch,
 #                           the paper's method (about 10 h on 2 cores)
-#   make policy N=2 RECIPE=train/recipes/n2_1m.toml RECIPE_OUT=train/runs/recipe_n2_1m_s0 \
-#                           RECIPE_FLAGS="--weights-out weights/n2_1m"   the N = 2 trained at 1.0 m only
 #   make policy N=2 RECIPE=train/recipes/n2_turn.toml RECIPE_OUT=train/runs/recipe_n2_turn_s0   a fine-tune of
 #                           weights/policy_n2.h into the turning layout: weights/policy_n2_turn.h, which is not
 #                           in the registry until libgait/src/weights.c lists it (docs/TRAINING.md; about 26 min)
@@ -27,9 +25,9 @@
 #                           turning variant: a fine-tune of policy_n2's weights into the turn_mirror layout,
 #                           weights/policy_n2_turn_mirror.h (compiled in; about 17 min)
 #   make policy N=2 RECIPE=train/recipes/n2_mirror.toml RECIPE_OUT=train/runs/recipe_n2_mirror_s0 \
-#                           RECIPE_FLAGS="--weights-out DIR"   n2.toml in the mirror input layout from the
-#                           imitation on: DIR/policy_n2_mirror.h (not deployed: docs/TRAINING.md; about 20 min
-#                           with n2's dataset and autoencoder stages copied into RECIPE_OUT)
+#                           RECIPE_FLAGS="--weights-out DIR"   the reconstruction-only N = 2 pipeline in the mirror
+#                           input layout from the imitation on: DIR/policy_n2_mirror.h (not deployed:
+#                           docs/TRAINING.md; about 20 min)
 # Training runs use a private copy of the training libraries (a rebuild while they run must not swap
 # them): $(TRAIN_SOS), whose libgait_env.so finds the other two beside itself.
 N ?= 2

@@ -25,7 +25,7 @@ def distance(out):
 
 
 def clamps(out):
-    m = re.search(r"^commands: policy_n2 envelope vx -0.75\.\.1.4, vy -0.2\.\.0.2 m/s \(height 0.9\.\.1.05 m, not "
+    m = re.search(r"^commands: policy_n2 envelope vx -0.75\.\.1.4, vy -0.2\.\.0.2 m/s \(height 1\.\.1 m, not "
                   r"clamped\); clamped at ([0-9]+) planner steps$", out, re.M)
     assert m, out
     return int(m.group(1))
@@ -68,12 +68,15 @@ def test_info_shows_each_envelope():
     env = re.findall(r"^    command envelope: vx ([-0-9.]+)\.\.([-0-9.]+) m/s, vy ([-0-9.]+)\.\.([-0-9.]+) m/s \(clamped\); "
                      r"height ([0-9.]+)\.\.([0-9.]+) m \(not clamped\)$", r.stdout, re.M)
     assert len(env) == 5, r.stdout
-    assert env[0] == ("-0.75", "1.4", "-0.2", "0.2", "0.9", "1.05")  # policy_n2: trained with heights
-    assert env[1] == env[2] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")
+    assert env[0] == ("-0.75", "1.4", "-0.2", "0.2", "1", "1")  # policy_n2: trained at the 1.0 m base height only
+    assert env[1] == env[2] == env[0]
     assert env[3] == env[0]  # policy_n2_mirror: policy_n2's weights in the mirror layout
-    assert env[4] == env[0]  # policy_n2_turn_mirror: fine-tuned with n2.toml's commands (and yaw rates)
-    # the recipes' PPO runs record the ranges they drew (older headers had them inferred from the metadata)
-    assert len(re.findall(r"^      determined: recorded by the training run", r.stdout, re.M)) == 5
+    assert env[4] == ("-0.75", "1.4", "-0.2", "0.2", "0.9", "1.05")  # policy_n2_turn_mirror: PPO with commanded heights
+    # the PPO runs record the ranges they drew; the imitation's fit (policy_n2 and its alias) has them inferred
+    # from its metadata: the environment's own draw ranges and the default height
+    assert len(re.findall(r"^      determined: recorded by the training run", r.stdout, re.M)) == 3
+    assert len(re.findall(r"^      determined: inferred from the metadata, .* the height is the default 1 m, the only "
+                          r"one it was commanded$", r.stdout, re.M)) == 2
     assert len(re.findall(r"^    input clip: ", r.stdout, re.M)) == 11
 
 

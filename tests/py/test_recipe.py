@@ -134,29 +134,28 @@ def test_recipe_refusals(tmp_path):
     assert r.returncode == 2 and "not a stage" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch", "n2_1m"])
+@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch"])
 def test_repository_recipes_plan(name, tmp_path):
     n = int(name[1])
     r = recipe(ROOT / "train" / "recipes" / f"{name}.toml", "--dry-run", "--out", tmp_path / "dry")
     assert r.returncode == 0, r.stderr
-    ppo = [ln for ln in r.stdout.splitlines() if " -m train ppo " in ln]
-    assert all(f"--latent {n} " in ln and "--seed 0 " in ln for ln in ppo) and ppo
-    ae = [ln for ln in r.stdout.splitlines() if " -m train ae " in ln]
+    lines = r.stdout.splitlines()
+    ppo = [ln for ln in lines if " -m train ppo " in ln]
+    assert all(f"--latent {n} " in ln and "--seed 0 " in ln for ln in ppo)
+    ae = [ln for ln in lines if " -m train ae " in ln]
     assert len(ae) == 1 and "--std-floor" not in ae[0]  # the standardisation floor is train/ae.py's default
     if name == "n2_scratch":  # the paper's method: six phases from scratch, to 19 333 120 samples
         assert len(ppo) == 6 and "--init" not in ppo[0] and all("--resume" in ln for ln in ppo[1:])
         assert "--max-samples 19333120" in ppo[-1]
-    else:       # the deployed policies: a fine-tune of the refit of a DAgger imitation
-        assert "--init" in ppo[0] and "refit/model.pt" in ppo[0]
-        assert any(" -m train imitate " in ln and "--refit" in ln for ln in r.stdout.splitlines())
-    # n2_1m is n2 at the 1.0 m base height only: the same stages, no commanded heights
-    if name == "n2_1m":
-        assert all("--height-range" not in ln for ln in ppo)
-        plan = lambda t: [ln.replace("n2_1m", "n2") for ln in t.splitlines() if ln.startswith("recipe: ") and
-                          " -m train ppo " not in ln]
-        r2 = recipe(ROOT / "train" / "recipes" / "n2.toml", "--dry-run", "--out", tmp_path / "dry")
-        assert plan(r.stdout) == plan(r2.stdout)
-        assert [ln.replace(' --height-range 0.9 1.05', '') for ln in r2.stdout.splitlines() if " -m train ppo " in ln] == ppo
+    elif name == "n2":  # the deployed N = 2: the landing head, a DAgger imitation with pushes, its refit
+        assert not ppo and "--landing-steps 8000" in ae[0]
+        assert any(" -m train imitate " in ln and "--rand" in ln and "push_force" in ln for ln in lines)
+        assert any(" -m train imitate " in ln and "--refit" in ln for ln in lines)
+        assert all("--height-range" not in ln for ln in lines)  # the 1.0 m base height only, as in the paper
+        assert any(" -m train export " in ln for ln in lines)
+    else:       # N = 4 and 8: a fine-tune of the refit of a DAgger imitation
+        assert ppo and "--init" in ppo[0] and "refit/model.pt" in ppo[0]
+        assert any(" -m train imitate " in ln and "--refit" in ln for ln in lines)
     assert not (tmp_path / "dry").exists() or not any((tmp_path / "dry").iterdir())
 
 

@@ -299,10 +299,9 @@ def test_mirror_variant_walks_straight_where_policy_n2_drifts(tmp_path):
 
 def test_turning_variant_circles_without_crabbing(tmp_path):
     """gaitctl sim --policy policy_n2_turn_mirror (the deployed turning variant: it reads the yaw rate, its encoder
-    the mirrored state) on a 2 m circle at 0.5 m/s for 20 s: the fitted circle's radius is within 0.15 m of 2
-    and its centre within 0.3 m of where it is asked, walking forward along the path; policy_n2 walks it
-    crabwise, its sideways velocity in the heading frame at least twice the variant's (docs/RESULTS.md
-    section 6)."""
+    the mirrored state) on a 2 m circle at 0.5 m/s for 20 s: the fitted circle's radius is within 0.15 m of 2,
+    closer to it than policy_n2's (which reads no yaw rate), and its centre within 0.3 m of where it is asked,
+    walking forward along the path: under 0.1 m/s sideways in the heading frame (docs/RESULTS.md section 6)."""
     import subprocess
     gaitctl = os.environ.get("GAITCTL", os.path.join(BUILD, "gaitctl"))
     prof = tmp_path / "circle.txt"
@@ -322,4 +321,4 @@ def test_turning_variant_circles_without_crabbing(tmp_path):
         got[pol] = (np.sqrt(c[2] + c[0] ** 2 + c[1] ** 2), np.hypot(c[0], c[1] - 2.0), vy.mean())
     radius, off, vy = got["policy_n2_turn_mirror"]
     assert abs(radius - 2.0) < 0.15 and off < 0.3 and abs(vy) < 0.1, got
-    assert abs(got["policy_n2"][2]) > 2 * abs(vy), got
+    assert abs(radius - 2.0) < abs(got["policy_n2"][0] - 2.0), got
