@@ -28,6 +28,9 @@
 #                           RECIPE_FLAGS="--weights-out DIR"   the reconstruction-only N = 2 pipeline in the mirror
 #                           input layout from the imitation on: DIR/policy_n2_mirror.h (not deployed:
 #                           docs/TRAINING.md; about 20 min)
+#   make policy N=2 RECIPE=train/recipes/n2_denoise.toml RECIPE_OUT=train/runs/recipe_n2_denoise_s0 \
+#                           RECIPE_FLAGS="--weights-out DIR"   n2.toml on a denoising autoencoder: DIR/encoder_n2.h,
+#                           decoder_n2.h, policy_n2.h (not deployed: docs/TRAINING.md; about 15 min)
 # Training runs use a private copy of the training libraries (a rebuild while they run must not swap
 # them): $(TRAIN_SOS), whose libgait_env.so finds the other two beside itself.
 N ?= 2

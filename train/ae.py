@@ -13,6 +13,11 @@ those states join the reconstruction, and a head on (z, e_vbar, v^d, a_prev offs
 landing point with weight --landing-weight. The head stays in the checkpoint; the exported encoder is the
 same network as without it.
 
+--input-noise JSON (not in the paper): a denoising autoencoder. Each training sample's encoder input gets
+sensor errors (joint-angle noise, bias and offsets, joint-rate, gyro and base-velocity noise, up to the
+sizes given), the reconstruction target and the landing label stay clean (docs/TRAINING.md, "A denoising
+autoencoder").
+
 Outputs in --out (default train/runs/ae_nN/): model.pt (final checkpoint), last.pt (written every
 --ckpt-every epochs, so an interrupted run keeps its progress), loss.csv, loss.png, meta.json.
 """
@@ -66,6 +71,11 @@ def add_args(p):
                         "push range on every episode: train/landing_labels.py PUSH_RAND)")
     p.add_argument("--landing-weight", type=float, default=10.0, metavar="W",
                    help="the landing loss's weight against the reconstruction's (both MSE on standardised values)")
+    p.add_argument("--input-noise", default=None, metavar="JSON",
+                   help="not in the paper: a denoising autoencoder. Every training sample's encoder input gets sensor "
+                        "errors, its reconstruction target and the landing head's label stay clean. JSON object of "
+                        "the largest errors, raw units: " + ", ".join(f"{k} ({v})" for k, v in NOISE_KEYS.items()) +
+                        "; each sample draws its own level U(0, 1) of each (of the bias: its value) (default none)")
     p.add_argument("--lib", default=None, help="libgait_env.so for --landing-steps (default $GAIT_BUILD or build/; "
                                                "its encoder is not used)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output folder's model.pt")
@@ -84,6 +94,50 @@ def _repo_rel(path):
 # of motion in ALIP's data made a 0.003 rad encoder noise move z by several of its stds per planner step
 # (docs/AUTOENCODER.md, "Sensor noise and the standardisation").
 STD_FLOOR = (0.01, 0.1)
+
+# --input-noise's keys: the sensor errors of gait_world (gait/plant.h) on the encoder's features
+# (gait/features.h): x[7..30] the joint angles, x[31..33] the base velocity, x[34..36] the gyro, x[37..60]
+# the joint rates
+NOISE_KEYS = {"enc": "joint-angle noise std, rad", "enc_bias": "one bias U(-b, b) on every joint angle, rad",
+              "enc_offset": "each joint angle's own offset U(-o, o), rad", "enc_vel": "joint-rate noise std, rad/s",
+              "gyro": "gyro noise std, rad/s", "vel": "base-velocity noise std, m/s"}
+JOINTS, VEL, GYRO, RATES = slice(7, NQ), slice(NQ, NQ + 3), slice(NQ + 3, NQ + 6), slice(NQ + 6, NX)
+
+
+def parse_noise(text):
+    """--input-noise's JSON -> {key: largest error >= 0}; ValueError naming what is wrong."""
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"not JSON: {e}") from None
+    if not isinstance(d, dict) or not d:
+        raise ValueError("must be a non-empty JSON object")
+    for k, v in d.items():
+        if k not in NOISE_KEYS:
+            raise ValueError(f"unknown key {k!r} (one of {', '.join(NOISE_KEYS)})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < 10:
+            raise ValueError(f"{k}: {v!r} must be a number in [0, 10)")
+    return {k: float(v) for k, v in d.items()}
+
+
+def input_noise(shape, noise, std, gen, torch):
+    """Sensor errors for a batch of standardised inputs (std: the standardisation's, a tensor): per
+    sample and key a level U(0, 1) of --input-noise's largest error (enc_bias: one value U(-b, b) for
+    all the joints), divided by std. Drawn on the CPU
+    from gen, so a run repeats bit for bit."""
+    b = shape[0]
+    e = torch.zeros(shape)
+    lvl = lambda: torch.rand(b, 1, generator=gen)  # noqa: E731
+    if noise.get("enc"):
+        e[:, JOINTS] += noise["enc"] * lvl() * torch.randn(b, NQ - 7, generator=gen)
+    if noise.get("enc_bias"):
+        e[:, JOINTS] += noise["enc_bias"] * (2 * torch.rand(b, 1, generator=gen) - 1)
+    if noise.get("enc_offset"):
+        e[:, JOINTS] += noise["enc_offset"] * lvl() * (2 * torch.rand(b, NQ - 7, generator=gen) - 1)
+    for key, cols in (("enc_vel", RATES), ("gyro", GYRO), ("vel", VEL)):
+        if noise.get(key):
+            e[:, cols] += noise[key] * lvl() * torch.randn(b, cols.stop - cols.start, generator=gen)
+    return (e / std.cpu()).to(std.device)
 
 
 def standardiser(x, floor=None):
@@ -222,6 +276,13 @@ def train(args):
     if min(args.std_floor) < 0:
         print("train ae: --std-floor must be >= 0", file=sys.stderr)
         return 2
+    noise = None
+    if args.input_noise:
+        try:
+            noise = parse_noise(args.input_noise)
+        except ValueError as e:
+            print(f"train ae: --input-noise: {e}", file=sys.stderr)
+            return 2
     out = args.out or os.path.join(ds.RUNS_DIR, f"ae_n{args.latent}")
     final = os.path.join(out, "model.pt")
     if os.path.exists(final) and not args.force:
@@ -269,6 +330,9 @@ def train(args):
         ly = torch.from_numpy(((land["y"] - land["y_mean"]) / land["y_std"]).astype(np.float32)).to(dev)
         ltr, lho = (torch.from_numpy(land[k]).to(dev) for k in ("tr", "ho"))
         xtr = torch.cat([xtr, lx[ltr]])
+    std_t = torch.from_numpy(std).to(dev)
+    # its own generator: without --input-noise a run draws exactly what it drew before the option existed
+    ngen = torch.Generator().manual_seed(args.seed + 104729)
     os.makedirs(out, exist_ok=True)
 
     meta = {
@@ -292,6 +356,9 @@ def train(args):
                            "weight": args.landing_weight, "samples": int(len(land["x"])),
                            "samples_train": int(len(land["tr"])), "falls": land["falls"],
                            "pushed_frac": round(float(land["pushed"].mean()), 4)}
+    if noise is not None:
+        meta["what"] += ", denoising: sensor errors on the encoder's inputs, clean targets"
+        meta["input_noise"] = noise
     rows = []
     n = len(xtr)
     meta["loadavg_1min_start"] = round(os.getloadavg()[0], 2)
@@ -308,15 +375,17 @@ def train(args):
         tot = 0.0
         for i in range(0, n, args.batch):
             xb = xtr[perm[i:i + args.batch]]
-            rec = torch.nn.functional.mse_loss(model(xb), xb)
+            xin = xb if noise is None else xb + input_noise(xb.shape, noise, std_t, ngen, torch)
+            rec = torch.nn.functional.mse_loss(model(xin), xb)
             loss = rec
             if head is not None:
                 j = lperm[i:i + args.batch]
-                loss = rec + args.landing_weight * landing_loss(model, head, lx[j], lr_[j], ly[j], torch)
+                lin = lx[j] if noise is None else lx[j] + input_noise(lx[j].shape, noise, std_t, ngen, torch)
+                loss = rec + args.landing_weight * landing_loss(model, head, lin, lr_[j], ly[j], torch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            tot += float(rec.detach()) * len(xb)  # the logged training MSE is the reconstruction's
+            tot += float(rec.detach()) * len(xb)  # the logged training MSE is the reconstruction's (of noisy inputs)
         model.eval()
         tr_loss = tot / n
         ho_loss = evaluate(model, xho, torch)

@@ -183,6 +183,58 @@ def test_deployed_encoders_do_not_amplify_sensor_noise():
             assert moved < 1.0, (n, cols, sigma, moved)
 
 
+def test_input_noise_draws_each_sensor_on_its_features():
+    """--input-noise's errors land on the features gait/features.h puts each sensor on, scaled by the
+    standardisation; one bias is shared by all 24 joint angles of a sample; no key, no error."""
+    std = torch.full((ds.NX,), 2.0)
+    gen = torch.Generator().manual_seed(0)
+    e = ae.input_noise((4000, ds.NX), {"enc_bias": 0.1}, std, gen, torch).numpy()
+    j = e[:, 7:ds.NQ]
+    assert np.all(j == j[:, :1]) and np.abs(j).max() <= 0.05 and np.abs(j).max() > 0.045
+    assert not np.any(np.delete(e, np.s_[7:ds.NQ], axis=1))
+    for key, cols in (("enc", ae.JOINTS), ("enc_vel", ae.RATES), ("gyro", ae.GYRO), ("vel", ae.VEL)):
+        e = ae.input_noise((4000, ds.NX), {key: 0.4}, std, gen, torch).numpy()
+        assert not np.any(np.delete(e, np.s_[cols], axis=1)), key
+        # a level U(0, 1) per sample times N(0, 0.4) / 2: std 0.2 / sqrt(3)
+        assert abs(e[:, cols].std() - 0.2 / np.sqrt(3)) < 0.01, key
+    e = ae.input_noise((4000, ds.NX), {"enc_offset": 0.3}, std, gen, torch).numpy()
+    assert np.abs(e[:, 7:ds.NQ]).max() <= 0.15 and np.unique(e[0, 7:ds.NQ]).size == ds.NQ - 7
+    for bad in ("[1]", "{}", '{"enc": -1}', '{"enc": "a"}', '{"joint": 0.1}', "{"):
+        with pytest.raises(ValueError):
+            ae.parse_noise(bad)
+    assert ae.parse_noise('{"enc": 0.01, "gyro": 1}') == {"enc": 0.01, "gyro": 1.0}
+
+
+def test_denoising_autoencoder_ignores_what_it_was_trained_against(smoke, tmp_path):
+    """The same data, seed and epochs with and without --input-noise on the joint angles: the denoising
+    encoder's z moves less, in units of its own spread over the data, when those features get noise;
+    the run records the noise, its held-out loss is still of clean inputs, and bad JSON is refused."""
+    _, data, _, _ = smoke
+    common = ["--latent", "2", "--data", str(data), "--epochs", "30", "--subset", "1500", "--seed", "1", "--quiet"]
+    noise = '{"enc": 0.5, "enc_bias": 0.3}'
+    r = run_train(*common, "--out", str(tmp_path / "noisy"), "--input-noise", noise)
+    assert r.returncode == 0, r.stderr
+    r = run_train(*common, "--out", str(tmp_path / "clean"))
+    assert r.returncode == 0, r.stderr
+    x = ds.load(str(data))["x"][::5].astype(np.float32)
+    rng = np.random.default_rng(0)
+    xn = x.copy()
+    xn[:, 7:ds.NQ] += 0.25 * rng.standard_normal(xn[:, 7:ds.NQ].shape) + rng.uniform(-0.15, 0.15, (len(x), 1))
+    moved = {}
+    for k in ("noisy", "clean"):
+        model, mean, std, ck = ae.load_checkpoint(str(tmp_path / k / "model.pt"))
+        with torch.no_grad():
+            z0 = model.encode(torch.from_numpy((x - mean) / std)).numpy()
+            z1 = model.encode(torch.from_numpy((xn - mean) / std)).numpy()
+        moved[k] = float(np.mean(np.abs(z1 - z0) / z0.std(0)))
+        assert (ck["meta"].get("input_noise") is not None) == (k == "noisy")
+    assert moved["noisy"] < 0.7 * moved["clean"], moved
+    assert ae.load_checkpoint(str(tmp_path / "noisy" / "model.pt"))[3]["meta"]["input_noise"] == {"enc": 0.5, "enc_bias": 0.3}
+    r = run_train(*common, "--out", str(tmp_path / "bad"), "--input-noise", '{"enc": 0.1, "torque": 3}')
+    assert r.returncode == 2 and "--input-noise" in r.stderr and "torque" in r.stderr
+    assert not (tmp_path / "bad" / "model.pt").exists()
+
+
 def test_holdout_is_the_end_of_every_gait(tmp_path):
     d = make_dataset(tmp_path / "d.npz", gaits=3, n=100)
     tr, ho = ds.split_indices(d, np.arange(len(d["x"])), 0.2)

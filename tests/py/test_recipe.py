@@ -134,7 +134,7 @@ def test_recipe_refusals(tmp_path):
     assert r.returncode == 2 and "not a stage" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch"])
+@pytest.mark.parametrize("name", ["n2", "n4", "n8", "n2_scratch", "n2_denoise"])
 def test_repository_recipes_plan(name, tmp_path):
     n = int(name[1])
     r = recipe(ROOT / "train" / "recipes" / f"{name}.toml", "--dry-run", "--out", tmp_path / "dry")
@@ -148,11 +148,16 @@ def test_repository_recipes_plan(name, tmp_path):
         assert len(ppo) == 6 and "--init" not in ppo[0] and all("--resume" in ln for ln in ppo[1:])
         assert "--max-samples 19333120" in ppo[-1]
     elif name == "n2":  # the deployed N = 2: the landing head, a DAgger imitation with pushes, its refit
-        assert not ppo and "--landing-steps 8000" in ae[0]
+        assert not ppo and "--landing-steps 8000" in ae[0] and "--input-noise" not in ae[0]
         assert any(" -m train imitate " in ln and "--rand" in ln and "push_force" in ln for ln in lines)
         assert any(" -m train imitate " in ln and "--refit" in ln for ln in lines)
         assert all("--height-range" not in ln for ln in lines)  # the 1.0 m base height only, as in the paper
         assert any(" -m train export " in ln for ln in lines)
+    elif name == "n2_denoise":  # n2's, on a denoising autoencoder, with the DAgger rounds as fallbacks
+        assert not ppo and "--landing-steps 8000" in ae[0] and "--input-noise" in ae[0]
+        screen = [ln for ln in lines if " -m train.screen " in ln]
+        assert len(screen) == 1 and "refit/model.pt" in screen[0] and "imitate/model_r10.pt" in screen[0]
+        assert all("--height-range" not in ln for ln in lines)
     else:       # N = 4 and 8: a fine-tune of the refit of a DAgger imitation
         assert ppo and "--init" in ppo[0] and "refit/model.pt" in ppo[0]
         assert any(" -m train imitate " in ln and "--refit" in ln for ln in lines)
