@@ -78,6 +78,9 @@ def add_args(p):
                    help="per-episode pushes and worlds in every round, at full scale (no ramp): a JSON object "
                         "of train/env.py set_rand's fields and \"world\", as ppo --rand; ALIP labels the pushed "
                         "states, which an imitation of unpushed walking never visits")
+    p.add_argument("--cmd-change-prob", type=float, default=None, metavar="P",
+                   help="the probability per planner step that the rollouts' command is drawn again (default the "
+                        "environment's, 1/150: a command holds 3 s on average, and a gait rarely settles at speed)")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
@@ -220,6 +223,9 @@ def main(args):
     if not 0 <= args.beta < 1:
         print("imitate: --beta must be in [0, 1)", file=sys.stderr)
         return 2
+    if args.cmd_change_prob is not None and not 0 <= args.cmd_change_prob <= 1:
+        print("imitate: --cmd-change-prob must be in [0, 1]", file=sys.stderr)
+        return 2
     rand, world = {}, {}
     if args.rand:
         try:
@@ -266,6 +272,7 @@ def main(args):
         log_path.unlink()
     logf, logw = open_log(log_path, LOG_FIELDS)
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world,
+                     **({"cmd_change_prob": args.cmd_change_prob} if args.cmd_change_prob is not None else {}),
                      **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0
@@ -339,7 +346,8 @@ def main(args):
                             f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}"
                             f"{f', per-episode randomisation {json.dumps(rand, sort_keys=True)}' if rand else ''}"
-                            f"{f', world {json.dumps(world, sort_keys=True)}' if world else ''}; "
+                            f"{f', world {json.dumps(world, sort_keys=True)}' if world else ''}"
+                            f"{f', command redrawn with probability {args.cmd_change_prob:g} per step' if args.cmd_change_prob is not None else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
                             git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)

@@ -205,6 +205,28 @@ def test_imitation_with_pushes(tmp_path):
 
 
 @needs_plain_libgait_so
+def test_imitation_command_change_probability(tmp_path):
+    """--cmd-change-prob sets how often the rollouts' command is drawn again: never (0), the command of an
+    episode's start holds; every step (1), it changes nearly every sample. The metadata records it."""
+    import numpy as np
+    base = ["--latent", "2", "--envs", "2", "--steps", "40", "--rounds", "0", "--epochs", "1", "--seed", "1"]
+    vd = {}
+    for p in ("0", "1"):
+        r = imitate(*base, "--out", str(tmp_path / p), "--cmd-change-prob", p)
+        assert r.returncode == 0, r.stderr
+        X = np.load(tmp_path / p / "data.npz")["X"]
+        assert len(X) == 80  # 40 steps x 2 environments, time-major, none dropped
+        # v^d_x (column N + 2) of each environment's samples, and its change from one sample to the next
+        vd[p] = [np.abs(np.diff(X[i::2, 4])) for i in (0, 1)]
+    # (v^d is in the policy frame, which turns a little with the heading: 1e-4 m/s between samples)
+    assert all(np.count_nonzero(d > 0.01) <= 1 for d in vd["0"]), vd["0"]  # at most a new episode
+    assert all(np.count_nonzero(d > 0.01) > 20 for d in vd["1"]), vd["1"]
+    assert "command redrawn with probability 1 per step" in export(tmp_path / "1" / "model.pt", tmp_path / "w")
+    r = imitate(*base, "--out", str(tmp_path / "bad"), "--cmd-change-prob", "1.5")
+    assert r.returncode == 2 and "--cmd-change-prob" in r.stderr
+
+
+@needs_plain_libgait_so
 def test_refit_on_an_aggregate(tmp_path):
     im = smoke_imitation(tmp_path / "im", steps=20, rounds=0)
     import numpy as np
