@@ -1,6 +1,7 @@
 # Locomotion dataset and autoencoder latent space (train/collect.py, train/ae.py, train/latent_report.py).
 #   make ae-data     python -m train collect: the ALIP grid -> $(AE_DATA) (refuses to overwrite; delete it first)
-#   make ae-train    python -m train ae --latent N for N in $(AE_LATENTS) (400 epochs each, CPU)
+#   make ae-train    python -m train ae --latent N for N in $(AE_LATENTS) (400 epochs each, CPU; each N with its
+#                    recipe's options: AE_TRAIN_FLAGS_N)
 #   make ae-report   docs/AUTOENCODER.md and docs/ae_*.png from the dataset and checkpoints
 #   make ae-all      all three, then `make weights` exports the headers
 # The dataset and checkpoints live in train/runs/ (git-ignored); figures and docs are committed.
@@ -9,6 +10,9 @@ AE_LATENTS ?= 2 4 8
 AE_SEED ?= 0
 AE_COLLECT_FLAGS ?=
 AE_TRAIN_FLAGS ?=
+# each N's options beyond those: the `ae` stage of its recipe (train/recipes/nN.toml), so that the encoders
+# made here are the deployed ones (N = 2 with its landing head, whose ALIP walks load $(ENVSO))
+AE_TRAIN_FLAGS_2 ?= --batch 512 --landing-steps 8000 --landing-weight 10 --lib $(abspath $(ENVSO))
 AE_MODELS := $(AE_LATENTS:%=train/runs/ae_n%/model.pt)
 
 .PHONY: ae-data ae-train ae-report ae-all
@@ -17,8 +21,8 @@ $(AE_DATA): | $(BUILD)/gaitctl $(BUILD)/log_features
 	$(PY) -m train collect --gaitctl $(GAITCTL) --out $@ --seed $(AE_SEED) $(AE_COLLECT_FLAGS)
 
 ae-train: $(AE_MODELS)
-train/runs/ae_n%/model.pt: $(AE_DATA) train/ae.py $(wildcard train/nets.py)
-	$(PY) -m train ae --latent $* --data $(AE_DATA) --seed $(AE_SEED) --force $(AE_TRAIN_FLAGS)
+train/runs/ae_n%/model.pt: $(AE_DATA) train/ae.py $(wildcard train/nets.py) | $(ENVSO)
+	$(PY) -m train ae --latent $* --data $(AE_DATA) --seed $(AE_SEED) --force $(AE_TRAIN_FLAGS) $(AE_TRAIN_FLAGS_$*)
 
 ae-report: $(AE_MODELS)
 	$(PY) -m train.latent_report --data $(AE_DATA) --latent $(shell echo $(AE_LATENTS) | tr ' ' ,) \
