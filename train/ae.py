@@ -210,13 +210,12 @@ def landing_data(args):
     from train import landing_labels as ll
     rand = ll.PUSH_RAND
     if args.landing_rand:
+        from train import env as genv
         try:
-            rand = json.loads(args.landing_rand)
-            if not isinstance(rand, dict):
-                raise ValueError("not a JSON object")
-            from train import env as genv
-            genv.set_rand(genv.EnvConfig(), rand)
-        except (ValueError, TypeError) as e:
+            rand, world = genv.parse_rand(args.landing_rand)
+            if world:
+                raise ValueError('"world" is not taken here: the landing states are of the nominal world')
+        except ValueError as e:
             print(f"train ae: --landing-rand: {e}", file=sys.stderr)
             return None
     if not 1 <= args.landing_envs <= 8 or args.landing_steps < 0 or args.landing_weight < 0:

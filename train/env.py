@@ -10,6 +10,7 @@ thread per environment, at most gait_tsc_capacity() = 8 per process).
     envs.expert                               # ALIP's action for the last returned obs (n, 4)
 """
 import ctypes as C
+import json
 import os
 from pathlib import Path
 
@@ -168,12 +169,32 @@ def set_rand(c, rand):
             if isinstance(v, (int, float)):
                 sym = k == "push_dir" or k.endswith("_bias") or k.startswith("slope_")
                 v = (-v, v) if sym else (0, v)
-            lo, hi = (float(x) for x in v)
+            try:
+                lo, hi = (float(x) for x in v)
+            except (TypeError, ValueError):
+                raise ValueError(f"rand: {k}: {v!r} must be a number or [lo, hi]") from None
             setattr(c.rand, k, Range(lo, hi))
         else:
             raise ValueError(f"rand: unknown field {k!r} (known: scale, ramp_samples, push_prob, "
                              f"{', '.join(RAND_RANGES)})")
     return c
+
+
+def parse_rand(text):
+    """A --rand JSON text (ppo, imitate; ae --landing-rand): an object of set_rand's fields and, optionally,
+    "world", an object of fixed gait_world fields. Returns (rand, world), both dicts, with rand checked by
+    set_rand; ValueError naming what is wrong."""
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"not JSON ({e})") from None
+    if not isinstance(d, dict):
+        raise ValueError("not a JSON object")
+    world = d.pop("world", {})
+    if not isinstance(world, dict):
+        raise ValueError('"world" must be a JSON object of gait_world fields')
+    set_rand(EnvConfig(), d)
+    return d, world
 
 
 def randomised(c):

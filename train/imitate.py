@@ -229,14 +229,10 @@ def main(args):
     rand, world = {}, {}
     if args.rand:
         try:
-            rand = json.loads(args.rand)
-            if not isinstance(rand, dict):
-                raise ValueError("not a JSON object")
-            world = rand.pop("world", {})
+            rand, world = genv.parse_rand(args.rand)
             if "ramp_samples" in rand or "scale" in rand:
                 raise ValueError("imitation draws at full scale: no ramp_samples or scale")
-            genv.set_rand(genv.EnvConfig(), rand)
-        except (ValueError, TypeError, KeyError) as e:
+        except ValueError as e:
             print(f"imitate: --rand: {e}", file=sys.stderr)
             return 2
     torch.manual_seed(args.seed)

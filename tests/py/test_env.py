@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import needs_plain_libgait_so
+from train import env as genv
 from train.env import INFO_FIELDS, Env, Envs
 
 pytestmark = needs_plain_libgait_so
@@ -259,3 +260,15 @@ def test_sampler_records_each_finished_episodes_draws():
         assert all(0.8 <= r["world_mass_scale"] <= 1.2 for r in roll["draws"])
     finally:
         envs.close()
+
+
+def test_parse_rand_the_one_reader_of_rand_json():
+    """train/env.py parse_rand reads ppo's and imitate's --rand and ae's --landing-rand: (rand, world), with
+    rand checked field by field, and a one-line reason for what it refuses."""
+    rand, world = genv.parse_rand('{"push_prob": 0.5, "push_force": [-100, 60], "world": {"ground_extent": 20}}')
+    assert rand == {"push_prob": 0.5, "push_force": [-100, 60]} and world == {"ground_extent": 20}
+    assert genv.parse_rand("{}") == ({}, {})
+    for bad, why in (("[1]", "not a JSON object"), ("{", "not JSON"), ('{"bogus": 1}', "unknown field"),
+                     ('{"push_force": "a"}', "push_force.*number or"), ('{"push_force": [1, 2, 3]}', "number or"), ('{"world": 3}', '"world"')):
+        with pytest.raises(ValueError, match=why):
+            genv.parse_rand(bad)

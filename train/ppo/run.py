@@ -435,9 +435,9 @@ def main(args):
     rands = list(st.get("rands", [])) if args.resume else []
     if args.rand is not None:
         try:
-            rd = json.loads(args.rand)
-            genv.set_rand(genv.EnvConfig(), {k: v for k, v in rd.items() if k != "world"})
-        except (ValueError, AttributeError) as e:
+            genv.parse_rand(args.rand)
+            rd = json.loads(args.rand)  # as given (with "world"): the run's record
+        except ValueError as e:
             print(f"ppo: --rand: {e}", file=sys.stderr)
             return 2
         if rd != (rands[-1]["rand"] if rands else {}):
