@@ -123,8 +123,7 @@ def parse_noise(text):
 def input_noise(shape, noise, std, gen, torch):
     """Sensor errors for a batch of standardised inputs (std: the standardisation's, a tensor): per
     sample and key a level U(0, 1) of --input-noise's largest error (enc_bias: one value U(-b, b) for
-    all the joints), divided by std. Drawn on the CPU
-    from gen, so a run repeats bit for bit."""
+    all the joints), divided by std. Drawn on the CPU from gen, so a run repeats bit for bit."""
     b = shape[0]
     e = torch.zeros(shape)
     lvl = lambda: torch.rand(b, 1, generator=gen)  # noqa: E731

@@ -435,11 +435,12 @@ def main(args):
     rands = list(st.get("rands", [])) if args.resume else []
     if args.rand is not None:
         try:
-            genv.parse_rand(args.rand)
-            rd = json.loads(args.rand)  # as given (with "world"): the run's record
+            rd, world = genv.parse_rand(args.rand)
         except ValueError as e:
             print(f"ppo: --rand: {e}", file=sys.stderr)
             return 2
+        if world:
+            rd["world"] = world  # the run's record holds both
         if rd != (rands[-1]["rand"] if rands else {}):
             print(f"ppo: randomisation {json.dumps(rd)} from iteration {it0 + 1}")
             rands.append({"iter": it0, "samples": samples, "rand": rd})
