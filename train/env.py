@@ -61,7 +61,7 @@ class Draw(C.Structure):
 
 class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("policy_layout", C.c_int), ("max_steps", C.c_int),
-                ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int),
+                ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int), ("expert_integral", C.c_int),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("wz_min", C.c_double), ("wz_max", C.c_double),
                 ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8),

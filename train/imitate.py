@@ -81,6 +81,11 @@ def add_args(p):
     p.add_argument("--cmd-change-prob", type=float, default=None, metavar="P",
                    help="the probability per planner step that the rollouts' command is drawn again (default the "
                         "environment's, 1/150: a command holds 3 s on average, and a gait rarely settles at speed)")
+    p.add_argument("--expert-integral", action="store_true",
+                   help="ALIP, the labeller, keeps its velocity integral over the episode (gait_env_config "
+                        "expert_integral): without it the integral's state is the executed offsets, which "
+                        "--offsets zero resets every step, and that ALIP walks 0.88 m/s at a 1.0 m/s hold "
+                        "(its own integral: 1.00), an error the policy copies")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
@@ -269,6 +274,7 @@ def main(args):
     logf, logw = open_log(log_path, LOG_FIELDS)
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world,
                      **({"cmd_change_prob": args.cmd_change_prob} if args.cmd_change_prob is not None else {}),
+                     **({"expert_integral": 1} if args.expert_integral else {}),
                      **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0
@@ -337,7 +343,8 @@ def main(args):
             meta = fit_meta(args, f"train/imitate.py DAgger imitation of the ALIP planner, N={N}",
                             f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
-                            f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}), noise {args.noise:g}"
+                            f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}"
+                            f"{', its own velocity integral' if args.expert_integral else ''}), noise {args.noise:g}"
                             f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
                             f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}"

@@ -76,6 +76,7 @@ struct gait_env {
   long limits;                 /* retargets shortened by retarget_accel this episode */
   long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
+  double expert_integ[2];      /* the expert's own velocity integral, heading frame (expert_integral) */
   double last_obs[GAIT_ENV_OBS_MAX];
   double last_priv[GAIT_ENV_PRIV_DIM]; /* the privileged state of last_obs */
   long warm_left;              /* ALIP planner steps before the caller's first (init_alip_steps) */
@@ -396,6 +397,8 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
     int rc = gait_alip_plan(&e->alip, in, a);
     if (rc) return rc;
     memcpy(e->a_cur, a, sizeof e->a_cur);  /* the first step's a_{k-1} */
+    e->expert_integ[0] = a[2];  /* ALIP acts itself: its integral is its executed offsets */
+    e->expert_integ[1] = a[3];
     e->fallbacks = e->ticks = e->qp_iters = 0;
     return GAIT_OK;
   }
@@ -414,8 +417,20 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   info->stance = in->stance;
   info->step_t = in->t;
   double alip[4];  /* the label is ALIP's action in the policy's frame, like the caller's actions */
-  if (gait_alip_plan(&e->alip, in, alip) || gait_latent_from_action(in, alip, info->expert))
+  gait_planner_input ein;  /* with expert_integral, ALIP's integral state is its own, not a_{k-1}'s */
+  const gait_planner_input *ain = in;
+  if (e->cfg.expert_integral) {
+    ein = *in;
+    ein.a_prev[2] = e->expert_integ[0];
+    ein.a_prev[3] = e->expert_integ[1];
+    ain = &ein;
+  }
+  if (gait_alip_plan(&e->alip, ain, alip) || gait_latent_from_action(in, alip, info->expert))
     memset(info->expert, 0, sizeof info->expert);
+  else if (e->cfg.expert_integral) {
+    e->expert_integ[0] = alip[2];
+    e->expert_integ[1] = alip[3];
+  }
   if (e->steps > 0) {
     double terms[3];
     info->reward = gait_env_reward(&e->cfg, in->vbar, in->cmd_v, in->L_com, e->a_cur, e->a_prev, terms);
@@ -478,6 +493,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   e->qp_iters = 0;
   memset(e->a_cur, 0, sizeof e->a_cur);
   memset(e->a_prev, 0, sizeof e->a_prev);
+  memset(e->expert_integ, 0, sizeof e->expert_integ);
   memset(&e->info, 0, sizeof e->info);
   e->redraw = 0;
   double q0[GAIT_NQ], v0[GAIT_NV];
@@ -617,7 +633,8 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
             !(c.height_min == 0 && c.height_max == 0 ? 1 : c.height_min > 0.5 && c.height_max < 1.3 &&
               c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
-  bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0 || !gait_policy_in(1, c.policy_layout);
+  bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0 || !gait_policy_in(1, c.policy_layout) ||
+         (c.expert_integral != 0 && c.expert_integral != 1);
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENV_THREADS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");

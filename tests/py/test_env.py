@@ -272,3 +272,30 @@ def test_parse_rand_the_one_reader_of_rand_json():
                      ('{"push_force": "a"}', "push_force.*number or"), ('{"push_force": [1, 2, 3]}', "number or"), ('{"world": 3}', '"world"')):
         with pytest.raises(ValueError, match=why):
             genv.parse_rand(bad)
+
+
+def hold_with_alip_landing(expert_integral, v=1.0, steps=500):
+    """ALIP's landing points executed with zero velocity offsets (as imitate --offsets zero does),
+    ramped to a v m/s hold: the mean v_x over the last 3 s."""
+    env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, max_steps=steps + 10, expert_integral=expert_integral)
+    obs, info = env.reset(0, command=[0.0, 0.0])
+    vx = []
+    for k in range(steps):
+        env.set_command([min(v, 0.007 * k), 0.0])
+        a = info["expert"].copy()
+        a[2:] = 0.0
+        obs, info = env.step(a)
+        assert not info["done"], f"fell at step {k}"
+        if k >= steps - 150:
+            vx.append(float(info["vbar"][0]))
+    env.close()
+    return float(np.mean(vx))
+
+
+def test_expert_integral_keeps_alips_velocity_correction():
+    # ALIP's integral correction lives in its velocity offsets; an imitation that executes zero
+    # offsets resets it every step, and the labeller then walks short of the command
+    assert 1.0 - hold_with_alip_landing(0) > 0.06
+    assert abs(hold_with_alip_landing(1) - 1.0) < 0.03
+    with pytest.raises(RuntimeError, match="bad environment configuration"):
+        Env(latent=2, lib=LIB, expert_integral=2)

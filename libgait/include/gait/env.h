@@ -114,6 +114,13 @@ typedef struct {
   double init_v_std;        /* m/s, noise on the base's horizontal velocity (0.05) */
   int init_alip_steps;      /* 0 (the default): start standing; K > 0: ALIP first walks U{0..K}
                                planner steps at the command (above) */
+  int expert_integral;      /* 0 (the default): info.expert is ALIP on the executed a_{k-1}, whose
+                               velocity offsets are its integral correction's state, so a caller that
+                               executes other offsets (an imitation that zeroes them) resets that
+                               correction every step; 1: the expert keeps its own integral state over
+                               the episode, as ALIP does when it walks itself, so its landing points
+                               carry the correction that makes the mean velocity the command's whatever
+                               offsets the caller executes */
   double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double wz_min, wz_max;    /* yaw-rate command range, rad/s, within +-GAIT_YAW_RATE_MAX ([0, 0], the
