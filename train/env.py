@@ -61,7 +61,8 @@ class Draw(C.Structure):
 
 class EnvConfig(C.Structure):
     _fields_ = [("model_path", C.c_char_p), ("latent_n", C.c_int), ("policy_layout", C.c_int), ("max_steps", C.c_int),
-                ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int), ("expert_integral", C.c_int),
+                ("init_q_std", C.c_double), ("init_v_std", C.c_double), ("init_alip_steps", C.c_int), ("expert_integral", C.c_double),
+                ("expert_vx_ff", C.c_double * 17),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("wz_min", C.c_double), ("wz_max", C.c_double),
                 ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8),
@@ -98,6 +99,7 @@ def obs_dim(latent, layout="paper"):
         raise ValueError(f"unknown policy layout {layout!r} (one of {', '.join(LAYOUTS)})")
     return latent + LAYOUTS[layout][1]
 VX_BINS = 8  # GAIT_ENV_VX_BINS: equal bins of [vx_min, vx_max]
+FF_KNOTS = 17  # GAIT_ENV_FF_KNOTS: the commands of expert_vx_ff
 PRIV_DIM = 63  # GAIT_ENV_PRIV_DIM: the critic's privileged state (x, step phase, stance sign)
 
 
@@ -238,6 +240,10 @@ def config(lib=None, rand=None, **kw):
             c.action_bound = (C.c_double * 4)(*v)
         elif k == "vx_weights":
             c.vx_weights = (C.c_double * VX_BINS)(*v)
+        elif k == "expert_vx_ff":
+            if len(v) != FF_KNOTS:
+                raise ValueError(f"expert_vx_ff: {FF_KNOTS} values, not {len(v)}")
+            c.expert_vx_ff = (C.c_double * FF_KNOTS)(*v)
         elif k == "layout":  # the policy's input layout by name (LAYOUTS)
             obs_dim(2, v)
             c.policy_layout = LAYOUTS[v][0]

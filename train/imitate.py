@@ -22,6 +22,15 @@ that copies it with small errors integrates them into a sideways drift that the 
 cannot hold (measured: the lateral offset ran to 0.3 m/s and the robot fell sideways). Loss: mean squared error in units
 of the action bounds.
 
+ALIP's integral correction: its velocity offsets are the state of an integral on the velocity error,
+and it reads that state back from the executed a_{k-1}. With zero offsets executed, that state is
+reset every step, and ALIP's landing points alone walk 0.88 m/s at a 1.0 m/s hold and -0.90 at -0.75
+(with its integral: 1.00 and -0.75), an error a policy that imitates them copies. --expert-integral
+gives the labeller an integral of its own over the episode; a state the policy cannot see, so labels
+after a command change hold the old command's correction for seconds. --expert-ff gives it the
+correction as a function of the command instead, measured first (expert_ff) where that integral
+settles at each of 17 held commands, so every label is a function of what the policy sees.
+
 Output in --out (default train/runs/imitate_nN, git-ignored): model.pt (policy checkpoint, the
 format `python -m train export` and `ppo --init` read; the latest round) and model_rK.pt (round K), log.csv (one row per round), data.npz (the
 aggregate, so --rounds can be extended with --resume).
@@ -81,11 +90,16 @@ def add_args(p):
     p.add_argument("--cmd-change-prob", type=float, default=None, metavar="P",
                    help="the probability per planner step that the rollouts' command is drawn again (default the "
                         "environment's, 1/150: a command holds 3 s on average, and a gait rarely settles at speed)")
-    p.add_argument("--expert-integral", action="store_true",
-                   help="ALIP, the labeller, keeps its velocity integral over the episode (gait_env_config "
-                        "expert_integral): without it the integral's state is the executed offsets, which "
-                        "--offsets zero resets every step, and that ALIP walks 0.88 m/s at a 1.0 m/s hold "
-                        "(its own integral: 1.00), an error the policy copies")
+    p.add_argument("--expert-integral", type=float, default=0.0, metavar="MAX",
+                   help="ALIP, the labeller, keeps its own velocity integral over the episode, bounded by MAX "
+                        "m/s (gait_env_config expert_integral; ALIP's own bound is 0.4). 0 (the default): the "
+                        "integral's state is the executed offsets, which --offsets zero resets every step, "
+                        "and that ALIP walks 0.88 m/s at a 1.0 m/s hold (its own integral: 1.00), an error "
+                        "the policy copies")
+    p.add_argument("--expert-ff", action="store_true",
+                   help="ALIP's integral correction as a function of the command instead of a state (gait_env_config "
+                        "expert_vx_ff), measured first (expert_ff): where --expert-integral 0.4's state settles at "
+                        "each of 17 held commands; so the labels depend only on what the policy sees")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
@@ -101,6 +115,52 @@ def add_args(p):
     p.add_argument("--min-trained-samples", type=int, default=20000,
                    help="samples after which the checkpoint counts as trained (smoke runs do not)")
     p.add_argument("--quiet", action="store_true")
+
+
+def expert_ff(lib=None, latent=2, bound=0.4, hold_s=8.0, accel=0.35, **cfg):
+    """ALIP's integral correction at each knot of gait_env_config expert_vx_ff (the GAIT_ENV_FF_KNOTS
+    commands from vx_min to vx_max): with its own integral (expert_integral = bound) and its landing
+    points executed with zero offsets, as imitate executes them, it ramps to the knot at accel m/s^2
+    from standing and holds it hold_s s; the value is the integral's mean over the last 3 s. A knot
+    where it falls, or where the integral runs to its bound, is filled in as the comment below says. Returns (values, walked, mean v_x)."""
+    from train import env as genv
+    c = genv.config(lib, **cfg)
+    knots = np.linspace(c.vx_min, c.vx_max, genv.FF_KNOTS)
+    vals, walked, vbar = np.zeros(len(knots)), np.zeros(len(knots), dtype=bool), np.zeros(len(knots))
+    for i, v in enumerate(knots):
+        ramp = abs(v) / accel
+        steps = int(round((ramp + hold_s) / 0.02))
+        e = genv.Env(latent=latent, lib=lib, cmd_change_prob=0.0, max_steps=steps + 10, expert_integral=bound, **cfg)
+        try:
+            obs, info = e.reset(0, command=[0.0, 0.0])
+            I, V = [], []
+            for k in range(steps):
+                e.set_command([np.sign(v) * min(abs(v), accel * 0.02 * k), 0.0])
+                a = info["expert"].copy()
+                a[2:] = 0.0
+                obs, info = e.step(a)
+                if info["done"]:
+                    break
+                if k >= steps - 150:
+                    I.append(float(info["expert"][2]))
+                    V.append(float(info["vbar"][0]))
+            else:  # a knot whose integral ran to its bound is one ALIP could not reach: left out like a fall
+                vals[i], vbar[i] = np.mean(I), np.mean(V)
+                walked[i] = abs(vals[i]) < 0.98 * bound
+        finally:
+            e.close()
+    if not walked.any():
+        raise RuntimeError("expert_ff: ALIP fell at every knot")
+    # past the fastest knot it walked (either way) it aims at that knot's velocity target, v + c: it
+    # walks no faster than it can; a knot it missed between two it walked takes their mean
+    ok = np.nonzero(walked)[0]
+    for i in np.nonzero(~walked)[0]:
+        j = ok[np.argmin(np.abs(ok - i))]
+        if i > ok[-1] or i < ok[0]:
+            vals[i] = vals[j] - (knots[i] - knots[j])
+        else:
+            vals[i] = 0.5 * (vals[ok[ok < i][-1]] + vals[ok[ok > i][0]])
+    return vals, walked, vbar
 
 
 def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.0, z_noise=0.0):
@@ -228,6 +288,12 @@ def main(args):
     if not 0 <= args.beta < 1:
         print("imitate: --beta must be in [0, 1)", file=sys.stderr)
         return 2
+    if not 0 <= args.expert_integral <= 10:
+        print("imitate: --expert-integral must be in [0, 10] m/s", file=sys.stderr)
+        return 2
+    if args.expert_ff and args.expert_integral:
+        print("imitate: --expert-ff and --expert-integral exclude each other", file=sys.stderr)
+        return 2
     if args.cmd_change_prob is not None and not 0 <= args.cmd_change_prob <= 1:
         print("imitate: --cmd-change-prob must be in [0, 1]", file=sys.stderr)
         return 2
@@ -272,9 +338,18 @@ def main(args):
     elif log_path.exists():
         log_path.unlink()
     logf, logw = open_log(log_path, LOG_FIELDS)
-    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world,
+    ff = {}
+    if args.expert_ff:
+        vals, walked, vbar = expert_ff(args.lib, N)
+        ff = {"expert_vx_ff": vals.tolist()}
+        if not args.quiet:
+            knots = np.linspace(genv.config(args.lib).vx_min, genv.config(args.lib).vx_max, len(vals))
+            print("imitate: ALIP's settled integral (command -> correction, its mean v_x): " + ", ".join(
+                f"{k:+.2f} -> {c:+.3f} ({f'{v:+.3f}' if w else 'not reached'})" for k, c, v, w in zip(knots, vals, vbar, walked)),
+                flush=True)
+    envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world, **ff,
                      **({"cmd_change_prob": args.cmd_change_prob} if args.cmd_change_prob is not None else {}),
-                     **({"expert_integral": 1} if args.expert_integral else {}),
+                     **({"expert_integral": args.expert_integral} if args.expert_integral else {}),
                      **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0
@@ -344,7 +419,8 @@ def main(args):
                             f"environment libgait gait_env (encoder sha256 {enc_sha}, encoder "
                             f"{'trained' if enc_trained else 'UNTRAINED'}); labels: ALIP planner actions "
                             f"(hindsight landing at {args.label_phase:g} s, offsets {args.offsets}"
-                            f"{', its own velocity integral' if args.expert_integral else ''}), noise {args.noise:g}"
+                            f"{f', its own velocity integral to {args.expert_integral:g} m/s' if args.expert_integral else ''}"
+                            f"{', its integral correction by the command ' + json.dumps([round(x, 4) for x in ff['expert_vx_ff']]) if ff else ''}), noise {args.noise:g}"
                             f"{f', a_prev noise {args.aprev_noise:g} in the fit' if args.aprev_noise else ''}"
                             f"{f', z noise {args.z_noise:g} in the fit' if args.z_noise else ''}"
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}"

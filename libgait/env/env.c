@@ -77,6 +77,7 @@ struct gait_env {
   long ticks, qp_iters;        /* controller ticks and their OSQP iterations this episode */
   double a_cur[4], a_prev[4];  /* a_k (in force) and a_{k-1} */
   double expert_integ[2];      /* the expert's own velocity integral, heading frame (expert_integral) */
+  int ff;                      /* config.expert_vx_ff is not all 0 */
   double last_obs[GAIT_ENV_OBS_MAX];
   double last_priv[GAIT_ENV_PRIV_DIM]; /* the privileged state of last_obs */
   long warm_left;              /* ALIP planner steps before the caller's first (init_alip_steps) */
@@ -389,6 +390,19 @@ static void episode_counters(const gait_env *e, gait_env_info *info) {
   info->t = gait_plant_time(e->plant);
 }
 
+/* expert_vx_ff at the forward command vdx: linear between its knots, held past the ends */
+static double ff_at(const gait_env_config *c, double vdx) {
+  const int n = GAIT_ENV_FF_KNOTS - 1;
+  const double width = (c->vx_max - c->vx_min) / n;
+  if (!(width > 0) || vdx <= c->vx_min) return c->expert_vx_ff[0];
+  if (vdx >= c->vx_max) return c->expert_vx_ff[n];
+  double u = (vdx - c->vx_min) / width;
+  int b = (int)u;
+  if (b >= n) b = n - 1;
+  u -= b;
+  return (1 - u) * c->expert_vx_ff[b] + u * c->expert_vx_ff[b + 1];
+}
+
 static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   gait_env *e = user;
   gait_env_info *info = &e->info;
@@ -419,15 +433,25 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   double alip[4];  /* the label is ALIP's action in the policy's frame, like the caller's actions */
   gait_planner_input ein;  /* with expert_integral, ALIP's integral state is its own, not a_{k-1}'s */
   const gait_planner_input *ain = in;
-  if (e->cfg.expert_integral) {
+  gait_alip_params ep = e->alip;
+  if (e->cfg.expert_integral > 0) {
     ein = *in;
     ein.a_prev[2] = e->expert_integ[0];
     ein.a_prev[3] = e->expert_integ[1];
     ain = &ein;
+    ep.integral_max = e->cfg.expert_integral;
   }
-  if (gait_alip_plan(&e->alip, ain, alip) || gait_latent_from_action(in, alip, info->expert))
+  if (e->ff) {  /* the integral state is the command's correction, and ALIP does not integrate */
+    ein = *in;
+    const double vdx = cos(in->yaw) * in->cmd_v[0] + sin(in->yaw) * in->cmd_v[1];
+    ein.a_prev[2] = ff_at(&e->cfg, vdx);
+    ein.a_prev[3] = 0.0;
+    ain = &ein;
+    ep.integral_rate = 0.0;
+  }
+  if (gait_alip_plan(&ep, ain, alip) || gait_latent_from_action(in, alip, info->expert))
     memset(info->expert, 0, sizeof info->expert);
-  else if (e->cfg.expert_integral) {
+  else if (e->cfg.expert_integral > 0) {
     e->expert_integ[0] = alip[2];
     e->expert_integ[1] = alip[3];
   }
@@ -634,7 +658,13 @@ static int check_config(const gait_env_config *cfg, char *err, int errlen) {
               c.height_min <= c.height_max && c.height_rate > 0 && c.height_rate <= 10);
   for (int k = 0; k < 4; k++) bad |= !(c.action_bound[k] > 0);
   bad |= !vx_weights_ok(c.vx_weights) || c.init_alip_steps < 0 || !gait_policy_in(1, c.policy_layout) ||
-         (c.expert_integral != 0 && c.expert_integral != 1);
+         !(c.expert_integral >= 0 && c.expert_integral <= 10);
+  int ff = 0;
+  for (int b = 0; b < GAIT_ENV_FF_KNOTS; b++) {
+    bad |= !(fabs(c.expert_vx_ff[b]) <= 10);
+    ff |= c.expert_vx_ff[b] != 0;
+  }
+  bad |= ff && c.expert_integral > 0;
   bad |= !(c.wait_spin_us >= 0 && c.wait_spin_us <= 1e6) || c.threads < 0 || c.threads > GAIT_ENV_THREADS_MAX;
   if (bad) {
     if (err && errlen > 0) snprintf(err, (size_t)errlen, "bad environment configuration");
@@ -697,6 +727,7 @@ static int env_make(const gait_env_config *cfg, const mjModel *mj, const mjModel
   e->world_seed = world.seed;
   e->batch_n = 1;
   e->randomise = rand_any(&c.rand);
+  for (int b = 0; b < GAIT_ENV_FF_KNOTS; b++) e->ff |= c.expert_vx_ff[b] != 0;
   e->draw.world = world;
   e->draw.scale = rand_scale(e);
   e->draw.push_phase = e->draw.push_start = -1;

@@ -296,6 +296,49 @@ def test_expert_integral_keeps_alips_velocity_correction():
     # ALIP's integral correction lives in its velocity offsets; an imitation that executes zero
     # offsets resets it every step, and the labeller then walks short of the command
     assert 1.0 - hold_with_alip_landing(0) > 0.06
-    assert abs(hold_with_alip_landing(1) - 1.0) < 0.03
+    assert abs(hold_with_alip_landing(0.4) - 1.0) < 0.03
     with pytest.raises(RuntimeError, match="bad environment configuration"):
-        Env(latent=2, lib=LIB, expert_integral=2)
+        Env(latent=2, lib=LIB, expert_integral=-1)
+
+
+def test_expert_ff_is_the_tables_correction_at_the_command():
+    # the labeller's integral state is the table at the command, linear between the knots (17 over
+    # vx_min..vx_max = -0.75..1.4), whatever offsets were executed before
+    table = [0.02 * k - 0.1 for k in range(genv.FF_KNOTS)]
+    env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, expert_vx_ff=table)
+    knots = np.linspace(-0.75, 1.4, genv.FF_KNOTS)
+    obs, info = env.reset(1, command=[0.0, 0.0])
+    for k, (v, a_off) in enumerate([(0.3, 0.2), (0.3, -0.3), (-0.6, 0.0), (1.4, 0.1), (-2.0, 0.0)]):
+        env.set_command([v, 0.0])
+        obs, info = env.step([0.0, 0.25 if info["stance"] == 1 else -0.25, a_off, 0.0])
+        vx = np.clip(v, -0.75, 1.4)  # held past the ends
+        # the command in the heading frame: the base's yaw is a few mrad here
+        assert info["expert"][2] == pytest.approx(np.interp(vx, knots, table), abs=2e-3), (k, v)
+    env.close()
+    with pytest.raises(RuntimeError, match="bad environment configuration"):
+        Env(latent=2, lib=LIB, expert_vx_ff=table, expert_integral=0.4)  # one or the other
+    with pytest.raises(ValueError, match="17 values"):
+        Env(latent=2, lib=LIB, expert_vx_ff=table[:9])
+
+
+def test_expert_ff_measured_table_walks_the_command():
+    # expert_ff measures where ALIP's own integral settles; the labeller with that table walks a held
+    # command as ALIP with its integral does, and past the fastest knot it reached no faster
+    from train.imitate import expert_ff
+    vals, walked, vbar = expert_ff(LIB)
+    knots = np.linspace(-0.75, 1.4, genv.FF_KNOTS)
+    assert walked[(knots > -0.7) & (knots < 1.0)].all()
+    assert np.abs(vbar - knots)[walked].max() < 0.03
+    for v in (-0.5, 0.7, 1.0):
+        env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, max_steps=510, expert_vx_ff=list(vals))
+        obs, info = env.reset(0, command=[0.0, 0.0])
+        vx = []
+        for k in range(500):
+            env.set_command([np.sign(v) * min(abs(v), 0.007 * k), 0.0])
+            a = info["expert"].copy()
+            a[2:] = 0.0
+            obs, info = env.step(a)
+            assert not info["done"], (v, k)
+            vx.append(float(info["vbar"][0]))
+        env.close()
+        assert abs(np.mean(vx[-150:]) - v) < 0.03, v

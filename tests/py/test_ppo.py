@@ -227,6 +227,26 @@ def test_imitation_command_change_probability(tmp_path):
 
 
 @needs_plain_libgait_so
+def test_imitation_expert_integral_options(tmp_path):
+    """--expert-integral MAX and --expert-ff change the labeller (test_env checks how it walks): the
+    landing labels change, the metadata says how, and the two exclude each other."""
+    import numpy as np
+    base = ["--latent", "2", "--envs", "2", "--steps", "30", "--rounds", "0", "--epochs", "1", "--seed", "1"]
+    Y = {}
+    for name, opt in (("plain", []), ("integral", ["--expert-integral", "0.4"]), ("ff", ["--expert-ff"])):
+        r = imitate(*base, "--out", str(tmp_path / name), *opt)
+        assert r.returncode == 0, r.stderr
+        Y[name] = np.load(tmp_path / name / "data.npz")["Y"]
+    assert not np.allclose(Y["plain"][:, 0], Y["integral"][:, 0]) and not np.allclose(Y["plain"][:, 0], Y["ff"][:, 0])
+    assert "its own velocity integral to 0.4 m/s" in export(tmp_path / "integral" / "model.pt", tmp_path / "wi")
+    assert "its integral correction by the command [" in export(tmp_path / "ff" / "model.pt", tmp_path / "wf")
+    r = imitate(*base, "--out", str(tmp_path / "bad"), "--expert-ff", "--expert-integral", "0.4")
+    assert r.returncode == 2 and "exclude each other" in r.stderr
+    r = imitate(*base, "--out", str(tmp_path / "bad"), "--expert-integral", "-1")
+    assert r.returncode == 2 and "--expert-integral" in r.stderr
+
+
+@needs_plain_libgait_so
 def test_refit_on_an_aggregate(tmp_path):
     im = smoke_imitation(tmp_path / "im", steps=20, rounds=0)
     import numpy as np

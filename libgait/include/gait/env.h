@@ -53,6 +53,7 @@ extern "C" {
 #define GAIT_ENV_OBS_MAX GAIT_POLICY_IN_MAX(GAIT_LATENT_MAX)
 #define GAIT_ENV_THREADS_MAX 1024  /* config.threads at most */
 #define GAIT_ENV_VX_BINS 8 /* equal bins of [vx_min, vx_max] that vx_weights weighs */
+#define GAIT_ENV_FF_KNOTS 17 /* equally spaced commands vx_min..vx_max of expert_vx_ff */
 /* The privileged state a critic may see beside the observation (never the policy: deployment has
  * only s): the encoder's input x (61, gait/features.h), the time into the current step over the step
  * duration, and the stance side (+1 right stance, -1 left: the policy frame's mirror sign). */
@@ -114,13 +115,21 @@ typedef struct {
   double init_v_std;        /* m/s, noise on the base's horizontal velocity (0.05) */
   int init_alip_steps;      /* 0 (the default): start standing; K > 0: ALIP first walks U{0..K}
                                planner steps at the command (above) */
-  int expert_integral;      /* 0 (the default): info.expert is ALIP on the executed a_{k-1}, whose
+  double expert_integral;   /* 0 (the default): info.expert is ALIP on the executed a_{k-1}, whose
                                velocity offsets are its integral correction's state, so a caller that
                                executes other offsets (an imitation that zeroes them) resets that
-                               correction every step; 1: the expert keeps its own integral state over
-                               the episode, as ALIP does when it walks itself, so its landing points
-                               carry the correction that makes the mean velocity the command's whatever
-                               offsets the caller executes */
+                               correction every step; > 0: the expert keeps its own integral state over
+                               the episode, as ALIP does when it walks itself, bounded by this (m/s;
+                               ALIP's own bound is 0.4), so its landing points carry the correction
+                               that makes the mean velocity the command's whatever offsets the caller
+                               executes */
+  double expert_vx_ff[GAIT_ENV_FF_KNOTS]; /* all 0 (the default): none; else the expert's integral
+                               state is not a state but this function of the command: the velocity
+                               correction along the heading (m/s) at the GAIT_ENV_FF_KNOTS equally spaced
+                               commands vx_min..vx_max, linear between them and held past the ends,
+                               with no lateral one. So the labels depend on nothing the policy does not
+                               see (excludes expert_integral). `python -m train imitate --expert-ff`
+                               measures it: where expert_integral's state settles at a held command */
   double vx_min, vx_max;    /* command range, m/s ([-0.75, 1.4]) */
   double vy_min, vy_max;    /* ([-0.2, 0.2]) */
   double wz_min, wz_max;    /* yaw-rate command range, rad/s, within +-GAIT_YAW_RATE_MAX ([0, 0], the
