@@ -65,7 +65,7 @@ class EnvConfig(C.Structure):
                 ("expert_vx_ff", C.c_double * 17),
                 ("vx_min", C.c_double), ("vx_max", C.c_double), ("vy_min", C.c_double), ("vy_max", C.c_double),
                 ("wz_min", C.c_double), ("wz_max", C.c_double),
-                ("cmd_change_prob", C.c_double), ("vx_weights", C.c_double * 8),
+                ("cmd_change_prob", C.c_double), ("cmd_hold_prob", C.c_double), ("vx_weights", C.c_double * 8),
                 ("height_min", C.c_double), ("height_max", C.c_double), ("height_rate", C.c_double),
                 ("w_v", C.c_double), ("w_L", C.c_double), ("w_a", C.c_double),
                 ("v_sigma", C.c_double), ("w_clamp", C.c_double),

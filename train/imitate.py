@@ -100,6 +100,9 @@ def add_args(p):
                    help="ALIP's integral correction as a function of the command instead of a state (gait_env_config "
                         "expert_vx_ff), measured first (expert_ff): where --expert-integral 0.4's state settles at "
                         "each of 17 held commands; so the labels depend only on what the policy sees")
+    p.add_argument("--cmd-hold-prob", type=float, default=0.0, metavar="P",
+                   help="the probability that an episode keeps its first command throughout (gait_env_config "
+                        "cmd_hold_prob): steady gaits at speed beside the command changes (default 0)")
     p.add_argument("--epochs", type=int, default=30, help="epochs over the aggregate per round")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled weight decay (0: Adam)")
@@ -291,6 +294,9 @@ def main(args):
     if not 0 <= args.expert_integral <= 10:
         print("imitate: --expert-integral must be in [0, 10] m/s", file=sys.stderr)
         return 2
+    if not 0 <= args.cmd_hold_prob <= 1:
+        print("imitate: --cmd-hold-prob must be in [0, 1]", file=sys.stderr)
+        return 2
     if args.expert_ff and args.expert_integral:
         print("imitate: --expert-ff and --expert-integral exclude each other", file=sys.stderr)
         return 2
@@ -350,6 +356,7 @@ def main(args):
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world, **ff,
                      **({"cmd_change_prob": args.cmd_change_prob} if args.cmd_change_prob is not None else {}),
                      **({"expert_integral": args.expert_integral} if args.expert_integral else {}),
+                     **({"cmd_hold_prob": args.cmd_hold_prob} if args.cmd_hold_prob else {}),
                      **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0
@@ -426,7 +433,8 @@ def main(args):
                             f"{f', ALIP takeover beyond {args.takeover:g} for {args.takeover_steps} steps' if args.takeover else ''}"
                             f"{f', per-episode randomisation {json.dumps(rand, sort_keys=True)}' if rand else ''}"
                             f"{f', world {json.dumps(world, sort_keys=True)}' if world else ''}"
-                            f"{f', command redrawn with probability {args.cmd_change_prob:g} per step' if args.cmd_change_prob is not None else ''}; "
+                            f"{f', command redrawn with probability {args.cmd_change_prob:g} per step' if args.cmd_change_prob is not None else ''}"
+                            f"{f', an episode keeping its command with probability {args.cmd_hold_prob:g}' if args.cmd_hold_prob else ''}; "
                             f"{len(X)} samples over {r + 1} rounds",
                             git_rev(), enc_sha, len(X), wall, e_ho, rounds_done=r + 1)
             nets.save_policy_checkpoint(model_path, pol, meta)

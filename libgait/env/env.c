@@ -69,6 +69,7 @@ struct gait_env {
   double wz;                   /* commanded yaw rate (wz_min..wz_max; 0 for a command given) */
   double height, height_goal;  /* commanded base height and where it is going (height_max > 0) */
   int redraw;                  /* draw the command again before the next tick (with cmd_change_prob) */
+  int hold;                    /* this episode keeps its first command (cmd_hold_prob) */
   long steps;
   long fallbacks;              /* QP fallback ticks this episode */
   long clamps;                 /* landing targets moved by min_step_y this episode */
@@ -530,6 +531,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   if (has_cmd) { e->cmd[0] = cmd[0]; e->cmd[1] = cmd[1]; e->wz = 0; draw_height(e); }
   else draw_command(e);
   /* drawn only when asked for, so the default keeps every other draw (and trajectory) as it was */
+  e->hold = c->cmd_hold_prob > 0 && gait_rng_uniform(&e->rng) < c->cmd_hold_prob;
   e->warm_left = warm && c->init_alip_steps > 0 ? (long)(gait_rng_next(&e->rng) % (uint64_t)(c->init_alip_steps + 1)) : 0;
   e->answered = 0;
   const int warming = e->warm_left > 0;
@@ -556,7 +558,7 @@ static int run_episode(gait_env *e, uint64_t seed, int has_cmd, const double cmd
   for (;;) {
     if (e->redraw) {
       e->redraw = 0;
-      if (gait_rng_uniform(&e->rng) < c->cmd_change_prob) draw_command(e);
+      if (!e->hold && gait_rng_uniform(&e->rng) < c->cmd_change_prob) draw_command(e);
     }
     if (c->height_max > 0) {  /* ramp the commanded height towards its goal */
       const double step = c->height_rate * dt, gap = e->height_goal - e->height;
@@ -651,7 +653,8 @@ static int env_step_here(gait_env *e, const double a[4]) {
 static int check_config(const gait_env_config *cfg, char *err, int errlen) {
   const gait_env_config c = *cfg;
   int bad = c.max_steps < 1 || !(c.vx_max >= c.vx_min) || !(c.vy_max >= c.vy_min) || !(c.init_q_std >= 0) ||
-            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) || !(c.v_sigma > 0) ||
+            !(c.init_v_std >= 0) || !(c.cmd_change_prob >= 0 && c.cmd_change_prob <= 1) ||
+            !(c.cmd_hold_prob >= 0 && c.cmd_hold_prob <= 1) || !(c.v_sigma > 0) ||
             !(c.w_clamp >= 0 && c.w_clamp < 1e6) ||
             !(c.wz_max >= c.wz_min && c.wz_min >= -GAIT_YAW_RATE_MAX && c.wz_max <= GAIT_YAW_RATE_MAX) ||
             !(c.height_min == 0 && c.height_max == 0 ? 1 : c.height_min > 0.5 && c.height_max < 1.3 &&

@@ -342,3 +342,23 @@ def test_expert_ff_measured_table_walks_the_command():
             vx.append(float(info["vbar"][0]))
         env.close()
         assert abs(np.mean(vx[-150:]) - v) < 0.03, v
+
+
+def test_cmd_hold_prob_keeps_an_episodes_command():
+    # with a command redrawn at every step, an episode drawn to hold keeps its first one; the draw is
+    # per episode, so about that share of the episodes hold
+    def changes(hold, seed):
+        env = Env(latent=2, lib=LIB, cmd_change_prob=1.0, cmd_hold_prob=hold)
+        obs, info = env.reset(seed)
+        cmds = []
+        for k in range(20):
+            obs, info = env.step(info["expert"])
+            cmds.append(np.array(info["cmd"]))
+        env.close()
+        return int((np.abs(np.diff(cmds, axis=0)).max(1) > 1e-9).sum())
+    assert all(changes(1.0, s) == 0 for s in range(3))
+    assert all(changes(0.0, s) > 10 for s in range(3))
+    held = [changes(0.5, s) == 0 for s in range(40)]
+    assert 8 <= sum(held) <= 32
+    with pytest.raises(RuntimeError, match="bad environment configuration"):
+        Env(latent=2, lib=LIB, cmd_hold_prob=1.5)

@@ -224,6 +224,8 @@ def test_imitation_command_change_probability(tmp_path):
     assert "command redrawn with probability 1 per step" in export(tmp_path / "1" / "model.pt", tmp_path / "w")
     r = imitate(*base, "--out", str(tmp_path / "bad"), "--cmd-change-prob", "1.5")
     assert r.returncode == 2 and "--cmd-change-prob" in r.stderr
+    r = imitate(*base, "--out", str(tmp_path / "bad"), "--cmd-hold-prob", "1.5")
+    assert r.returncode == 2 and "--cmd-hold-prob" in r.stderr
 
 
 @needs_plain_libgait_so

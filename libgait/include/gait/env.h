@@ -137,6 +137,8 @@ typedef struct {
                                drawn with each command, uniform; 0 for a command given at reset or
                                by gait_env_set_command */
   double cmd_change_prob;   /* per step (1/150: a new command every 3 s on average) */
+  double cmd_hold_prob;     /* per episode: the probability that the episode keeps its first command
+                               throughout (0, the default: every episode redraws with cmd_change_prob) */
   double vx_weights[GAIT_ENV_VX_BINS]; /* all 0 (the default): v_x^d uniform over its range; else a
                                drawn v_x^d falls in bin b with probability w_b / sum w, uniform within
                                it (a command curriculum: train/ppo.py --cmd-curriculum) */
