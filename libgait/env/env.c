@@ -432,7 +432,9 @@ static int env_plan(void *user, const gait_planner_input *in, double a[4]) {
   info->stance = in->stance;
   info->step_t = in->t;
   double alip[4];  /* the label is ALIP's action in the policy's frame, like the caller's actions */
-  gait_planner_input ein;  /* with expert_integral, ALIP's integral state is its own, not a_{k-1}'s */
+  /* the labeller's integral state: a_{k-1}'s offsets, its own (expert_integral) or the command's
+   * (expert_vx_ff) */
+  gait_planner_input ein;
   const gait_planner_input *ain = in;
   gait_alip_params ep = e->alip;
   if (e->cfg.expert_integral > 0) {
