@@ -125,7 +125,8 @@ def expert_ff(lib=None, latent=2, bound=0.4, hold_s=8.0, accel=0.35, **cfg):
     commands from vx_min to vx_max): with its own integral (expert_integral = bound) and its landing
     points executed with zero offsets, as imitate executes them, it ramps to the knot at accel m/s^2
     from standing and holds it hold_s s; the value is the integral's mean over the last 3 s. A knot
-    where it falls, or where the integral runs to its bound, is filled in as the comment below says. Returns (values, walked, mean v_x)."""
+    where it falls, or where the integral runs to its bound, is filled in as the comment below says.
+    Returns (knots, values, walked, mean v_x)."""
     from train import env as genv
     c = genv.config(lib, **cfg)
     knots = np.linspace(c.vx_min, c.vx_max, genv.FF_KNOTS)
@@ -154,16 +155,14 @@ def expert_ff(lib=None, latent=2, bound=0.4, hold_s=8.0, accel=0.35, **cfg):
             e.close()
     if not walked.any():
         raise RuntimeError("expert_ff: ALIP fell at every knot")
-    # past the fastest knot it walked (either way) it aims at that knot's velocity target, v + c: it
-    # walks no faster than it can; a knot it missed between two it walked takes their mean
     ok = np.nonzero(walked)[0]
     for i in np.nonzero(~walked)[0]:
-        j = ok[np.argmin(np.abs(ok - i))]
-        if i > ok[-1] or i < ok[0]:
-            vals[i] = vals[j] - (knots[i] - knots[j])
-        else:
+        if ok[0] < i < ok[-1]:  # missed between two it walked: their mean
             vals[i] = 0.5 * (vals[ok[ok < i][-1]] + vals[ok[ok > i][0]])
-    return vals, walked, vbar
+        else:  # past the fastest it walked that way: that knot's velocity target v + c, no faster
+            j = ok[-1] if i > ok[-1] else ok[0]
+            vals[i] = vals[j] - (knots[i] - knots[j])
+    return knots, vals, walked, vbar
 
 
 def fit(torch, pol, opt, X, Y, scale, epochs, rng, minibatch=256, aprev_noise=0.0, z_noise=0.0):
@@ -346,17 +345,15 @@ def main(args):
     logf, logw = open_log(log_path, LOG_FIELDS)
     ff = {}
     if args.expert_ff:
-        vals, walked, vbar = expert_ff(args.lib, N)
+        knots, vals, walked, vbar = expert_ff(args.lib, N)
         ff = {"expert_vx_ff": vals.tolist()}
         if not args.quiet:
-            knots = np.linspace(genv.config(args.lib).vx_min, genv.config(args.lib).vx_max, len(vals))
             print("imitate: ALIP's settled integral (command -> correction, its mean v_x): " + ", ".join(
                 f"{k:+.2f} -> {c:+.3f} ({f'{v:+.3f}' if w else 'not reached'})" for k, c, v, w in zip(knots, vals, vbar, walked)),
                 flush=True)
     envs = genv.Envs(n=args.envs, latent=N, lib=args.lib, rand=rand, world=world, **ff,
+                     expert_integral=args.expert_integral, cmd_hold_prob=args.cmd_hold_prob,  # 0: the defaults
                      **({"cmd_change_prob": args.cmd_change_prob} if args.cmd_change_prob is not None else {}),
-                     **({"expert_integral": args.expert_integral} if args.expert_integral else {}),
-                     **({"cmd_hold_prob": args.cmd_hold_prob} if args.cmd_hold_prob else {}),
                      **({"layout": args.layout} if args.layout != "paper" else {}))
     t0 = time.time()
     status = 0

@@ -274,18 +274,18 @@ def test_parse_rand_the_one_reader_of_rand_json():
             genv.parse_rand(bad)
 
 
-def hold_with_alip_landing(expert_integral, v=1.0, steps=500):
+def hold_with_alip_landing(v=1.0, steps=500, **cfg):
     """ALIP's landing points executed with zero velocity offsets (as imitate --offsets zero does),
-    ramped to a v m/s hold: the mean v_x over the last 3 s."""
-    env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, max_steps=steps + 10, expert_integral=expert_integral)
+    ramped to a v m/s hold in an Env of config cfg: the mean v_x over the last 3 s."""
+    env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, max_steps=steps + 10, **cfg)
     obs, info = env.reset(0, command=[0.0, 0.0])
     vx = []
     for k in range(steps):
-        env.set_command([min(v, 0.007 * k), 0.0])
+        env.set_command([np.sign(v) * min(abs(v), 0.007 * k), 0.0])
         a = info["expert"].copy()
         a[2:] = 0.0
         obs, info = env.step(a)
-        assert not info["done"], f"fell at step {k}"
+        assert not info["done"], f"fell at step {k} of a {v} m/s hold"
         if k >= steps - 150:
             vx.append(float(info["vbar"][0]))
     env.close()
@@ -295,8 +295,8 @@ def hold_with_alip_landing(expert_integral, v=1.0, steps=500):
 def test_expert_integral_keeps_alips_velocity_correction():
     # ALIP's integral correction lives in its velocity offsets; an imitation that executes zero
     # offsets resets it every step, and the labeller then walks short of the command
-    assert 1.0 - hold_with_alip_landing(0) > 0.06
-    assert abs(hold_with_alip_landing(0.4) - 1.0) < 0.03
+    assert 1.0 - hold_with_alip_landing(expert_integral=0) > 0.06
+    assert abs(hold_with_alip_landing(expert_integral=0.4) - 1.0) < 0.03
     with pytest.raises(RuntimeError, match="bad environment configuration"):
         Env(latent=2, lib=LIB, expert_integral=-1)
 
@@ -325,23 +325,13 @@ def test_expert_ff_measured_table_walks_the_command():
     # expert_ff measures where ALIP's own integral settles; the labeller with that table walks a held
     # command as ALIP with its integral does, and past the fastest knot it reached no faster
     from train.imitate import expert_ff
-    vals, walked, vbar = expert_ff(LIB)
+    knots_ff, vals, walked, vbar = expert_ff(LIB)
     knots = np.linspace(-0.75, 1.4, genv.FF_KNOTS)
+    assert np.allclose(knots_ff, knots)
     assert walked[(knots > -0.7) & (knots < 1.0)].all()
     assert np.abs(vbar - knots)[walked].max() < 0.03
     for v in (-0.5, 0.7, 1.0):
-        env = Env(latent=2, lib=LIB, cmd_change_prob=0.0, max_steps=510, expert_vx_ff=list(vals))
-        obs, info = env.reset(0, command=[0.0, 0.0])
-        vx = []
-        for k in range(500):
-            env.set_command([np.sign(v) * min(abs(v), 0.007 * k), 0.0])
-            a = info["expert"].copy()
-            a[2:] = 0.0
-            obs, info = env.step(a)
-            assert not info["done"], (v, k)
-            vx.append(float(info["vbar"][0]))
-        env.close()
-        assert abs(np.mean(vx[-150:]) - v) < 0.03, v
+        assert abs(hold_with_alip_landing(v, expert_vx_ff=list(vals)) - v) < 0.03, v
 
 
 def test_cmd_hold_prob_keeps_an_episodes_command():
