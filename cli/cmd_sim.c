@@ -44,8 +44,9 @@ static const char *USAGE =
   "vwin_* (the sim's average base velocity over the last two steps), stance (0 left, 1 right), phase,\n"
   "the push force, QP iterations, fallback flag, feet_dy (the left sole centre's lateral distance\n"
   "from the right one, heading frame, m; negative: the legs cross, which the model's lack of\n"
-  "self-collision would allow), yaw (the base's, rad in (-pi, pi]) and cmd_wz (the commanded yaw\n"
-  "rate, rad/s). The state logged is the one the controller read (with the world's\n"
+  "self-collision would allow), yaw (the base's, rad in (-pi, pi]), cmd_wz (the commanded yaw\n"
+  "rate, rad/s) and speed_trim (the latent planner's raise of the forward command, m/s; --speed-trim).\n"
+  "The command logged is the one given, before the envelope and the trim. The state logged is the one the controller read (with the world's\n"
   "sensor noise and bias, if any). With --plant or a world option the log gets a sidecar, FILE.world.json\n"
   "(FILE.csv's name without .csv): the plant, the options given and every field of the world.\n"
   "A fall (torso pitch or roll > 1 rad against gravity, base height over the ground beneath it < 0.8 m)\n"
@@ -272,7 +273,7 @@ static void write_header(FILE *f) {
   for (int i = 0; i < 6; i++) fprintf(f, ",qd_%s", base_v[i]);
   for (int i = 0; i < GAIT_NJ; i++) fprintf(f, ",qd_%s", gait_joint_name(i));
   fprintf(f, ",cmd_vx,cmd_vy,cmd_height,a_psw_x,a_psw_y,a_vx,a_vy,vbar_x,vbar_y,vwin_x,vwin_y,"
-             "stance,phase,push_fx,push_fy,qp_iter,fallback,feet_dy,yaw,cmd_wz\n");
+             "stance,phase,push_fx,push_fy,qp_iter,fallback,feet_dy,yaw,cmd_wz,speed_trim\n");
 }
 
 /* Removes every --push occurrence from argv (so the strict parser never sees a repeated option)
@@ -308,8 +309,8 @@ typedef struct {
   int stand, latent_n, allow_untrained;
   const char *policy;          /* --policy NAME, NULL: policy_nN */
   double height;               /* 0: the controller's default */
-  double min_step_y, retarget_accel;
-  int seen_min_step_y, seen_retarget_accel;
+  double min_step_y, retarget_accel, speed_trim;
+  int seen_min_step_y, seen_retarget_accel, seen_speed_trim;
   /* the command */
   double speed, lateral, yaw_rate, duration;
   int seen_speed, seen_lateral, seen_yaw_rate, seen_duration;
@@ -353,6 +354,7 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
     {"--height", OPT_DOUBLE, &o->height, "H", "base height target, m (default 1.0)", NULL},
     {"--min-step-y", OPT_DOUBLE, &o->min_step_y, "M", "the swing foot lands at least M to its own side of the stance foot, whatever the planner asks (default 0.12; -1: off, the legs may cross: the model has no self-collision)", &o->seen_min_step_y},
     {"--retarget-accel", OPT_DOUBLE, &o->retarget_accel, "A", "a landing target that moves during the swing adds at most A m/s^2 to the swing foot's planned acceleration (default 20; 0: no limit)", &o->seen_retarget_accel},
+    {"--speed-trim", OPT_DOUBLE, &o->speed_trim, "RATE", "latent planner: the integral rate, 1/s, 0..10, of the trim that raises the command by what the policy walks short of it (default 0.5; 0: off, the policy alone; gait/controller.h)", &o->seen_speed_trim},
     {"--log", OPT_STRING, &o->log_path, "FILE.csv", "CSV log, one row per planner period (see above)", NULL},
     {"--seed", OPT_INT, &o->seed, "N", "start from the stand keyframe plus normal noise from seed N", &o->seen_seed},
     {"--noise", OPT_DOUBLE, &o->noise, "SIGMA", "with --seed: std of the noise, rad on the 20 driven joints and m/s on the base (default 0.01)", NULL},
@@ -385,6 +387,8 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
   if (o->seen_min_step_y && !(o->min_step_y >= -1 && o->min_step_y <= 1)) return cli_usage_error("sim", "--min-step-y must be in [-1, 1] m");
   if (o->seen_retarget_accel && !(o->retarget_accel >= 0 && o->retarget_accel <= 1000))
     return cli_usage_error("sim", "--retarget-accel must be in [0, 1000] m/s^2");
+  if (o->seen_speed_trim && !(o->speed_trim >= 0 && o->speed_trim <= 10))
+    return cli_usage_error("sim", "--speed-trim must be in [0, 10] 1/s");
   if (o->seed < 0) return cli_usage_error("sim", "--seed must be >= 0");
   if (!(fabs(o->yaw_rate) <= GAIT_YAW_RATE_MAX))
     return cli_usage_error("sim", "--yaw-rate must be in [-%g, %g] rad/s", GAIT_YAW_RATE_MAX, GAIT_YAW_RATE_MAX);
@@ -435,6 +439,7 @@ typedef struct {
   double err_sum, cmd_sum[2], p_err0[2], t_err0;
   long err_n, cmd_cnt, ticks, steps, fallback_ticks, qp_iter_sum;
   double feet_min, feet_sum;
+  double trim_max;               /* largest |speed trim| over the run */
   double hd_cmd, hd_sq, hd_max, yaw_prev, yaw_turned, hd_turned; /* heading: commanded, error sums, turn */
   long hd_n;
   int last_stance;
@@ -457,6 +462,7 @@ static int sim_load_controller(const sim_opts *o, const char *path, sim_run *r) 
   if (o->height > 0) cfg.height = o->height;
   if (o->seen_min_step_y) cfg.min_step_y = o->min_step_y;
   if (o->seen_retarget_accel) cfg.retarget_accel = o->retarget_accel;
+  if (o->seen_speed_trim) cfg.speed_trim_rate = o->speed_trim;
   r->kind = o->kind;
   int rc = gait_model_load(&cfg, &r->gm, err, sizeof err);
   if (rc == GAIT_E_UNTRAINED && !o->seen_planner) {
@@ -662,9 +668,9 @@ static void sim_log_row(sim_run *r, double t, const gait_command *cmd, const dou
   for (int i = 0; i < GAIT_NV; i++) fprintf(logf, ",%.9g", s->qvel[i]);
   fprintf(logf, ",%.6g,%.6g,%.6g", cmd->vx, cmd->vy, cmd->height > 0 ? cmd->height : r->mc->height);
   for (int i = 0; i < 4; i++) fprintf(logf, ",%.6g", out->action[i]);
-  fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d,%.5f,%.6f,%.6g\n", out->vbar[0], out->vbar[1],
+  fprintf(logf, ",%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.6g,%.6g,%d,%d,%.5f,%.6f,%.6g,%.6g\n", out->vbar[0], out->vbar[1],
           have ? r->vwin[0] : 0.0, have ? r->vwin[1] : 0.0, out->stance, out->phase, f[0], f[1], out->qp_iter,
-          out->fallback, out->feet_dy, sim_yaw(s->qpos), cmd->wz);
+          out->fallback, out->feet_dy, sim_yaw(s->qpos), cmd->wz, out->speed_trim);
 }
 
 /* Sets r->fell and the message when the plant has fallen: its true base pose against the ground
@@ -710,6 +716,7 @@ static int sim_step(const sim_opts *o, sim_run *r, long k) {
   r->qp_iter_sum += out->qp_iter;
   r->feet_min = fmin(r->feet_min, out->feet_dy);
   r->feet_sum += out->feet_dy;
+  r->trim_max = fmax(r->trim_max, fabs(out->speed_trim));
   if (r->last_stance >= 0 && out->stance != r->last_stance) r->steps++;
   r->last_stance = out->stance;
   if (!o->stand) {  /* the commanded heading turns from the second tick on, as the controller's */
@@ -801,6 +808,14 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
   if (!o->stand && r->kind == GAIT_PLANNER_LATENT &&
       !(o->policy ? gait_net_find_name(o->policy, &pol) : gait_net_find(GAIT_NET_POLICY, o->latent_n, &pol)))
     print_envelope(pol, out->cmd_clamps);
+  if (!o->stand && r->kind == GAIT_PLANNER_LATENT) {
+    const double rate = gait_model_config(r->gm)->speed_trim_rate;
+    if (rate > 0)
+      printf("speed trim: %+.3f m/s on the forward command at the end, |trim| at most %.3f; rate %g 1/s "
+             "(--speed-trim)\n", out->speed_trim, r->trim_max, rate);
+    else
+      printf("speed trim: off (--speed-trim 0): the policy alone\n");
+  }
   if (ticks > 0) {
     float *tick_us = r->tick_us;
     qsort(tick_us, (size_t)ticks, sizeof *tick_us, cmp_float);

@@ -417,6 +417,7 @@ static void publish_status(lcm_loop *L, double now) {
   s->qp_us = L->tick_n ? L->out.qp_us : -1; /* the last tick's QP solve time; -1: no tick */
   s->qp_fallbacks = L->qp_fallbacks;
   s->cmd_clamps = L->out.cmd_clamps;
+  s->speed_trim = L->out.speed_trim;
   publish_msg(L, L->o.status_channel, libgait_status_t_encode(L->tx, 0, sizeof L->tx, s));
   L->faults_now = 0;
   L->tick_sum_us = 0;

@@ -226,6 +226,9 @@ def trained_heights(pol):
 VARIANTS = {"latent N=2 mirror": "policy_n2_mirror", "latent N=2 turn mirror": "policy_n2_turn_mirror",
             "latent N=2 turn": "policy_n2_turn"}
 VARIANT_HEADER = {"policy_n2_mirror": "policy_n2.h"}
+# the latent policy also run without the controller's speed trim (gaitctl sim --speed-trim 0): the policy
+# alone, as the paper has it, beside the default that trims the command by the walked velocity's error
+UNTRIMMED = 2
 VARIANT_TEXT = {
     "policy_n2_mirror": "policy_n2's weights in the mirror input layout: its encoder reads the state mirrored in "
                         "right stance, so z is one code for a state and its mirror image, and it steps in either "
@@ -264,6 +267,9 @@ def controllers(gaitctl, latents, tmp):
             status = "not available: " + msg
         out.append({"name": f"latent N={n}", "args": args, "status": status, "n": n, "message": msg,
                     "policy": pol, "encoder": enc})
+        if n == UNTRIMMED and status == "ok":
+            out.append({"name": f"latent N={n}, no trim", "args": args + ["--speed-trim", "0"], "status": "ok",
+                        "n": n, "message": "", "policy": pol, "encoder": enc, "untrimmed": True})
     for name, pol in VARIANTS.items():  # only those compiled in (and trained): gaitctl refuses the others
         n = int(re.match(r"policy_n(\d+)_", pol).group(1))
         if n not in latents:
@@ -556,7 +562,8 @@ def pca_inputs(cfg, ctrls, hold, tool, model, tmp, gaitctl):
     import torch
     out = {}
     for c in ctrls:
-        if c["status"] != "ok" or c.get("variant"):  # a variant's z is the paper's encoder's (its layout aside)
+        # a variant's z is the paper's encoder's (its layout aside); the untrimmed run's is N=2's
+        if c["status"] != "ok" or c.get("variant") or c.get("untrimmed"):
             continue
         xs, vs, ss = [], [], []
         for key, e in hold[c["name"]].items():
@@ -922,6 +929,12 @@ def report(R, args, cfg, files, prof, info):
             A(f"| {c['name']} | **{c['status']}** | {c.get('header') or 'policy_n%d.h' % c['n']}: "
               f"{pol.get('training', '?')} "
               f"(sha256 {pol.get('sha256', '?')[:12]}); encoder_n{c['n']}.h: {enc.get('training', '?')} |")
+    un = [c["name"] for c in R["controllers"] if c.get("untrimmed")]
+    if un:
+        A(f"\nEvery latent controller runs with the controller's speed trim (`gaitctl sim --speed-trim`, default "
+          f"0.5 1/s; gait_config.speed_trim_rate): an integral on the walked velocity's error that raises the "
+          f"command the policy sees, within the policy's command envelope. *{un[0]}* is the same policy with "
+          f"`--speed-trim 0`: the policy alone, as the paper has it.")
     nt = [c["name"] for c in R["controllers"] if c["status"] != "ok"]
     if nt:
         A(f"\n{', '.join(nt)}: not run. gaitctl refuses them "

@@ -60,9 +60,15 @@ struct gait_data {
   double ground_z;                  /* the ground's height under the robot, from its stance feet */
   double stand_xy[2];
   double hist[VBAR_HIST][2];
+  double hist_cmd[VBAR_HIST][2];    /* the command before the trim at each sample, world frame */
+  double hist_cmdf[VBAR_HIST][3];   /* the command's vx, vy (its own frame) and height at each sample */
   int64_t hist_ut[VBAR_HIST];       /* state utime of each sample */
   int hist_n, hist_i;
   double vbar[2];
+  double cmd_w[2], cmd_f[3];        /* this tick's command before the trim: world v; vx, vy, height */
+  double trim;                      /* the speed trim, heading-frame v_x (cfg.speed_trim_rate) */
+  int trim_held;                    /* the envelope held the trimmed command's v_x */
+  int trim_on;                      /* the trim applies: latent planner, no hook, rate > 0 */
   double tau_last[GAIT_NU];
   gait_planner_input pin;
   gait_planner_fn plan_fn;          /* external planner (gait_set_planner_hook), NULL: none */
@@ -108,6 +114,9 @@ void gait_config_default(gait_config *c) {
   c->height = 1.0;
   c->min_step_y = 0.12;  /* as ALIP's own min_step_y; sole width 0.08 m */
   c->retarget_accel = 20;
+  c->speed_trim_rate = 0.5;
+  c->speed_trim_max = 0.4;
+  c->speed_trim_err_max = 0.1;
   c->qp_max_iter = 200;  /* the generated solver's max_iter: a full re-solve now shares it */
   default_gains(&c->gains);
 }
@@ -141,6 +150,9 @@ static int check_config(const gait_config *c, char *err, int errlen) {
   else if (!(c->step_width >= 0) || !(c->step_width <= 1)) bad = "step_width [0, 1] m";
   else if (!(fabs(c->min_step_y) <= 1)) bad = "min_step_y [-1, 1] m";
   else if (!(c->retarget_accel >= 0) || !(c->retarget_accel <= 1000)) bad = "retarget_accel [0, 1000] m/s^2";
+  else if (!(c->speed_trim_rate >= 0) || !(c->speed_trim_rate <= 10)) bad = "speed_trim_rate [0, 10] 1/s";
+  else if (!(c->speed_trim_max >= 0) || !(c->speed_trim_max <= 1)) bad = "speed_trim_max [0, 1] m/s";
+  else if (!(c->speed_trim_err_max > 0) || !(c->speed_trim_err_max <= 1)) bad = "speed_trim_err_max (0, 1] m/s";
   else if (c->planner != GAIT_PLANNER_ALIP && c->planner != GAIT_PLANNER_LATENT) bad = "planner";
   else if (c->qp_max_iter < 10 || c->qp_max_iter > 10000) bad = "qp_max_iter [10, 10000]";
   if (!bad) {
@@ -351,6 +363,8 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->hist_n = 0;
   d->hist_i = 0;
   d->vbar[0] = d->vbar[1] = 0;
+  d->trim = 0;
+  d->trim_held = 0;
   memset(d->tau_last, 0, sizeof d->tau_last);
   memset(&d->pin, 0, sizeof d->pin);
   return GAIT_OK;
@@ -452,12 +466,52 @@ static void swing_target(const gait_model *m, gait_data *d, double rest, double 
   }
 }
 
+/* The speed trim's integral step (cfg.speed_trim_rate). vbar is the mean velocity since sample j, so it is
+ * compared with the mean command over the same samples (for a turning command too: both are means of a
+ * rotating vector), along the heading. The trim learns only a steady error: while the command's velocity
+ * (in its own frame) or height has moved more than GAIT_TRIM_STEADY (m/s, m) over those samples, it holds,
+ * since the lag of a ramp is the policy's dynamics and winding it up would overshoot the ramp's end. It
+ * also holds at a commanded height outside the policy's envelope. The step is the time since the previous
+ * sample, at most two planner periods. */
+#define GAIT_TRIM_STEADY 0.02
+static void update_trim(const gait_model *m, gait_data *d, int j, int back) {
+  const int i = d->hist_i, p = (i - 1 + VBAR_HIST) % VBAR_HIST;
+  double mc[2] = {0, 0}, lo[3], hi[3];
+  for (int k = 0; k < 3; k++) lo[k] = hi[k] = d->hist_cmdf[j][k];
+  for (int n = 1; n <= back; n++) {  /* the samples after j, up to i */
+    const int q = (j + n) % VBAR_HIST;
+    for (int k = 0; k < 3; k++) {
+      if (k < 2) mc[k] += d->hist_cmd[q][k];
+      lo[k] = fmin(lo[k], d->hist_cmdf[q][k]);
+      hi[k] = fmax(hi[k], d->hist_cmdf[q][k]);
+    }
+  }
+  for (int k = 0; k < 3; k++)
+    if (hi[k] - lo[k] > GAIT_TRIM_STEADY) return;
+  /* at a height the policy was not trained at its answer to the command is unknown (it can run the other
+   * way): the trim holds */
+  const gait_cmd_envelope *env = m->latent.policy ? &m->latent.policy->envelope : NULL;
+  const double z = d->cmd_f[2];
+  if (env && env->known && (z < env->lo[GAIT_CMD_HEIGHT] - 1e-9 || z > env->hi[GAIT_CMD_HEIGHT] + 1e-9)) return;
+  double h = 1e-6 * (double)(d->hist_ut[i] - d->hist_ut[p]);
+  if (!(h > 0)) return;
+  if (h > 2 * m->cfg.planner_dt) h = 2 * m->cfg.planner_dt;
+  const double c = cos(d->terms.yaw), sn = sin(d->terms.yaw);
+  const double e = c * (mc[0] / back - d->vbar[0]) + sn * (mc[1] / back - d->vbar[1]);  /* along the heading */
+  const double emax = m->cfg.speed_trim_err_max, tmax = m->cfg.speed_trim_max;
+  const double t = d->trim + m->cfg.speed_trim_rate * h * fmin(emax, fmax(-emax, e));
+  if (d->trim_held && fabs(t) > fabs(d->trim)) return;  /* held by the envelope: only unwinding */
+  d->trim = fmin(tmax, fmax(-tmax, t));
+}
+
 static int planner_step(const gait_model *m, gait_data *d, const gait_command *cmd, double height) {
   /* average velocity over the last step from base positions at the planner rate */
   int n_step = (int)lround(m->cfg.step_duration / m->cfg.planner_dt);
   if (n_step > VBAR_HIST - 1) n_step = VBAR_HIST - 1;
   d->hist[d->hist_i][0] = d->terms.base_pos[0];
   d->hist[d->hist_i][1] = d->terms.base_pos[1];
+  memcpy(d->hist_cmd[d->hist_i], d->cmd_w, sizeof d->cmd_w);
+  memcpy(d->hist_cmdf[d->hist_i], d->cmd_f, sizeof d->cmd_f);
   d->hist_ut[d->hist_i] = d->s_now ? d->s_now->utime : 0;
   if (d->hist_n < VBAR_HIST) d->hist_n++;
   int back = d->hist_n - 1 < n_step ? d->hist_n - 1 : n_step;
@@ -465,8 +519,10 @@ static int planner_step(const gait_model *m, gait_data *d, const gait_command *c
     int j = (d->hist_i - back + VBAR_HIST) % VBAR_HIST;
     /* over the states' own time span: samples are not evenly spaced (touchdowns, skipped states) */
     double span = 1e-6 * (double)(d->hist_ut[d->hist_i] - d->hist_ut[j]);
-    if (span > 0)
+    if (span > 0) {
       for (int k = 0; k < 2; k++) d->vbar[k] = (d->hist[d->hist_i][k] - d->hist[j][k]) / span;
+      if (d->trim_on) update_trim(m, d, j, back);
+    }
   }
   d->hist_i = (d->hist_i + 1) % VBAR_HIST;
   fill_planner_input(m, d, cmd, height);
@@ -624,6 +680,26 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
     clamped.vy = cv[GAIT_CMD_VY];
     cmd = &clamped;
   }
+  cmd_velocity(d, cmd, d->cmd_w);
+  d->cmd_f[0] = cmd->vx;
+  d->cmd_f[1] = cmd->vy;
+  d->cmd_f[2] = height;
+  /* the speed trim: the command's heading-frame v_x raised by the trim, inside the envelope again */
+  d->trim_on = m->cfg.planner == GAIT_PLANNER_LATENT && !d->plan_fn && m->cfg.speed_trim_rate > 0 &&
+               cmd->mode == GAIT_MODE_WALK;
+  if (!d->trim_on || !d->walking) d->trim = 0;
+  d->trim_held = 0;
+  if (d->trim_on && d->trim != 0) {
+    const double r = d->terms.yaw - d->turn, c = cos(r), sn = sin(r);
+    if (cmd != &clamped) { clamped = *cmd; cmd = &clamped; }
+    clamped.vx += c * d->trim;
+    clamped.vy += sn * d->trim;
+    double tv[GAIT_CMD_AXES] = {clamped.vx, clamped.vy, height};
+    d->trim_held = (gait_latent_clamp(&m->latent, r, tv) & (1 << GAIT_CMD_VX)) != 0;
+    clamped.vx = tv[GAIT_CMD_VX];
+    clamped.vy = tv[GAIT_CMD_VY];
+  }
+  out->speed_trim = d->trim;
 
   if (cmd->mode == GAIT_MODE_DAMP || cmd->mode == GAIT_MODE_STOP) {
     for (int i = 0; i < GAIT_NU; i++) {

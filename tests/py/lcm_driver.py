@@ -47,7 +47,7 @@ def status_dict(s):
                                         "states_received", "states_accepted", "states_skipped", "states_missing",
                                         "udp_drops", "motor_commands_sent", "damping_sent", "deadline_misses",
                                         "late_us_max", "tick_us_worst", "qp_iter_max", "qp_fallbacks",
-                                        "faults_seen", "planner", "latent_n", "tick_us_mean", "cmd_clamps")} | {
+                                        "faults_seen", "planner", "latent_n", "tick_us_mean", "cmd_clamps", "speed_trim")} | {
         "fault_count": list(s.fault_count), "late_hist": list(s.late_hist)}
 
 

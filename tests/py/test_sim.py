@@ -171,9 +171,9 @@ def test_log_columns_and_one_row_per_planner_step(tmp_path):
     assert head[32:35] == ["qd_base_vx", "qd_base_vy", "qd_base_vz"]
     for c in ["cmd_vx", "cmd_vy", "cmd_height", "a_psw_x", "a_psw_y", "a_vx", "a_vy", "vbar_x", "vbar_y",
               "vwin_x", "vwin_y", "stance", "phase", "push_fx", "push_fy", "qp_iter", "fallback", "feet_dy",
-              "yaw", "cmd_wz"]:
+              "yaw", "cmd_wz", "speed_trim"]:
         assert c in head, c
-    assert len(head) == len(set(head)) == 1 + 61 + 20
+    assert len(head) == len(set(head)) == 1 + 61 + 21
     # the feet stay apart sideways (ALIP, min_step_y): the soles are 0.08 m wide
     dy = [float(row[head.index("feet_dy")]) for row in rows]
     assert min(dy) > 0.1, min(dy)
@@ -300,3 +300,28 @@ def test_min_step_y_option_and_feet_figure(tmp_path):
     p = subprocess.run([sys.executable, "-m", "train.plot_feet", f"x={old}", "--out", str(tmp_path / "x.png")],
                        capture_output=True, text=True, timeout=120, cwd=top)
     assert p.returncode == 1 and "no feet_dy column" in p.stderr, (p.returncode, p.stderr)
+
+
+def test_speed_trim_option_summary_and_log(tmp_path):
+    """--speed-trim: out-of-range values are one-line usage errors (sim and lcm); the latent planner's
+    summary reports the trim and the log carries it per planner period, 0 with --speed-trim 0 and with ALIP;
+    gaitctl lcm takes the same option."""
+    one_line_error(run("--speed-trim", "-0.1"), "--speed-trim")
+    one_line_error(run("--speed-trim", "11"), "--speed-trim")
+    r = subprocess.run([GAITCTL, "lcm", "--speed-trim", "-1"], capture_output=True, text=True, timeout=60)
+    one_line_error(r, "--speed-trim")
+    got = {}
+    for name, args in (("on", []), ("off", ["--speed-trim", "0"]), ("alip", ["--planner", "alip"])):
+        log = tmp_path / f"{name}.csv"
+        r = run("--speed", "0.8", "--duration", "4", "--log", str(log), *args)
+        assert r.returncode == 0, r.stderr
+        head, rows = read_log_text(log.read_text())
+        got[name] = ([row[head.index("speed_trim")] for row in rows], r.stdout)
+    trim, out = got["on"]
+    m = re.search(r"^speed trim: ([-+][0-9.]+) m/s on the forward command at the end, \|trim\| at most ([0-9.]+); "
+                  r"rate 0.5 1/s", out, re.M)
+    assert m, out
+    assert abs(float(m.group(1)) - trim[-1]) < 1e-3 and float(m.group(2)) >= max(abs(t) for t in trim) - 1e-3
+    assert 0 < max(abs(t) for t in trim) <= 0.4, max(trim)
+    assert all(t == 0 for t in got["off"][0]) and "speed trim: off (--speed-trim 0)" in got["off"][1]
+    assert all(t == 0 for t in got["alip"][0]) and "speed trim" not in got["alip"][1]

@@ -77,6 +77,23 @@ typedef struct {
                                 that jumps late in the swing (a policy's exploration noise) otherwise
                                 asks the leg for tens of m/s^2, and the QP for several times its usual
                                 iterations. 0: no limit; at most 1000 */
+  double speed_trim_rate;    /* latent planner, 1/s (0.5): an integral on the walked speed's error raises
+                                the command's forward speed (heading-frame v_x) that the policy and the
+                                base task see, so a policy that walks a command a little fast or slow,
+                                or under a steady push or on a slope, still walks it: the integral ALIP
+                                keeps in its velocity offsets, outside the policy. Each planner step adds
+                                rate x dt x (mean command - vbar) over the last step, the error clipped
+                                to speed_trim_err_max; it learns only while the command has held (a
+                                ramp's lag is no steady error) and at heights inside the policy's
+                                envelope, and is bounded by speed_trim_max and by the envelope's v_x
+                                (no wind-up against either). The policy
+                                answers a trim about 2-3 times over, hence half ALIP's rate. Forward
+                                only: the policies answer a lateral command weakly, and a lateral trim
+                                wound up into falls. Zero while standing. 0: off, the paper's policy
+                                alone. [0, 10] */
+  double speed_trim_max;     /* m/s (0.4, ALIP's integral_max), [0, 1] */
+  double speed_trim_err_max; /* m/s (0.1, ALIP's integral_err_max): a push winds the trim up at most this
+                                fast times the rate, (0, 1] */
   int qp_max_iter;           /* OSQP iterations a tick may spend (200), the lean solve and a full re-solve
                                 together: what bounds a tick's worst case (`gaitctl bench lcm` measures
                                 it); a tick that runs out is a QP failure (GAIT_E_QP, the fallback).
@@ -134,6 +151,9 @@ typedef struct {
   double heading;            /* the heading the torso is held to, rad in (-pi, pi]: the base yaw when the
                               * walk started plus the integral of the commanded wz since */
   double qp_us;              /* wall time of this tick's QP solve, us (CLOCK_MONOTONIC; 0: no QP) */
+  double speed_trim;         /* the speed trim in force (cfg.speed_trim_rate), m/s: what the command's
+                              * heading-frame v_x was raised by for the policy and the base task; 0 while
+                              * standing and with the ALIP planner */
   double dt;                 /* elapsed time this tick advanced the gait by, s: from the states' utime,
                               * clamped to 50 ms; cfg.tick_dt on the first tick after gait_reset */
 } gait_output;
