@@ -307,9 +307,9 @@ def numbers(o):
 
 
 def test_evaluate_on_ray_gives_the_local_results_file(local_ray, tmp_path):
-    """evaluate --quick --latent 2 (ALIP, N = 2 and the two compiled N = 2 variants, 48 runs) here and with --ray on
-    this test's instance, into the same --out: eval_results.json alike but for the fields of wall time and load,
-    named above."""
+    """evaluate --quick --latent 2 (ALIP, N = 2 with and without the speed trim and the two compiled N = 2 variants,
+    57 runs) here and with --ray on this test's instance, into the same --out: eval_results.json alike but for the
+    fields of wall time and load, named above."""
     address = local_ray.get_runtime_context().gcs_address
     out = tmp_path / "docs"
     cmd = [sys.executable, "-m", "train", "evaluate", "--quick", "--latent", "2", "--quiet", "--seed", "3",
@@ -321,7 +321,7 @@ def test_evaluate_on_ray_gives_the_local_results_file(local_ray, tmp_path):
         res[where] = json.loads((out / "eval_results.json").read_text())
     assert low["here"] == 2 and low["ray"] < 2  # the runs were the instance's tasks only with --ray
     a, b = without_timing(res["here"]), without_timing(res["ray"])
-    assert a["info"]["runs"] == 48 and "--ray" not in b["info"]["command"]
+    assert a["info"]["runs"] == 57 and "--ray" not in b["info"]["command"]
     assert len(numbers(a)) > 150 and 0 < a["tracking"]["ALIP"]["rms"] < 1 and len(a["push"]["latent N=2"]) == 3
     for k in sorted(set(a) | set(b)):
         assert a.get(k) == b.get(k), k

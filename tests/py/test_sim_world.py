@@ -101,7 +101,7 @@ def check_recorded(r, log, opt, val, field, want, extra=()):
     assert j["plant"] and j["model"] and j["adapted"] is False, j
     # the log itself is the one format every log reader takes: the header, then numbers only
     head, rows = read_log(log)
-    assert head[0] == "t" and len(head) == 1 + 31 + 30 + 20 and rows and all(len(x) == len(head) for x in rows)
+    assert head[0] == "t" and len(head) == 1 + 31 + 30 + 21 and rows and all(len(x) == len(head) for x in rows)
 
 
 @pytest.mark.parametrize("opt,val,field,want", OPTIONS, ids=[o[0] for o in OPTIONS])
