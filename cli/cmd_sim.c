@@ -812,7 +812,8 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
     const double rate = gait_model_config(r->gm)->speed_trim_rate;
     if (rate > 0)
       printf("speed trim: %+.3f m/s on the forward command at the end, |trim| at most %.3f; rate %g 1/s "
-             "(--speed-trim)\n", out->speed_trim, r->trim_max, rate);
+             "(--speed-trim), learning %g s after the command settles\n", out->speed_trim, r->trim_max, rate,
+             gait_model_config(r->gm)->speed_trim_settle);
     else
       printf("speed trim: off (--speed-trim 0): the policy alone\n");
   }

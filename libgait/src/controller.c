@@ -69,6 +69,8 @@ struct gait_data {
   double trim;                      /* the speed trim, heading-frame v_x (cfg.speed_trim_rate) */
   int trim_held;                    /* the envelope held the trimmed command's v_x */
   int trim_on;                      /* the trim applies: latent planner, no hook, rate > 0 */
+  double trim_ref[3];               /* the command (vx, vy, height) the settle time counts from */
+  int64_t trim_ref_ut;              /* state utime when the command last left trim_ref; -1: none yet */
   double tau_last[GAIT_NU];
   gait_planner_input pin;
   gait_planner_fn plan_fn;          /* external planner (gait_set_planner_hook), NULL: none */
@@ -117,6 +119,7 @@ void gait_config_default(gait_config *c) {
   c->speed_trim_rate = 0.5;
   c->speed_trim_max = 0.4;
   c->speed_trim_err_max = 0.1;
+  c->speed_trim_settle = 2.0;
   c->qp_max_iter = 200;  /* the generated solver's max_iter: a full re-solve now shares it */
   default_gains(&c->gains);
 }
@@ -153,6 +156,7 @@ static int check_config(const gait_config *c, char *err, int errlen) {
   else if (!(c->speed_trim_rate >= 0) || !(c->speed_trim_rate <= 10)) bad = "speed_trim_rate [0, 10] 1/s";
   else if (!(c->speed_trim_max >= 0) || !(c->speed_trim_max <= 1)) bad = "speed_trim_max [0, 1] m/s";
   else if (!(c->speed_trim_err_max > 0) || !(c->speed_trim_err_max <= 1)) bad = "speed_trim_err_max (0, 1] m/s";
+  else if (!(c->speed_trim_settle >= 0) || !(c->speed_trim_settle <= 30)) bad = "speed_trim_settle [0, 30] s";
   else if (c->planner != GAIT_PLANNER_ALIP && c->planner != GAIT_PLANNER_LATENT) bad = "planner";
   else if (c->qp_max_iter < 10 || c->qp_max_iter > 10000) bad = "qp_max_iter [10, 10000]";
   if (!bad) {
@@ -365,6 +369,7 @@ int gait_reset(const gait_model *m, gait_data *d, const gait_state *s) {
   d->vbar[0] = d->vbar[1] = 0;
   d->trim = 0;
   d->trim_held = 0;
+  d->trim_ref_ut = -1;
   memset(d->tau_last, 0, sizeof d->tau_last);
   memset(&d->pin, 0, sizeof d->pin);
   return GAIT_OK;
@@ -468,14 +473,21 @@ static void swing_target(const gait_model *m, gait_data *d, double rest, double 
 
 /* The speed trim's integral step (cfg.speed_trim_rate). vbar is the mean velocity since sample j, so it is
  * compared with the mean command over the same samples (for a turning command too: both are means of a
- * rotating vector), along the heading. The trim learns only a steady error: while the command's velocity
- * (in its own frame) or height has moved more than GAIT_TRIM_STEADY (m/s, m) over those samples, it holds,
- * since the lag of a ramp is the policy's dynamics and winding it up would overshoot the ramp's end. It
- * also holds at a commanded height outside the policy's envelope. The step is the time since the previous
- * sample, at most two planner periods. */
+ * rotating vector), along the heading. The trim learns only a steady error: until the command's velocity
+ * (in its own frame) and height have stayed within GAIT_TRIM_STEADY (m/s, m) of one value for
+ * cfg.speed_trim_settle, and over vbar's samples, it holds, since the lag of a ramp is the policy's
+ * dynamics and winding it up would overshoot the ramp's end. It also holds at a commanded height outside
+ * the policy's envelope. The step is the time since the previous sample, at most two planner periods. */
 #define GAIT_TRIM_STEADY 0.02
 static void update_trim(const gait_model *m, gait_data *d, int j, int back) {
   const int i = d->hist_i, p = (i - 1 + VBAR_HIST) % VBAR_HIST;
+  int moved = d->trim_ref_ut < 0;
+  for (int k = 0; k < 3; k++) moved |= fabs(d->cmd_f[k] - d->trim_ref[k]) > GAIT_TRIM_STEADY;
+  if (moved) {
+    memcpy(d->trim_ref, d->cmd_f, sizeof d->trim_ref);
+    d->trim_ref_ut = d->hist_ut[i];
+  }
+  if (1e-6 * (double)(d->hist_ut[i] - d->trim_ref_ut) < m->cfg.speed_trim_settle - 1e-9) return;
   double mc[2] = {0, 0}, lo[3], hi[3];
   for (int k = 0; k < 3; k++) lo[k] = hi[k] = d->hist_cmdf[j][k];
   for (int n = 1; n <= back; n++) {  /* the samples after j, up to i */
@@ -687,7 +699,10 @@ static int tick_impl(const gait_model *m, gait_data *d, const gait_state *s, con
   /* the speed trim: the command's heading-frame v_x raised by the trim, inside the envelope again */
   d->trim_on = m->cfg.planner == GAIT_PLANNER_LATENT && !d->plan_fn && m->cfg.speed_trim_rate > 0 &&
                cmd->mode == GAIT_MODE_WALK;
-  if (!d->trim_on || !d->walking) d->trim = 0;
+  if (!d->trim_on || !d->walking) {
+    d->trim = 0;
+    d->trim_ref_ut = -1;  /* the settle time counts from the walk's first command */
+  }
   d->trim_held = 0;
   if (d->trim_on && d->trim != 0) {
     const double r = d->terms.yaw - d->turn, c = cos(r), sn = sin(r);

@@ -1,7 +1,7 @@
 /* The latent planner's speed trim (gait_config.speed_trim_rate): an integral on the walked speed's error
  * that raises the forward command the policy sees. Under a steady force on the base, which the policy alone
  * walks off its command, the trimmed controller walks the command. The trim is bounded; it holds while the
- * command ramps and at heights the policy was not trained at; the policy's envelope holds it; it is zero for
+ * command ramps and for speed_trim_settle after, and at heights the policy was not trained at; the policy's envelope holds it; it is zero for
  * ALIP, while standing and after a reset; it allocates nothing in the tick; bad settings are refused. */
 #include <math.h>
 #include <string.h>
@@ -14,6 +14,7 @@ typedef struct {
   double trim_end;        /* the trim at the end */
   double trim_absmax;     /* largest |trim| over the run */
   double trim_ramp0, trim_ramp1;  /* the trim 0.5 s into the ramp and at its end */
+  double trim_after[2];   /* the trim 0.6 s after the ramp's end, and 0.05 s before the settle time is up */
   double trim_stand;      /* largest |trim| after the walk stopped (standing) */
   long allocs;
   int fell, failed;
@@ -21,9 +22,9 @@ typedef struct {
 
 /* 0.5 s standing, then walk at base height z (0: the default): vx until ramp_at, a ramp to vx2 over ramp_s
  * (ramp_s 0: none), for walk_s in all, with a force fx on the base from 1.5 s of walking; then 1 s of
- * standing. */
+ * standing. settle: cfg.speed_trim_settle (< 0: the default). */
 static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2, double ramp_at, double ramp_s,
-                     double fx, double walk_s, double z) {
+                     double fx, double walk_s, double z, double settle) {
   trim_run r;
   memset(&r, 0, sizeof r);
   gait_config cfg;
@@ -31,6 +32,8 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
   cfg.planner = kind;
   cfg.latent_n = 2;
   cfg.speed_trim_rate = rate;
+  if (settle >= 0) cfg.speed_trim_settle = settle;
+  const double t_settle = cfg.speed_trim_settle;
   gait_model *gm;
   gait_data *gd;
   gait_plant *plant;
@@ -69,6 +72,9 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
     r.trim_absmax = fmax(r.trim_absmax, fabs(out.speed_trim));
     if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + 0.5) * 1000)) r.trim_ramp0 = out.speed_trim;
     if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s) * 1000)) r.trim_ramp1 = out.speed_trim;
+    if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s + 0.6) * 1000)) r.trim_after[0] = out.speed_trim;
+    if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s + t_settle - 0.05) * 1000))
+      r.trim_after[1] = out.speed_trim;
     if (k == n_stand + n_walk - 1) r.trim_end = out.speed_trim;
     if (k > n_stand + n_walk + 500)  /* the last step has landed: standing */
       r.trim_stand = fmax(r.trim_stand, fabs(out.speed_trim));
@@ -90,25 +96,26 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
 }
 
 static void test_config(void) {
-  struct { double rate, max, err_max; } bad[] = {{-0.1, 0.4, 0.1}, {10.5, 0.4, 0.1}, {NAN, 0.4, 0.1},
-                                                 {0.5, -0.1, 0.1}, {0.5, 1.5, 0.1}, {0.5, 0.4, 0},
-                                                 {0.5, 0.4, 1.5}};
+  struct { double rate, max, err_max, settle; } bad[] = {
+      {-0.1, 0.4, 0.1, 2}, {10.5, 0.4, 0.1, 2}, {NAN, 0.4, 0.1, 2}, {0.5, -0.1, 0.1, 2}, {0.5, 1.5, 0.1, 2},
+      {0.5, 0.4, 0, 2},    {0.5, 0.4, 1.5, 2},  {0.5, 0.4, 0.1, -1}, {0.5, 0.4, 0.1, 31}, {0.5, 0.4, 0.1, NAN}};
   for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
     gait_config cfg;
     gait_config_default(&cfg);
     cfg.speed_trim_rate = bad[i].rate;
     cfg.speed_trim_max = bad[i].max;
     cfg.speed_trim_err_max = bad[i].err_max;
+    cfg.speed_trim_settle = bad[i].settle;
     gait_model *gm = NULL;
     char err[512] = "";
     int rc = gait_model_load(&cfg, &gm, err, sizeof err);
-    CHECK(rc == GAIT_E_INVAL && strstr(err, "speed_trim"), "rate %g max %g err_max %g: rc %d (%s)", bad[i].rate,
-          bad[i].max, bad[i].err_max, rc, err);
+    CHECK(rc == GAIT_E_INVAL && strstr(err, "speed_trim"), "rate %g max %g err_max %g settle %g: rc %d (%s)",
+          bad[i].rate, bad[i].max, bad[i].err_max, bad[i].settle, rc, err);
     gait_model_free(gm);
   }
   gait_config cfg;
   gait_config_default(&cfg);
-  CHECK(cfg.speed_trim_rate > 0 && cfg.speed_trim_max > 0, "on by default");
+  CHECK(cfg.speed_trim_rate > 0 && cfg.speed_trim_max > 0 && cfg.speed_trim_settle > 0.6, "on by default");
 }
 
 static void test_force(void) {
@@ -117,8 +124,8 @@ static void test_force(void) {
   const double cases[][2] = {{0.5, 20}, {-0.5, -20}, {-0.5, 10}};
   for (int i = 0; i < 3; i++) {
     const double v = cases[i][0], f = cases[i][1];
-    trim_run on = walk(GAIT_PLANNER_LATENT, 0.5, v, v, 0, 0, f, 14, 0);
-    trim_run off = walk(GAIT_PLANNER_LATENT, 0, v, v, 0, 0, f, 14, 0);
+    trim_run on = walk(GAIT_PLANNER_LATENT, 0.5, v, v, 0, 0, f, 14, 0, -1);
+    trim_run off = walk(GAIT_PLANNER_LATENT, 0, v, v, 0, 0, f, 14, 0, -1);
     CHECK(!on.failed && !on.fell && !off.failed && !off.fell, "%+g N at %+.2f: walked", f, v);
     CHECK(fabs(off.v_end - v) > 0.08, "%+g N, no trim: walks %.3f at %+.2f (the disturbance is felt)", f,
           off.v_end, v);
@@ -132,17 +139,28 @@ static void test_force(void) {
     printf("test_trim: %+g N at %+.2f m/s: trimmed %.3f (trim %+.3f), policy alone %.3f\n", f, v, on.v_end,
            on.trim_end, off.v_end);
   }
-  trim_run alip = walk(GAIT_PLANNER_ALIP, 0.5, 0.5, 0.5, 0, 0, 20, 6, 0);
+  trim_run alip = walk(GAIT_PLANNER_ALIP, 0.5, 0.5, 0.5, 0, 0, 20, 6, 0, -1);
   CHECK(!alip.failed && !alip.fell && alip.trim_absmax == 0, "ALIP: no trim (%.3g)", alip.trim_absmax);
 }
 
 static void test_ramp(void) {
-  /* a trim learnt at 0.4 m/s under a push holds through a ramp to 0.8 (its lag is no steady error) */
-  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, 0.4, 0.8, 6, 2.0, 20, 10, 0);
+  /* a trim learnt at 0.4 m/s under a push holds through a ramp to 0.8 and for the settle time after it (its
+   * lag is no steady error), then learns again */
+  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, 0.4, 0.8, 6, 2.0, 20, 12, 0, -1);
   CHECK(!r.failed && !r.fell, "ramp: walked");
   CHECK(fabs(r.trim_ramp0) > 0.05, "a trim before the ramp: %.3f", r.trim_ramp0);
   CHECK(r.trim_ramp1 == r.trim_ramp0, "the trim holds while the command ramps: %.6f -> %.6f", r.trim_ramp0,
         r.trim_ramp1);
+  CHECK(r.trim_after[0] == r.trim_ramp1 && r.trim_after[1] == r.trim_ramp1,
+        "and for the settle time after: %.6f, %.6f", r.trim_after[0], r.trim_after[1]);
+  CHECK(r.trim_end != r.trim_ramp1, "then it learns: %.6f -> %.6f", r.trim_ramp1, r.trim_end);
+  /* with no settle time it learns once vbar's step holds the ramp's end */
+  trim_run q = walk(GAIT_PLANNER_LATENT, 0.5, 0.4, 0.8, 6, 2.0, 20, 9, 0, 0);
+  CHECK(!q.failed && !q.fell && q.trim_ramp1 == q.trim_ramp0 && q.trim_after[0] != q.trim_ramp1,
+        "settle 0: holds in the ramp (%.6f -> %.6f), learns 0.6 s after (%.6f)", q.trim_ramp0, q.trim_ramp1,
+        q.trim_after[0]);
+  printf("test_trim: ramp 0.4 -> 0.8 m/s: trim %+.3f held to the settle time, %+.3f at the end\n", r.trim_ramp1,
+         r.trim_end);
 }
 
 static void test_envelope(void) {
@@ -154,7 +172,7 @@ static void test_envelope(void) {
     return;
   }
   const double hi = lp.policy->envelope.hi[GAIT_CMD_VX], v = hi - 0.1;
-  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, v, v, 0, 0, -10, 8, 0);
+  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, v, v, 0, 0, -10, 8, 0, -1);
   CHECK(!r.failed && !r.fell, "at %.2f m/s: walked", v);
   CHECK(r.v_end < v - 0.05, "walks %.3f at %.2f: short, so the trim would go on", r.v_end, v);
   CHECK(r.trim_end <= hi - v + 0.02, "trim %.3f held by the envelope (%.2f above the command)", r.trim_end,
@@ -164,7 +182,7 @@ static void test_envelope(void) {
 
 static void test_height(void) {
   /* at a height the policy was not trained at (policy_n2: 1.0 m only) the trim does not learn */
-  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, 0.5, 0.5, 0, 0, 20, 6, 0.95);
+  trim_run r = walk(GAIT_PLANNER_LATENT, 0.5, 0.5, 0.5, 0, 0, 20, 6, 0.95, -1);
   CHECK(!r.failed && !r.fell && r.trim_absmax == 0, "at 0.95 m: trim %.3g", r.trim_absmax);
 }
 

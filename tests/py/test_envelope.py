@@ -83,7 +83,8 @@ def test_info_shows_each_envelope():
 def test_status_t_counts_clamps_over_lcm(tmp_path):
     """gaitctl lcm with the latent planner, the robot (gaitctl sim --lcm --lockstep) commanding v_y 0.3 m/s on a
     real LCM bus: status_t.cmd_clamps counts the clamped planner steps; with ALIP it stays 0. status_t.speed_trim
-    carries the latent planner's trim (live and within its 0.4 m/s bound), and zeros with ALIP."""
+    carries the latent planner's trim (live and within its 0.4 m/s bound: it learns from 2 s after the command
+    settles, so the walk lasts 3.5 s), and zeros with ALIP."""
     import lcm_netns as ns
     why = ns.netns_problem() or ns.bindings_problem()
     if why:
@@ -91,16 +92,17 @@ def test_status_t_counts_clamps_over_lcm(tmp_path):
         pytest.skip(f"LCM tests need a private network namespace: {why}")
     import json
     got, trim = {}, {}
+    dur = 3.5
     for planner in ("latent", "alip"):
         out = str(tmp_path / f"{planner}.json")
-        r = ns.run_driver("loop", out, "2.0", planner, "lockstep", "0.0", "0.3", timeout=300)
+        r = ns.run_driver("loop", out, str(dur), planner, "lockstep", "0.0", "0.3", timeout=300)
         assert r.returncode == 0 and os.path.exists(out), r.stdout + r.stderr
         res = json.load(open(out))
         assert res["sim"] and not res["sim"]["fell"], res["sim_stdout"] + res["sim_stderr"]
         got[planner] = res["status_last"]["cmd_clamps"]
         trim[planner] = res["status_last"]["speed_trim"]
-    # 2 s of walking is ~100 planner steps (the robot's first commands arrive after it has started)
-    assert 50 <= got["latent"] <= 2.0 / 0.02 + 20, got
+    # 3.5 s of walking is ~175 planner steps (the robot's first commands arrive after it has started)
+    assert 50 <= got["latent"] <= dur / 0.02 + 20, got
     assert got["alip"] == 0, got
     assert trim["alip"] == 0.0, trim
     assert trim["latent"] != 0 and abs(trim["latent"]) <= 0.4, trim

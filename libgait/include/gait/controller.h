@@ -83,10 +83,10 @@ typedef struct {
                                 or under a steady push or on a slope, still walks it: the integral ALIP
                                 keeps in its velocity offsets, outside the policy. Each planner step adds
                                 rate x dt x (mean command - vbar) over the last step, the error clipped
-                                to speed_trim_err_max; it learns only while the command has held (a
-                                ramp's lag is no steady error) and at heights inside the policy's
-                                envelope, and is bounded by speed_trim_max and by the envelope's v_x
-                                (no wind-up against either). The policy
+                                to speed_trim_err_max; it learns only once the command has held for
+                                speed_trim_settle (a ramp's lag is no steady error) and at heights
+                                inside the policy's envelope, and is bounded by speed_trim_max and by
+                                the envelope's v_x (no wind-up against either). The policy
                                 answers a trim about 2-3 times over, hence half ALIP's rate. Forward
                                 only: the policies answer a lateral command weakly, and a lateral trim
                                 wound up into falls. Zero while standing. 0: off, the paper's policy
@@ -94,6 +94,11 @@ typedef struct {
   double speed_trim_max;     /* m/s (0.4, ALIP's integral_max), [0, 1] */
   double speed_trim_err_max; /* m/s (0.1, ALIP's integral_err_max): a push winds the trim up at most this
                                 fast times the rate, (0, 1] */
+  double speed_trim_settle;  /* s (2): the trim learns only once the command (v_x, v_y, height) has held
+                                within 0.02 for this long. The policy is still closing the gap for
+                                about 2 s after a ramp ends; a trim wound up in that time raises the
+                                command it is about to reach, and the N = 2 overshot a 1.0 m/s hold to
+                                1.24. [0, 30] */
   int qp_max_iter;           /* OSQP iterations a tick may spend (200), the lean solve and a full re-solve
                                 together: what bounds a tick's worst case (`gaitctl bench lcm` measures
                                 it); a tick that runs out is a QP failure (GAIT_E_QP, the fallback).
