@@ -66,8 +66,8 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   const char *planner = "latent", *start = "stand";
   int max_rejects = 10, max_qp_fails = 20, qp_max_iter = 200;
   double hold_ms = 50, status_hz = 20, quat_tol = 0.01, margin = 0.1, vx = 0, vy = 0, wz = 0, height = 0;
-  double speed_trim = 0;
-  int seen_speed_trim = 0;
+  double speed_trim = 0, speed_trim_settle = 0;
+  int seen_speed_trim = 0, seen_speed_trim_settle = 0;
   lcm_loop_opts *lo = &a->lo;
   lcm_loop_opts_default(lo);
   double max_base_vel = lo->max_base_vel, max_rate = lo->max_rate, max_joint_vel = lo->max_joint_vel;
@@ -93,6 +93,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
     {"--max-rejects", OPT_INT, &max_rejects, "N", "rejected states in a row that latch damping (default 10)", NULL},
     {"--max-qp-fails", OPT_INT, &max_qp_fails, "N", "ticks in a row on the QP fallback that latch damping (default 20)", NULL},
     {"--speed-trim", OPT_DOUBLE, &speed_trim, "RATE", "latent planner: the speed trim's integral rate, 1/s, 0..10 (default 0.5; 0: off, the policy alone)", &seen_speed_trim},
+    {"--speed-trim-settle", OPT_DOUBLE, &speed_trim_settle, "S", "latent planner: the trim learns only once the command has held this long, s, 0..30 (default 2)", &seen_speed_trim_settle},
     {"--qp-max-iter", OPT_INT, &qp_max_iter, "N", "OSQP iterations a tick may spend, 10..10000: bounds its worst case (default 200)", NULL},
     {"--quat-tol", OPT_DOUBLE, &quat_tol, "X", "allowed | |quaternion| - 1 | (default 0.01)", NULL},
     {"--range-margin", OPT_DOUBLE, &margin, "RAD", "allowed excursion past a joint's range (default 0.1)", NULL},
@@ -126,6 +127,8 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   if (qp_max_iter < 10 || qp_max_iter > 10000) return cli_usage_error("lcm", "--qp-max-iter must be in [10, 10000]");
   if (seen_speed_trim && !(speed_trim >= 0 && speed_trim <= 10))
     return cli_usage_error("lcm", "--speed-trim must be in [0, 10] 1/s");
+  if (seen_speed_trim_settle && !(speed_trim_settle >= 0 && speed_trim_settle <= 30))
+    return cli_usage_error("lcm", "--speed-trim-settle must be in [0, 30] s");
   if (!(quat_tol > 0 && quat_tol < 1)) return cli_usage_error("lcm", "--quat-tol must be in (0, 1)");
   if (!(margin >= 0 && margin <= 10)) return cli_usage_error("lcm", "--range-margin must be in [0, 10]");
   if (!(max_base_vel > 0 && max_base_vel <= 1e3)) return cli_usage_error("lcm", "--max-base-vel must be in (0, 1000]");
@@ -158,6 +161,7 @@ static int parse(int argc, char **argv, lcm_args *a, gait_config *cfg) {
   cfg->policy = a->policy;
   cfg->qp_max_iter = qp_max_iter;
   if (seen_speed_trim) cfg->speed_trim_rate = speed_trim;
+  if (seen_speed_trim_settle) cfg->speed_trim_settle = speed_trim_settle;
   cfg->allow_untrained = a->allow_untrained;
   cfg->model_path = cli_model_path(a->model);
   return CLI_OK;

@@ -309,8 +309,8 @@ typedef struct {
   int stand, latent_n, allow_untrained;
   const char *policy;          /* --policy NAME, NULL: policy_nN */
   double height;               /* 0: the controller's default */
-  double min_step_y, retarget_accel, speed_trim;
-  int seen_min_step_y, seen_retarget_accel, seen_speed_trim;
+  double min_step_y, retarget_accel, speed_trim, speed_trim_settle;
+  int seen_min_step_y, seen_retarget_accel, seen_speed_trim, seen_speed_trim_settle;
   /* the command */
   double speed, lateral, yaw_rate, duration;
   int seen_speed, seen_lateral, seen_yaw_rate, seen_duration;
@@ -355,6 +355,7 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
     {"--min-step-y", OPT_DOUBLE, &o->min_step_y, "M", "the swing foot lands at least M to its own side of the stance foot, whatever the planner asks (default 0.12; -1: off, the legs may cross: the model has no self-collision)", &o->seen_min_step_y},
     {"--retarget-accel", OPT_DOUBLE, &o->retarget_accel, "A", "a landing target that moves during the swing adds at most A m/s^2 to the swing foot's planned acceleration (default 20; 0: no limit)", &o->seen_retarget_accel},
     {"--speed-trim", OPT_DOUBLE, &o->speed_trim, "RATE", "latent planner: the integral rate, 1/s, 0..10, of the trim that raises the command by what the policy walks short of it (default 0.5; 0: off, the policy alone; gait/controller.h)", &o->seen_speed_trim},
+    {"--speed-trim-settle", OPT_DOUBLE, &o->speed_trim_settle, "S", "latent planner: the trim learns only once the command has held this long, s, 0..30 (default 2: the policy's own lag after a ramp)", &o->seen_speed_trim_settle},
     {"--log", OPT_STRING, &o->log_path, "FILE.csv", "CSV log, one row per planner period (see above)", NULL},
     {"--seed", OPT_INT, &o->seed, "N", "start from the stand keyframe plus normal noise from seed N", &o->seen_seed},
     {"--noise", OPT_DOUBLE, &o->noise, "SIGMA", "with --seed: std of the noise, rad on the 20 driven joints and m/s on the base (default 0.01)", NULL},
@@ -389,6 +390,8 @@ static int sim_parse(int argc, char **argv, sim_opts *o) {
     return cli_usage_error("sim", "--retarget-accel must be in [0, 1000] m/s^2");
   if (o->seen_speed_trim && !(o->speed_trim >= 0 && o->speed_trim <= 10))
     return cli_usage_error("sim", "--speed-trim must be in [0, 10] 1/s");
+  if (o->seen_speed_trim_settle && !(o->speed_trim_settle >= 0 && o->speed_trim_settle <= 30))
+    return cli_usage_error("sim", "--speed-trim-settle must be in [0, 30] s");
   if (o->seed < 0) return cli_usage_error("sim", "--seed must be >= 0");
   if (!(fabs(o->yaw_rate) <= GAIT_YAW_RATE_MAX))
     return cli_usage_error("sim", "--yaw-rate must be in [-%g, %g] rad/s", GAIT_YAW_RATE_MAX, GAIT_YAW_RATE_MAX);
@@ -463,6 +466,7 @@ static int sim_load_controller(const sim_opts *o, const char *path, sim_run *r) 
   if (o->seen_min_step_y) cfg.min_step_y = o->min_step_y;
   if (o->seen_retarget_accel) cfg.retarget_accel = o->retarget_accel;
   if (o->seen_speed_trim) cfg.speed_trim_rate = o->speed_trim;
+  if (o->seen_speed_trim_settle) cfg.speed_trim_settle = o->speed_trim_settle;
   r->kind = o->kind;
   int rc = gait_model_load(&cfg, &r->gm, err, sizeof err);
   if (rc == GAIT_E_UNTRAINED && !o->seen_planner) {
@@ -812,7 +816,7 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
     const double rate = gait_model_config(r->gm)->speed_trim_rate;
     if (rate > 0)
       printf("speed trim: %+.3f m/s on the forward command at the end, |trim| at most %.3f; rate %g 1/s "
-             "(--speed-trim), learning %g s after the command settles\n", out->speed_trim, r->trim_max, rate,
+             "(--speed-trim), learning %g s after the command settles (--speed-trim-settle)\n", out->speed_trim, r->trim_max, rate,
              gait_model_config(r->gm)->speed_trim_settle);
     else
       printf("speed trim: off (--speed-trim 0): the policy alone\n");

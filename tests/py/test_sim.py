@@ -303,15 +303,20 @@ def test_min_step_y_option_and_feet_figure(tmp_path):
 
 
 def test_speed_trim_option_summary_and_log(tmp_path):
-    """--speed-trim: out-of-range values are one-line usage errors (sim and lcm); the latent planner's
-    summary reports the trim and the log carries it per planner period, 0 with --speed-trim 0 and with ALIP;
-    gaitctl lcm takes the same option."""
+    """--speed-trim and --speed-trim-settle: out-of-range values are one-line usage errors (sim and lcm); the
+    latent planner's summary reports the trim and its settle time, and the log carries the trim per planner
+    period, 0 with --speed-trim 0, with ALIP, and while the settle time has not run out; gaitctl lcm takes
+    the same options."""
     one_line_error(run("--speed-trim", "-0.1"), "--speed-trim")
     one_line_error(run("--speed-trim", "11"), "--speed-trim")
-    r = subprocess.run([GAITCTL, "lcm", "--speed-trim", "-1"], capture_output=True, text=True, timeout=60)
-    one_line_error(r, "--speed-trim")
+    one_line_error(run("--speed-trim-settle", "-1"), "--speed-trim-settle")
+    one_line_error(run("--speed-trim-settle", "31"), "--speed-trim-settle")
+    for opt in ("--speed-trim", "--speed-trim-settle"):
+        r = subprocess.run([GAITCTL, "lcm", opt, "-1"], capture_output=True, text=True, timeout=60)
+        one_line_error(r, opt)
     got = {}
-    for name, args in (("on", []), ("off", ["--speed-trim", "0"]), ("alip", ["--planner", "alip"])):
+    for name, args in (("on", []), ("off", ["--speed-trim", "0"]), ("alip", ["--planner", "alip"]),
+                       ("late", ["--speed-trim-settle", "30"])):
         log = tmp_path / f"{name}.csv"
         r = run("--speed", "0.8", "--duration", "4", "--log", str(log), *args)
         assert r.returncode == 0, r.stderr
@@ -319,9 +324,10 @@ def test_speed_trim_option_summary_and_log(tmp_path):
         got[name] = ([row[head.index("speed_trim")] for row in rows], r.stdout)
     trim, out = got["on"]
     m = re.search(r"^speed trim: ([-+][0-9.]+) m/s on the forward command at the end, \|trim\| at most ([0-9.]+); "
-                  r"rate 0.5 1/s", out, re.M)
+                  r"rate 0.5 1/s \(--speed-trim\), learning 2 s after the command settles", out, re.M)
     assert m, out
     assert abs(float(m.group(1)) - trim[-1]) < 1e-3 and float(m.group(2)) >= max(abs(t) for t in trim) - 1e-3
     assert 0 < max(abs(t) for t in trim) <= 0.4, max(trim)
     assert all(t == 0 for t in got["off"][0]) and "speed trim: off (--speed-trim 0)" in got["off"][1]
     assert all(t == 0 for t in got["alip"][0]) and "speed trim" not in got["alip"][1]
+    assert all(t == 0 for t in got["late"][0]) and "learning 30 s after" in got["late"][1]
