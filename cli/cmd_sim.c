@@ -813,11 +813,10 @@ static int sim_report(const sim_opts *o, sim_run *r, double wall) {
       !(o->policy ? gait_net_find_name(o->policy, &pol) : gait_net_find(GAIT_NET_POLICY, o->latent_n, &pol)))
     print_envelope(pol, out->cmd_clamps);
   if (!o->stand && r->kind == GAIT_PLANNER_LATENT) {
-    const double rate = gait_model_config(r->gm)->speed_trim_rate;
-    if (rate > 0)
+    if (r->mc->speed_trim_rate > 0)
       printf("speed trim: %+.3f m/s on the forward command at the end, |trim| at most %.3f; rate %g 1/s "
-             "(--speed-trim), learning %g s after the command settles (--speed-trim-settle)\n", out->speed_trim, r->trim_max, rate,
-             gait_model_config(r->gm)->speed_trim_settle);
+             "(--speed-trim), learning %g s after the command settles (--speed-trim-settle)\n", out->speed_trim,
+             r->trim_max, r->mc->speed_trim_rate, r->mc->speed_trim_settle);
     else
       printf("speed trim: off (--speed-trim 0): the policy alone\n");
   }

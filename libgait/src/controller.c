@@ -61,7 +61,6 @@ struct gait_data {
   double stand_xy[2];
   double hist[VBAR_HIST][2];
   double hist_cmd[VBAR_HIST][2];    /* the command before the trim at each sample, world frame */
-  double hist_cmdf[VBAR_HIST][3];   /* the command's vx, vy (its own frame) and height at each sample */
   int64_t hist_ut[VBAR_HIST];       /* state utime of each sample */
   int hist_n, hist_i;
   double vbar[2];
@@ -474,10 +473,10 @@ static void swing_target(const gait_model *m, gait_data *d, double rest, double 
 /* The speed trim's integral step (cfg.speed_trim_rate). vbar is the mean velocity since sample j, so it is
  * compared with the mean command over the same samples (for a turning command too: both are means of a
  * rotating vector), along the heading. The trim learns only a steady error: until the command's velocity
- * (in its own frame) and height have stayed within GAIT_TRIM_STEADY (m/s, m) of one value for
- * cfg.speed_trim_settle, and over vbar's samples, it holds, since the lag of a ramp is the policy's
- * dynamics and winding it up would overshoot the ramp's end. It also holds at a commanded height outside
- * the policy's envelope. The step is the time since the previous sample, at most two planner periods. */
+ * (in its own frame) and height have stayed within GAIT_TRIM_STEADY (m/s, m) of one value over all of
+ * vbar's samples and for cfg.speed_trim_settle, it holds, since the lag of a ramp is the policy's dynamics
+ * and winding it up would overshoot the ramp's end. It also holds at a commanded height outside the
+ * policy's envelope. The step is the time since the previous sample, at most two planner periods. */
 #define GAIT_TRIM_STEADY 0.02
 static void update_trim(const gait_model *m, gait_data *d, int j, int back) {
   const int i = d->hist_i, p = (i - 1 + VBAR_HIST) % VBAR_HIST;
@@ -487,19 +486,15 @@ static void update_trim(const gait_model *m, gait_data *d, int j, int back) {
     memcpy(d->trim_ref, d->cmd_f, sizeof d->trim_ref);
     d->trim_ref_ut = d->hist_ut[i];
   }
-  if (1e-6 * (double)(d->hist_ut[i] - d->trim_ref_ut) < m->cfg.speed_trim_settle - 1e-9) return;
-  double mc[2] = {0, 0}, lo[3], hi[3];
-  for (int k = 0; k < 3; k++) lo[k] = hi[k] = d->hist_cmdf[j][k];
+  if (d->trim_ref_ut > d->hist_ut[j] ||
+      1e-6 * (double)(d->hist_ut[i] - d->trim_ref_ut) < m->cfg.speed_trim_settle - 1e-9)
+    return;
+  double mc[2] = {0, 0};
   for (int n = 1; n <= back; n++) {  /* the samples after j, up to i */
     const int q = (j + n) % VBAR_HIST;
-    for (int k = 0; k < 3; k++) {
-      if (k < 2) mc[k] += d->hist_cmd[q][k];
-      lo[k] = fmin(lo[k], d->hist_cmdf[q][k]);
-      hi[k] = fmax(hi[k], d->hist_cmdf[q][k]);
-    }
+    mc[0] += d->hist_cmd[q][0];
+    mc[1] += d->hist_cmd[q][1];
   }
-  for (int k = 0; k < 3; k++)
-    if (hi[k] - lo[k] > GAIT_TRIM_STEADY) return;
   /* at a height the policy was not trained at its answer to the command is unknown (it can run the other
    * way): the trim holds */
   const gait_cmd_envelope *env = m->latent.policy ? &m->latent.policy->envelope : NULL;
@@ -523,7 +518,6 @@ static int planner_step(const gait_model *m, gait_data *d, const gait_command *c
   d->hist[d->hist_i][0] = d->terms.base_pos[0];
   d->hist[d->hist_i][1] = d->terms.base_pos[1];
   memcpy(d->hist_cmd[d->hist_i], d->cmd_w, sizeof d->cmd_w);
-  memcpy(d->hist_cmdf[d->hist_i], d->cmd_f, sizeof d->cmd_f);
   d->hist_ut[d->hist_i] = d->s_now ? d->s_now->utime : 0;
   if (d->hist_n < VBAR_HIST) d->hist_n++;
   int back = d->hist_n - 1 < n_step ? d->hist_n - 1 : n_step;
