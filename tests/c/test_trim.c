@@ -14,7 +14,9 @@ typedef struct {
   double trim_end;        /* the trim at the end */
   double trim_absmax;     /* largest |trim| over the run */
   double trim_ramp0, trim_ramp1;  /* the trim 0.5 s into the ramp and at its end */
-  double trim_after[2];   /* the trim 0.6 s after the ramp's end, and 0.05 s before the settle time is up */
+  double trim_after[2];   /* the trim 0.6 s after the ramp's end, and 0.05 s before the settle time is up,
+                          * counted from when the ramping command came within the steady band (0.02 m/s)
+                          * of its end value, the earliest the settle time can start */
   double trim_stand;      /* largest |trim| after the walk stopped (standing) */
   long allocs;
   int fell, failed;
@@ -34,6 +36,8 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
   cfg.speed_trim_rate = rate;
   if (settle >= 0) cfg.speed_trim_settle = settle;
   const double t_settle = cfg.speed_trim_settle;
+  /* the ramp's command is within the trim's steady band (0.02 m/s, controller.c) of vx2 from here on */
+  const double t_band = ramp_s > 0 ? ramp_at + ramp_s * (1 - fmin(1, 0.02 / fabs(vx2 - vx))) : 0;
   gait_model *gm;
   gait_data *gd;
   gait_plant *plant;
@@ -73,8 +77,7 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
     if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + 0.5) * 1000)) r.trim_ramp0 = out.speed_trim;
     if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s) * 1000)) r.trim_ramp1 = out.speed_trim;
     if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s + 0.6) * 1000)) r.trim_after[0] = out.speed_trim;
-    if (ramp_s > 0 && k == n_stand + (int)lround((ramp_at + ramp_s + t_settle - 0.05) * 1000))
-      r.trim_after[1] = out.speed_trim;
+    if (ramp_s > 0 && k == n_stand + (int)lround((t_band + t_settle - 0.05) * 1000)) r.trim_after[1] = out.speed_trim;
     if (k == n_stand + n_walk - 1) r.trim_end = out.speed_trim;
     if (k > n_stand + n_walk + 500)  /* the last step has landed: standing */
       r.trim_stand = fmax(r.trim_stand, fabs(out.speed_trim));
