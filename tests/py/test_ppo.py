@@ -388,7 +388,7 @@ def test_screen_runs_snapshots(tmp_path):
     (run / "model_i15.pt").write_bytes((run / "model_i10.pt").read_bytes())  # left out by --every 10
     # a snapshot of the turning layout, screened in an environment of its own layout: the deployed network
     # widened by a zero column computes what it does (to float32 rounding: 11 inputs sum in another order),
-    # so it scores the same
+    # so it scores the same, to the rounding's growth over the closed-loop walk (about 1e-4 of the RMS)
     good, _ = load_policy(torch, tmp_path / "deployed.h", 2, "test")
     nets.save_policy_checkpoint(run / "model_i20.pt", nets.widen(good, "turn"), dict(meta))
     out = tmp_path / "s.csv"
@@ -400,7 +400,7 @@ def test_screen_runs_snapshots(tmp_path):
     assert set(rows) == {"model_i10.pt", "model_i20.pt", "deployed.h"}
     for k in ("gate_walked", "gate_runs"):
         assert rows["model_i20.pt"][k] == rows["deployed.h"][k], k
-    assert float(rows["model_i20.pt"]["gate_rms"]) == pytest.approx(float(rows["deployed.h"]["gate_rms"]), rel=1e-5)
+    assert float(rows["model_i20.pt"]["gate_rms"]) == pytest.approx(float(rows["deployed.h"]["gate_rms"]), rel=1e-3)
     assert rows["model_i10.pt"]["gate_runs"] == "1" and rows["model_i10.pt"]["gate_walked"] == "0"
     assert float(rows["model_i10.pt"]["gate_fall_s"]) < 2.0
     assert rows["deployed.h"]["gate_walked"] == "2" and rows["deployed.h"]["gate_runs"] == "2"
