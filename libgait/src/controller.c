@@ -473,15 +473,14 @@ static void swing_target(const gait_model *m, gait_data *d, double rest, double 
 /* The speed trim's integral step (cfg.speed_trim_rate). vbar is the mean velocity since sample j, so it is
  * compared with the mean command over the same samples (for a turning command too: both are means of a
  * rotating vector), along the heading. The trim learns only a steady error: until the command's velocity
- * (in its own frame) and height have stayed within GAIT_TRIM_STEADY (m/s, m) of one value over all of
+ * (in its own frame) and height have stayed within GAIT_SPEED_TRIM_STEADY (m/s, m) of one value over all of
  * vbar's samples and for cfg.speed_trim_settle, it holds, since the lag of a ramp is the policy's dynamics
  * and winding it up would overshoot the ramp's end. It also holds at a commanded height outside the
  * policy's envelope. The step is the time since the previous sample, at most two planner periods. */
-#define GAIT_TRIM_STEADY 0.02
 static void update_trim(const gait_model *m, gait_data *d, int j, int back) {
   const int i = d->hist_i, p = (i - 1 + VBAR_HIST) % VBAR_HIST;
   int moved = d->trim_ref_ut < 0;
-  for (int k = 0; k < 3; k++) moved |= fabs(d->cmd_f[k] - d->trim_ref[k]) > GAIT_TRIM_STEADY;
+  for (int k = 0; k < 3; k++) moved |= fabs(d->cmd_f[k] - d->trim_ref[k]) > GAIT_SPEED_TRIM_STEADY;
   if (moved) {
     memcpy(d->trim_ref, d->cmd_f, sizeof d->trim_ref);
     d->trim_ref_ut = d->hist_ut[i];

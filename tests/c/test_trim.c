@@ -15,8 +15,8 @@ typedef struct {
   double trim_absmax;     /* largest |trim| over the run */
   double trim_ramp0, trim_ramp1;  /* the trim 0.5 s into the ramp and at its end */
   double trim_after[2];   /* the trim 0.6 s after the ramp's end, and 0.05 s before the settle time is up,
-                          * counted from when the ramping command came within the steady band (0.02 m/s)
-                          * of its end value, the earliest the settle time can start */
+                          * counted from when the ramping command came within GAIT_SPEED_TRIM_STEADY of
+                          * its end value, the earliest the settle time can start */
   double trim_stand;      /* largest |trim| after the walk stopped (standing) */
   long allocs;
   int fell, failed;
@@ -36,8 +36,8 @@ static trim_run walk(gait_planner_kind kind, double rate, double vx, double vx2,
   cfg.speed_trim_rate = rate;
   if (settle >= 0) cfg.speed_trim_settle = settle;
   const double t_settle = cfg.speed_trim_settle;
-  /* the ramp's command is within the trim's steady band (0.02 m/s, controller.c) of vx2 from here on */
-  const double t_band = ramp_s > 0 ? ramp_at + ramp_s * (1 - fmin(1, 0.02 / fabs(vx2 - vx))) : 0;
+  /* the ramp's command is within the trim's steady band of vx2 from here on */
+  const double t_band = ramp_s > 0 ? ramp_at + ramp_s * (1 - fmin(1, GAIT_SPEED_TRIM_STEADY / fabs(vx2 - vx))) : 0;
   gait_model *gm;
   gait_data *gd;
   gait_plant *plant;

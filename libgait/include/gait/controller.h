@@ -95,7 +95,7 @@ typedef struct {
   double speed_trim_err_max; /* m/s (0.1, ALIP's integral_err_max): a push winds the trim up at most this
                                 fast times the rate, (0, 1] */
   double speed_trim_settle;  /* s (2): the trim learns only once the command (v_x, v_y, height) has held
-                                within 0.02 for this long. The policy is still closing the gap for
+                                within GAIT_SPEED_TRIM_STEADY for this long. The policy is still closing the gap for
                                 about 2 s after a ramp ends; a trim wound up in that time raises the
                                 command it is about to reach, and the N = 2 overshot a 1.0 m/s hold to
                                 1.24. [0, 30] */
@@ -121,6 +121,10 @@ typedef enum { GAIT_MODE_STAND = 0, GAIT_MODE_WALK = 1, GAIT_MODE_DAMP = 2, GAIT
 /* |gait_command.wz| allowed, rad/s: a turn of 0.4 rad per step at the 0.4 s default step, as far as
  * the hip yaw joints go comfortably. */
 #define GAIT_YAW_RATE_MAX 1.0
+
+/* The band (m/s on the command's v_x and v_y in its own frame, m on its height) within which a command counts
+ * as held for gait_config.speed_trim_settle. */
+#define GAIT_SPEED_TRIM_STEADY 0.02
 
 typedef struct {
   gait_mode mode;
